@@ -1,0 +1,145 @@
+//! A vectorised batch of independent envs with auto-reset (SPEC §5).
+//!
+//! Env `i` plays episodes `0, 1, 2, …` of slot `i`, each addressed by
+//! `EpisodeKey::train(master, i, episode)`, so its ducts come from its own streams. Observations
+//! live in one contiguous `[N × obs_dim]` f32 buffer. Stepping splits the envs into contiguous
+//! chunks, one per thread; each env's step is independent, so 1, 2 or N threads give the same
+//! bytes as stepping the envs one by one.
+
+use crate::env::{Env, EpisodeKey, Step};
+
+/// N envs stepped as a batch.
+pub struct VecEnv<'a, E: Env> {
+    env: &'a E,
+    master: u64,
+    states: Vec<E::State>,
+    episodes: Vec<u64>,
+    obs: Vec<f32>,
+    steps: Vec<Step>,
+    /// Observation of the state that ended an episode (before auto-reset), per env;
+    /// valid where the last step's `terminated || truncated`.
+    final_obs: Vec<f32>,
+    threads: usize,
+}
+
+impl<'a, E: Env> VecEnv<'a, E> {
+    /// `n` envs under master seed `master`, all reset to their episode 0; `threads >= 1`.
+    pub fn new(env: &'a E, n: usize, master: u64, threads: usize) -> Self {
+        assert!(n > 0 && n < (1 << 16), "env count {n} out of range 1..65536");
+        let od = env.obs_dim();
+        let states: Vec<E::State> =
+            (0..n).map(|i| env.reset(&EpisodeKey::train(master, i as u32, 0))).collect();
+        let mut obs = vec![0.0; n * od];
+        for (s, o) in states.iter().zip(obs.chunks_exact_mut(od)) {
+            env.observe(s, o);
+        }
+        VecEnv {
+            env,
+            master,
+            states,
+            episodes: vec![0; n],
+            obs,
+            steps: vec![Step::default(); n],
+            final_obs: vec![0.0; n * od],
+            threads: threads.max(1),
+        }
+    }
+
+    /// Number of envs.
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+    /// Always false (a batch has at least one env).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+    /// The current observations, `[N × obs_dim]`.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+    /// The last step's results, one per env.
+    pub fn steps(&self) -> &[Step] {
+        &self.steps
+    }
+    /// The observations at episode end (before reset), `[N × obs_dim]`; see the field docs.
+    pub fn final_obs(&self) -> &[f32] {
+        &self.final_obs
+    }
+    /// The current states.
+    pub fn states(&self) -> &[E::State] {
+        &self.states
+    }
+    /// The episode counter of each env.
+    pub fn episodes(&self) -> &[u64] {
+        &self.episodes
+    }
+    /// The wrapped env.
+    pub fn env(&self) -> &E {
+        self.env
+    }
+    /// Sets the thread count (results do not depend on it).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.threads = threads.max(1);
+    }
+
+    /// Restores the batch from saved states and episode counters (checkpoint resume).
+    pub fn restore(&mut self, states: Vec<E::State>, episodes: Vec<u64>) {
+        assert_eq!(states.len(), self.len());
+        assert_eq!(episodes.len(), self.len());
+        let od = self.env.obs_dim();
+        for (s, o) in states.iter().zip(self.obs.chunks_exact_mut(od)) {
+            self.env.observe(s, o);
+        }
+        self.states = states;
+        self.episodes = episodes;
+    }
+
+    /// Steps every env with `actions` (`[N × act_dim]`), auto-resetting finished ones.
+    pub fn step(&mut self, actions: &[f32]) {
+        let n = self.len();
+        let (od, ad) = (self.env.obs_dim(), self.env.act_dim());
+        assert_eq!(actions.len(), n * ad, "actions must be [N × act_dim]");
+        let chunk = n.div_ceil(self.threads);
+        let env = self.env;
+        let master = self.master;
+        let work = |base: usize,
+                    states: &mut [E::State],
+                    episodes: &mut [u64],
+                    obs: &mut [f32],
+                    fobs: &mut [f32],
+                    steps: &mut [Step]| {
+            for j in 0..states.len() {
+                let i = base + j;
+                let (next, st) = env.step(&states[j], &actions[i * ad..(i + 1) * ad]);
+                let o = &mut obs[j * od..(j + 1) * od];
+                if st.terminated || st.truncated {
+                    env.observe(&next, &mut fobs[j * od..(j + 1) * od]);
+                    episodes[j] += 1;
+                    states[j] = env.reset(&EpisodeKey::train(master, i as u32, episodes[j]));
+                } else {
+                    states[j] = next;
+                }
+                env.observe(&states[j], o);
+                steps[j] = st;
+            }
+        };
+        if self.threads == 1 || n < 2 {
+            work(0, &mut self.states, &mut self.episodes, &mut self.obs, &mut self.final_obs, &mut self.steps);
+            return;
+        }
+        std::thread::scope(|scope| {
+            let it = self
+                .states
+                .chunks_mut(chunk)
+                .zip(self.episodes.chunks_mut(chunk))
+                .zip(self.obs.chunks_mut(chunk * od))
+                .zip(self.final_obs.chunks_mut(chunk * od))
+                .zip(self.steps.chunks_mut(chunk))
+                .enumerate();
+            for (c, ((((s, e), o), f), st)) in it {
+                let work = &work;
+                scope.spawn(move || work(c * chunk, s, e, o, f, st));
+            }
+        });
+    }
+}

@@ -1,0 +1,54 @@
+//! Command-line interface: one file per subcommand, each with its clap `Args` and `run`.
+
+pub mod bench;
+pub mod duct;
+pub mod dynamics;
+pub mod fly;
+pub mod reproduce;
+pub mod train;
+
+use clap::{Parser, Subcommand};
+
+/// ductbench: reproduce Tayar et al.'s duct-flight PPO/SAC experiments, deterministically.
+#[derive(Debug, Parser)]
+#[command(name = "ductbench", version, about, long_about = None)]
+pub struct Cli {
+    /// The subcommand.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// Subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Generate one duct and write it as JSON, SVG or OBJ.
+    Duct(duct::DuctArgs),
+    /// Replay an action sequence through the quadrotor dynamics and write the trajectory.
+    Dynamics(dynamics::DynamicsArgs),
+    /// Fly a policy (scripted pilot or a saved checkpoint) on the evaluation ducts.
+    Fly(fly::FlyArgs),
+    /// Train PPO or SAC on a spec, writing checkpoints and metrics.
+    Train(train::TrainArgs),
+    /// Measure speed: `bench env|dynamics|nn|ppo|sac`.
+    Bench(bench::BenchArgs),
+    /// Run a whole profile (every spec × seed) and write the report.
+    Reproduce(reproduce::ReproduceArgs),
+    /// Re-derive the golden CSVs of a profile and compare byte for byte.
+    Verify(reproduce::VerifyArgs),
+    /// Rewrite the golden CSVs of a profile (never run by tests or CI).
+    Bless(reproduce::BlessArgs),
+}
+
+/// Runs the parsed command.
+pub fn run(cli: Cli) -> crate::error::Result<()> {
+    match cli.command {
+        Command::Duct(a) => duct::run(a),
+        Command::Dynamics(a) => dynamics::run(a),
+        Command::Fly(a) => fly::run(a),
+        Command::Train(a) => train::run(a),
+        Command::Bench(a) => bench::run(a),
+        Command::Reproduce(a) => reproduce::run_reproduce(a),
+        Command::Verify(a) => reproduce::run_verify(a),
+        Command::Bless(a) => reproduce::run_bless(a),
+    }
+}

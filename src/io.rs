@@ -1,0 +1,55 @@
+//! Output helpers: atomic file writes (no partial output files) and fixed float formatting.
+
+use crate::error::{Error, Result};
+use std::path::Path;
+
+/// Writes `bytes` to `path` atomically: to `path.tmp` first, then renamed. Creates parent dirs.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    let werr = |source| Error::Write { path: path.to_path_buf(), source };
+    if let Some(parent) = path.parent() {
+        if !parent.as_os_str().is_empty() {
+            std::fs::create_dir_all(parent).map_err(werr)?;
+        }
+    }
+    let mut tmp = path.as_os_str().to_owned();
+    tmp.push(".tmp");
+    std::fs::write(&tmp, bytes).map_err(werr)?;
+    std::fs::rename(&tmp, path).map_err(werr)?;
+    Ok(())
+}
+
+/// Reads a whole file as UTF-8.
+pub fn read_to_string(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|source| Error::Read { path: path.to_path_buf(), source })
+}
+
+/// The fixed float format of every CSV: 6 decimals, `-0` printed as `0`, non-finite as
+/// `nan`/`inf`/`-inf`. Byte comparison of CSVs relies on this.
+pub fn f6(x: f64) -> String {
+    fixed(x, 6)
+}
+
+/// The fixed format with `decimals` decimals (see [`f6`]).
+pub fn fixed(x: f64, decimals: usize) -> String {
+    if x.is_nan() {
+        return "nan".into();
+    }
+    if x.is_infinite() {
+        return if x > 0.0 { "inf".into() } else { "-inf".into() };
+    }
+    let s = format!("{x:.decimals$}");
+    if s.starts_with('-') && s[1..].bytes().all(|b| b == b'0' || b == b'.') {
+        s[1..].to_string()
+    } else {
+        s
+    }
+}
+
+/// Scientific format with 9 significant decimals (`{:.9e}`), for values spanning many
+/// magnitudes (losses, learning rates).
+pub fn e9(x: f64) -> String {
+    if x.is_nan() {
+        return "nan".into();
+    }
+    format!("{x:.9e}")
+}

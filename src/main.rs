@@ -1,0 +1,11 @@
+//! The `ductbench` command.
+
+use clap::Parser;
+
+fn main() {
+    let cli = ductbench::cli::Cli::parse();
+    if let Err(e) = ductbench::cli::run(cli) {
+        eprintln!("error: {e}");
+        std::process::exit(e.exit_code());
+    }
+}

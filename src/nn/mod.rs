@@ -1,0 +1,1 @@
+//! Deterministic MLP engine (in progress).

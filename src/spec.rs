@@ -1,0 +1,188 @@
+//! Bench-spec: TOML experiment specifications (SPEC §1–§8).
+//!
+//! A spec is read with serde (`deny_unknown_fields` everywhere; every section and field has a
+//! default, documented with its unit on the section's struct), then validated. Its content hash
+//! is FNV-1a 64 ([`crate::hash`]) of the canonical JSON serialisation of the fully defaulted
+//! spec with `description` cleared: two files that differ only in comments, formatting, field
+//! order or description hash the same; any change of a number changes the hash.
+
+use crate::duct::DuctSpec;
+use crate::dynamics::{DynamicsSpec, QuadrotorParams};
+use crate::env::{EnvSpec, RewardWeights};
+use crate::error::{Error, Result};
+use crate::eval::EvalSpec;
+use crate::ppo::PpoConfig;
+use crate::sac::SacConfig;
+use serde::{Deserialize, Serialize};
+use std::fmt::Display;
+use std::path::{Path, PathBuf};
+
+/// Which learner a spec trains.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algo {
+    /// No learner: the scripted pilot flies (reference row). Default.
+    #[default]
+    Scripted,
+    /// PPO (section `[ppo]`).
+    Ppo,
+    /// SAC (section `[sac]`).
+    Sac,
+}
+
+/// A whole experiment.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Spec {
+    /// Short name, used for output folders (`golden/<name>/...`). Required; `[a-z0-9-]+`.
+    pub name: String,
+    /// Free text; not part of the hash.
+    #[serde(default)]
+    pub description: String,
+    /// The learner: `"scripted"` (default), `"ppo"` or `"sac"`.
+    #[serde(default)]
+    pub algo: Algo,
+    /// Duct generation (SPEC §3).
+    #[serde(default)]
+    pub duct: DuctSpec,
+    /// The airframe (SPEC §4; default the Crazyflie 2 CF2X).
+    #[serde(default)]
+    pub vehicle: QuadrotorParams,
+    /// Integration and optional effects (SPEC §4).
+    #[serde(default)]
+    pub dynamics: DynamicsSpec,
+    /// The MDP's open constants (SPEC §5).
+    #[serde(default)]
+    pub env: EnvSpec,
+    /// Reward weights (Table I; default PPO's column).
+    #[serde(default)]
+    pub reward: RewardWeights,
+    /// Evaluation protocol (SPEC §7).
+    #[serde(default)]
+    pub eval: EvalSpec,
+    /// PPO hyperparameters (SPEC §6).
+    #[serde(default)]
+    pub ppo: PpoConfig,
+    /// SAC hyperparameters (SPEC §6).
+    #[serde(default)]
+    pub sac: SacConfig,
+}
+
+impl Spec {
+    /// Reads, parses and validates a spec file. Errors name the file and field (exit code 2).
+    pub fn load(path: &Path) -> Result<Spec> {
+        let text = crate::io::read_to_string(path)?;
+        Spec::from_toml(&text, path)
+    }
+
+    /// Parses and validates TOML text; `path` is only used in messages.
+    pub fn from_toml(text: &str, path: &Path) -> Result<Spec> {
+        let spec: Spec = toml::from_str(text).map_err(|e| Error::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string().trim_end().to_string(),
+        })?;
+        spec.validate_at(path)?;
+        Ok(spec)
+    }
+
+    /// Validates every section; the first problem is returned as [`Error::Invalid`].
+    pub fn validate_at(&self, path: &Path) -> Result<()> {
+        let mut v = Validator::new(path);
+        v.check(
+            "name",
+            !self.name.is_empty()
+                && self.name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-'),
+            format!("{:?}", self.name),
+            "a non-empty name of lowercase letters, digits and '-'",
+        );
+        self.duct.validate(&mut v, "duct");
+        self.vehicle.validate(&mut v, "vehicle");
+        self.dynamics.validate(&mut v, "dynamics");
+        self.env.validate(&mut v, "env");
+        self.reward.validate(&mut v, "reward");
+        self.eval.validate(&mut v, "eval");
+        match self.algo {
+            Algo::Scripted => {}
+            Algo::Ppo => self.ppo.validate(&mut v, "ppo"),
+            Algo::Sac => self.sac.validate(&mut v, "sac"),
+        }
+        v.finish()
+    }
+
+    /// The canonical serialisation hashed by [`Spec::hash`]: compact JSON of the defaulted spec,
+    /// `description` cleared, fields in declaration order, floats in shortest round-trip form.
+    pub fn canonical_json(&self) -> String {
+        let mut c = self.clone();
+        c.description.clear();
+        serde_json::to_string(&c).expect("spec serialises")
+    }
+
+    /// FNV-1a 64 of [`Spec::canonical_json`], as 16 hex digits.
+    pub fn hash(&self) -> String {
+        crate::hash::hex(crate::hash::fnv1a64(self.canonical_json().as_bytes()))
+    }
+}
+
+/// Collects validation problems with their dotted field paths.
+#[derive(Debug)]
+pub struct Validator {
+    path: PathBuf,
+    first: Option<Error>,
+}
+
+impl Validator {
+    /// A validator for the file at `path` (used in messages).
+    pub fn new(path: &Path) -> Self {
+        Validator { path: path.to_path_buf(), first: None }
+    }
+
+    /// Records a problem at `field` unless `ok`.
+    pub fn check(&mut self, field: &str, ok: bool, value: impl Display, allowed: impl Into<String>) {
+        if !ok && self.first.is_none() {
+            self.first = Some(Error::Invalid {
+                path: self.path.clone(),
+                field: field.to_string(),
+                value: value.to_string(),
+                allowed: allowed.into(),
+            });
+        }
+    }
+
+    /// `lo <= x <= hi` and finite.
+    pub fn range(&mut self, field: &str, x: f64, lo: f64, hi: f64, unit: &str) {
+        self.check(field, x.is_finite() && x >= lo && x <= hi, x, format!("allowed [{lo}, {hi}] {unit}"));
+    }
+
+    /// `lo < x <= hi` and finite.
+    pub fn range_open_lo(&mut self, field: &str, x: f64, lo: f64, hi: f64, unit: &str) {
+        self.check(field, x.is_finite() && x > lo && x <= hi, x, format!("allowed ({lo}, {hi}] {unit}"));
+    }
+
+    /// `x > 0` and finite.
+    pub fn positive(&mut self, field: &str, x: f64, unit: &str) {
+        self.check(field, x.is_finite() && x > 0.0, x, format!("must be > 0 {unit}"));
+    }
+
+    /// `x >= 0` and finite.
+    pub fn non_negative(&mut self, field: &str, x: f64, unit: &str) {
+        self.check(field, x.is_finite() && x >= 0.0, x, format!("must be >= 0 {unit}"));
+    }
+
+    /// Integer in `lo..=hi`.
+    pub fn int_range(&mut self, field: &str, x: u64, lo: u64, hi: u64) {
+        self.check(field, x >= lo && x <= hi, x, format!("allowed integers {lo}..={hi}"));
+    }
+
+    /// Finite.
+    pub fn finite(&mut self, field: &str, x: f64) {
+        self.check(field, x.is_finite(), x, "must be a finite number");
+    }
+
+    /// The first problem, if any.
+    pub fn finish(self) -> Result<()> {
+        match self.first {
+            Some(e) => Err(e),
+            None => Ok(()),
+        }
+    }
+}
