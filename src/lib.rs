@@ -27,6 +27,7 @@ pub mod eval;
 pub mod flight;
 pub mod hash;
 pub mod io;
+pub mod math;
 pub mod nn;
 pub mod pilot;
 pub mod ppo;
