@@ -51,8 +51,9 @@ pub struct Step {
 
 /// A deterministic environment.
 pub trait Env: Sync {
-    /// The full state (a value).
-    type State: Clone + Send + Sync;
+    /// The full state (a value). Serialisable so a checkpoint can store a batch mid-episode
+    /// and a resumed run continues byte-identically.
+    type State: Clone + Send + Sync + Serialize + serde::de::DeserializeOwned;
     /// Observation length.
     fn obs_dim(&self) -> usize;
     /// Action length; actions are in [−1, 1] (clipped by the env).
