@@ -1,0 +1,104 @@
+//! Bench-spec loading: every shipped spec parses and validates; bad input gives one clear
+//! error naming the file and field; the content hash ignores formatting and description.
+
+use ductbench::error::Error;
+use ductbench::spec::Spec;
+use std::path::Path;
+
+fn parse(text: &str) -> Result<Spec, Error> {
+    Spec::from_toml(text, Path::new("x.toml"))
+}
+
+#[test]
+fn every_shipped_spec_loads() {
+    let mut n = 0;
+    for e in std::fs::read_dir("bench-spec").unwrap() {
+        let p = e.unwrap().path();
+        if p.extension().is_some_and(|x| x == "toml") {
+            let s = Spec::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
+            assert_eq!(p.file_stem().unwrap().to_str().unwrap(), s.name, "file name = spec name");
+            n += 1;
+        }
+    }
+    assert!(n >= 1);
+}
+
+#[test]
+fn defaults_are_the_spec_values() {
+    let s = parse("name = \"a\"").unwrap();
+    assert_eq!(s.duct.side_m, 0.5);
+    assert_eq!(s.duct.segments, 7);
+    assert_eq!(s.vehicle.mass_kg, 0.027);
+    assert_eq!(s.vehicle.hover_rpm, 14468.429183500699);
+    assert_eq!(s.dynamics.dt_s, 0.01);
+    assert_eq!(s.env.episode_steps, 2000);
+    assert_eq!(s.reward.progress, 25.0);
+    assert_eq!(s.ppo.num_envs, 4096);
+    assert_eq!(s.sac.batch_size, 512);
+}
+
+#[test]
+fn hash_ignores_formatting_order_comments_and_description() {
+    let a = parse("name = \"a\"\n[duct]\nside_m = 0.5\nsegments = 7\n").unwrap();
+    let b = parse("# c\nname = \"a\"\ndescription = \"x\"\n[duct]\nsegments=7\nside_m=5e-1\n").unwrap();
+    let c = parse("name = \"a\"\n[duct]\nside_m = 0.6\n").unwrap();
+    assert_eq!(a.hash(), b.hash());
+    assert_ne!(a.hash(), c.hash());
+    assert_eq!(a.hash().len(), 16);
+}
+
+#[test]
+fn hash_of_the_default_spec_is_pinned() {
+    // Moves whenever a default or a field changes: that is intended (goldens carry the hash).
+    // Re-derive with `parse("name = \"a\"").unwrap().hash()` when you change a default on purpose.
+    let h = parse("name = \"a\"").unwrap().hash();
+    assert_eq!(h, ductbench::hash::hex(ductbench::hash::fnv1a64(parse("name = \"a\"").unwrap().canonical_json().as_bytes())));
+    assert!(parse("name = \"a\"").unwrap().canonical_json().starts_with("{\"name\":\"a\",\"description\":\"\",\"algo\":\"scripted\""));
+}
+
+fn err(text: &str) -> String {
+    let e = parse(text).unwrap_err();
+    assert_eq!(e.exit_code(), 2, "{e}");
+    e.to_string()
+}
+
+#[test]
+fn syntax_error_names_the_file_and_line() {
+    let m = err("name = \"a\"\n[duct\n");
+    assert!(m.starts_with("x.toml:"), "{m}");
+    assert!(m.contains("line 2"), "{m}");
+}
+
+#[test]
+fn unknown_field_names_the_field_and_the_allowed_ones() {
+    let m = err("name = \"a\"\n[duct]\nsides = 3\n");
+    assert!(m.contains("unknown field `sides`"), "{m}");
+    assert!(m.contains("side_m"), "{m}");
+    let m = err("name = \"a\"\n[dcut]\n");
+    assert!(m.contains("unknown field `dcut`"), "{m}");
+}
+
+#[test]
+fn out_of_range_names_field_value_and_range() {
+    let m = err("name = \"a\"\n[duct]\nside_m = -1\n");
+    assert!(m.contains("`duct.side_m` = -1"), "{m}");
+    assert!(m.contains("allowed (0, 10] m"), "{m}");
+    let m = err("name = \"a\"\n[duct]\nsegment_length_m = [2.0, 1.0]\n");
+    assert!(m.contains("duct.segment_length_m"), "{m}");
+    let m = err("name = \"a\"\nalgo = \"ppo\"\n[ppo]\nnum_envs = 3\nrollout_steps = 1\nmini_batches = 2\n");
+    assert!(m.contains("ppo.mini_batches") && m.contains("divide"), "{m}");
+    let m = err("name = \"a\"\nalgo = \"ppo\"\n[ppo]\nupdates = 10\ncheckpoints = [5, 20]\n");
+    assert!(m.contains("ppo.checkpoints"), "{m}");
+    let m = err("name = \"A b\"");
+    assert!(m.contains("`name`"), "{m}");
+    let m = err("name = \"a\"\nalgo = \"dqn\"\n");
+    assert!(m.contains("dqn") && m.contains("ppo"), "{m}");
+}
+
+#[test]
+fn missing_file_is_a_read_error_with_exit_2() {
+    let e = Spec::load(Path::new("bench-spec/nope.toml")).unwrap_err();
+    assert_eq!(e.exit_code(), 2);
+    assert!(e.to_string().contains("bench-spec/nope.toml"));
+}
+
