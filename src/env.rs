@@ -9,7 +9,7 @@ use crate::spec::Validator;
 use serde::{Deserialize, Serialize};
 
 /// Address of one episode's randomness: (master seed, env index, episode index, split).
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub struct EpisodeKey {
     /// Master seed of the run.
     pub master: u64,

@@ -23,3 +23,250 @@ impl EvalSpec {
         v.int_range(&format!("{at}.episodes"), self.episodes as u64, 1, 100_000);
     }
 }
+
+use crate::env::{Env, EpisodeKey};
+use crate::flight::{DuctFlight, Event, FlightState, Terms, ACT_DIM, NUM_TERMS, OBS_DIM, TERM_NAMES};
+use crate::io::f6;
+use crate::pilot::Pilot;
+
+/// A policy flown by the evaluation: maps a batch of observations (and, for privileged
+/// controllers, the states) to actions. Row `i` of the output must depend only on row `i` of
+/// the input, so that any batch composition gives the same per-episode results.
+pub trait Policy: Sync {
+    /// Writes `[n × 4]` actions for `n = states.len()` states and their `[n × 20]` observations.
+    fn act(&self, env: &DuctFlight, states: &[FlightState], obs: &[f32], out: &mut [f32]);
+}
+
+impl Policy for Pilot {
+    fn act(&self, env: &DuctFlight, states: &[FlightState], _obs: &[f32], out: &mut [f32]) {
+        for (s, o) in states.iter().zip(out.chunks_exact_mut(ACT_DIM)) {
+            o.copy_from_slice(&Pilot::act(self, env, s));
+        }
+    }
+}
+
+/// The outcome of one evaluation episode.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct EpisodeResult {
+    /// Undiscounted return.
+    pub ret: f64,
+    /// Waypoints passed.
+    pub waypoints: u32,
+    /// Ended in a collision or violation.
+    pub crashed: bool,
+    /// Passed every waypoint.
+    pub finished: bool,
+    /// Steps flown.
+    pub steps: u32,
+    /// Sum of the deviation over the steps, m.
+    pub dev_sum: f64,
+    /// Largest deviation, m.
+    pub dev_max: f64,
+    /// Per-term sums (weighted).
+    pub terms: Terms,
+}
+
+/// One step of a recorded trajectory.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrajRow {
+    /// Evaluation episode index.
+    pub episode: u64,
+    /// Time after the step, s.
+    pub t: f64,
+    /// State after the step.
+    pub state: crate::dynamics::State,
+    /// Action applied (clipped).
+    pub action: [f32; ACT_DIM],
+    /// Weighted reward terms.
+    pub terms: Terms,
+    /// Target waypoint index after the step.
+    pub waypoint_index: u32,
+    /// Deviation from the centerline, m.
+    pub deviation_m: f64,
+    /// Event of the step.
+    pub event: Event,
+}
+
+/// The header of `trajectories.csv`.
+pub fn traj_header() -> String {
+    let mut h = String::from("episode,t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,a0,a1,a2,a3");
+    for n in TERM_NAMES {
+        h.push(',');
+        h.push_str(n);
+    }
+    h.push_str(",waypoint_index,deviation_m,event\n");
+    h
+}
+
+impl TrajRow {
+    /// The CSV line (with newline); floats `{:.6}`.
+    pub fn csv(&self) -> String {
+        let d = &self.state;
+        let mut v: Vec<String> = vec![self.episode.to_string(), crate::io::fixed(self.t, 2)];
+        for x in [d.p.x, d.p.y, d.p.z, d.q.w, d.q.x, d.q.y, d.q.z, d.v.x, d.v.y, d.v.z, d.w.x, d.w.y, d.w.z] {
+            v.push(f6(x));
+        }
+        v.extend(self.action.iter().map(|&a| f6(a as f64)));
+        v.extend(self.terms.iter().map(|&t| f6(t)));
+        v.push(self.waypoint_index.to_string());
+        v.push(f6(self.deviation_m));
+        v.push(self.event.as_str().to_string());
+        let mut s = v.join(",");
+        s.push('\n');
+        s
+    }
+}
+
+/// Flies evaluation episodes `episodes` (indices into the evaluation stream of `master`) in
+/// lockstep, batching the policy over the episodes still running. Results are in the order
+/// of `episodes`; with `record`, every step is appended there (episode-major order).
+pub fn fly(
+    env: &DuctFlight,
+    policy: &dyn Policy,
+    master: u64,
+    episodes: &[u64],
+    mut record: Option<&mut Vec<TrajRow>>,
+) -> Vec<EpisodeResult> {
+    let n = episodes.len();
+    let mut states: Vec<FlightState> = episodes.iter().map(|&e| env.reset(&EpisodeKey::eval(master, e))).collect();
+    let mut results = vec![EpisodeResult::default(); n];
+    let mut rows: Vec<Vec<TrajRow>> = vec![Vec::new(); if record.is_some() { n } else { 0 }];
+    let mut live: Vec<usize> = (0..n).collect();
+    let dt = env.dt();
+    let mut obs = vec![0.0f32; n * OBS_DIM];
+    let mut act = vec![0.0f32; n * ACT_DIM];
+    let mut batch: Vec<FlightState> = Vec::with_capacity(n);
+    while !live.is_empty() {
+        let m = live.len();
+        batch.clear();
+        for (j, &i) in live.iter().enumerate() {
+            env.observe(&states[i], &mut obs[j * OBS_DIM..(j + 1) * OBS_DIM]);
+            batch.push(states[i].clone());
+        }
+        policy.act(env, &batch, &obs[..m * OBS_DIM], &mut act[..m * ACT_DIM]);
+        let mut still = Vec::with_capacity(m);
+        for (j, &i) in live.iter().enumerate() {
+            let (next, info) = env.step_info(&states[i], &act[j * ACT_DIM..(j + 1) * ACT_DIM]);
+            let r = &mut results[i];
+            r.ret += info.step.reward;
+            r.steps += 1;
+            if info.deviation_m.is_finite() {
+                r.dev_sum += info.deviation_m;
+                r.dev_max = r.dev_max.max(info.deviation_m);
+            }
+            for k in 0..NUM_TERMS {
+                r.terms[k] += info.terms[k];
+            }
+            r.waypoints = next.target;
+            match info.event {
+                Event::Collision | Event::Violation => r.crashed = true,
+                Event::Finish => r.finished = true,
+                _ => {}
+            }
+            if record.is_some() {
+                rows[i].push(TrajRow {
+                    episode: episodes[i],
+                    t: next.steps as f64 * dt,
+                    state: next.dynamics,
+                    action: next.prev_action,
+                    terms: info.terms,
+                    waypoint_index: next.target,
+                    deviation_m: info.deviation_m,
+                    event: info.event,
+                });
+            }
+            states[i] = next;
+            if !(info.step.terminated || info.step.truncated) {
+                still.push(i);
+            }
+        }
+        live = still;
+    }
+    if let Some(out) = record.as_deref_mut() {
+        for r in rows {
+            out.extend(r);
+        }
+    }
+    results
+}
+
+/// The checkpoint metrics of SPEC §7.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Metrics {
+    /// Mean undiscounted return.
+    pub avg_reward: f64,
+    /// Mean waypoints passed.
+    pub avg_waypoints_passed: f64,
+    /// Waypoints per duct.
+    pub waypoints_total: u32,
+    /// Fraction of episodes ending in a collision or violation.
+    pub avg_collisions: f64,
+    /// Fraction of episodes that passed every waypoint.
+    pub finish_rate: f64,
+    /// Mean deviation over all evaluation steps, m.
+    pub avg_deviation_m: f64,
+    /// Largest deviation over all evaluation steps, m.
+    pub max_deviation_m: f64,
+    /// Mean contribution of each term to the return.
+    pub terms: Terms,
+}
+
+impl Metrics {
+    /// Aggregates episode results (sums in episode order).
+    pub fn from_results(results: &[EpisodeResult], waypoints_total: u32) -> Metrics {
+        let n = results.len().max(1) as f64;
+        let steps: u64 = results.iter().map(|r| r.steps as u64).sum();
+        let mut terms = [0.0; NUM_TERMS];
+        for r in results {
+            for k in 0..NUM_TERMS {
+                terms[k] += r.terms[k];
+            }
+        }
+        Metrics {
+            avg_reward: results.iter().map(|r| r.ret).sum::<f64>() / n,
+            avg_waypoints_passed: results.iter().map(|r| r.waypoints as f64).sum::<f64>() / n,
+            waypoints_total,
+            avg_collisions: results.iter().filter(|r| r.crashed).count() as f64 / n,
+            finish_rate: results.iter().filter(|r| r.finished).count() as f64 / n,
+            avg_deviation_m: results.iter().map(|r| r.dev_sum).sum::<f64>() / steps.max(1) as f64,
+            max_deviation_m: results.iter().map(|r| r.dev_max).fold(0.0, f64::max),
+            terms: terms.map(|t| t / n),
+        }
+    }
+
+    /// CSV header of the metrics columns (without `checkpoint, env_steps`), ending in `spec_hash`.
+    pub fn header() -> String {
+        let mut h = String::from(
+            "avg_reward,avg_waypoints_passed,waypoints_total,avg_collisions,finish_rate,avg_deviation_m,max_deviation_m",
+        );
+        for n in TERM_NAMES {
+            h.push_str(",term_");
+            h.push_str(n);
+        }
+        h.push_str(",spec_hash");
+        h
+    }
+
+    /// The CSV cells matching [`Metrics::header`] (no newline).
+    pub fn csv(&self, spec_hash: &str) -> String {
+        let mut v = vec![
+            f6(self.avg_reward),
+            f6(self.avg_waypoints_passed),
+            self.waypoints_total.to_string(),
+            f6(self.avg_collisions),
+            f6(self.finish_rate),
+            f6(self.avg_deviation_m),
+            f6(self.max_deviation_m),
+        ];
+        v.extend(self.terms.iter().map(|&t| f6(t)));
+        v.push(spec_hash.to_string());
+        v.join(",")
+    }
+}
+
+/// Runs the evaluation protocol: `spec.eval.episodes` evaluation ducts of `master`.
+pub fn evaluate(env: &DuctFlight, policy: &dyn Policy, master: u64) -> (Metrics, Vec<EpisodeResult>) {
+    let eps: Vec<u64> = (0..env.spec().eval.episodes as u64).collect();
+    let res = fly(env, policy, master, &eps, None);
+    (Metrics::from_results(&res, env.spec().duct.segments), res)
+}

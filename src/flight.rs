@@ -1,1 +1,355 @@
-//! (in progress)
+//! The duct-flight MDP (SPEC §5, paper §III-A, Table I): duct + dynamics + reward + termination.
+//!
+//! Step order: clip the action, map it to rotor speeds (paper Eq. 3), integrate the dynamics
+//! one control step, then evaluate against the *current* target waypoint: collision and
+//! violations, the nine reward terms, the waypoint pass (which advances the target), finish and
+//! the time limit. The observation of a state carries the action executed in the step that led
+//! to it (zeros after reset).
+//!
+//! Observation (20 values, f32): `p_rel` (3, world frame, target − position, × `pos_obs_scale`,
+//! clipped to ±1), `p̂_rel^B` (3, unit vector to the target in the body frame), `q` (4, w first,
+//! rotating body vectors into the world frame), `v^B` (3, body-frame velocity × `vel_obs_scale`,
+//! clipped), `ω^B` (3, body rates × `ang_obs_scale`, clipped), `a_{t−1}` (4).
+
+use crate::collision::DroneShape;
+use crate::duct::{Duct, Location};
+use crate::dynamics::{Model, State as DynState, WallPlane};
+use crate::env::{CollisionMode, Env, EpisodeKey, Step};
+use crate::math::{Quat, Vec3};
+use crate::seed::Component;
+use crate::spec::Spec;
+use serde::{Deserialize, Serialize};
+use std::sync::{Arc, OnceLock};
+
+/// Observation length.
+pub const OBS_DIM: usize = 20;
+/// Action length (one per rotor).
+pub const ACT_DIM: usize = 4;
+/// Number of reward terms.
+pub const NUM_TERMS: usize = 9;
+/// Reward term names, in the order of [`Terms`] and of the CSV columns.
+pub const TERM_NAMES: [&str; NUM_TERMS] =
+    ["progress", "deviation", "velocity", "orientation", "angular", "smoothness", "waypoint", "finish", "crash"];
+
+/// Why an episode ended (or what happened this step).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Event {
+    /// Nothing notable.
+    #[default]
+    None,
+    /// A waypoint was passed (episode goes on).
+    Waypoint,
+    /// The last waypoint was passed: success (terminated).
+    Finish,
+    /// The drone touched a wall (terminated).
+    Collision,
+    /// Tilt beyond the limit, non-finite state or left through the entrance (terminated).
+    Violation,
+    /// Time limit (truncated).
+    Timeout,
+}
+
+impl Event {
+    /// The CSV spelling: empty, `waypoint`, `finish`, `collision`, `violation`, `timeout`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Event::None => "",
+            Event::Waypoint => "waypoint",
+            Event::Finish => "finish",
+            Event::Collision => "collision",
+            Event::Violation => "violation",
+            Event::Timeout => "timeout",
+        }
+    }
+}
+
+/// Weighted reward terms of one step (w_k · r_k, same order as [`TERM_NAMES`]).
+pub type Terms = [f64; NUM_TERMS];
+
+/// The per-episode duct, generated on first use from the state's key (so a deserialised
+/// state regenerates it) and shared by cheap `Arc` clones.
+#[derive(Clone, Debug, Default)]
+pub struct DuctCell(OnceLock<Arc<Duct>>);
+
+/// The state of one duct-flight episode.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FlightState {
+    /// The episode's randomness address (its duct comes from it).
+    pub key: EpisodeKey,
+    /// The vehicle.
+    pub dynamics: DynState,
+    /// Index of the target waypoint (= number passed).
+    pub target: u32,
+    /// Control steps taken.
+    pub steps: u32,
+    /// The action executed in the last step (zeros after reset).
+    pub prev_action: [f32; ACT_DIM],
+    #[serde(skip)]
+    duct: DuctCell,
+}
+
+impl FlightState {
+    /// Waypoints passed so far.
+    pub fn waypoints_passed(&self) -> u32 {
+        self.target
+    }
+}
+
+/// Everything one step reports beyond [`Step`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepInfo {
+    /// The generic step result.
+    pub step: Step,
+    /// Weighted reward terms; they sum to `step.reward` (summed in term order).
+    pub terms: Terms,
+    /// What happened.
+    pub event: Event,
+    /// Distance from the closest centerline point after the step, m.
+    pub deviation_m: f64,
+}
+
+/// The duct-flight environment of a spec. Immutable; `Sync`.
+#[derive(Clone, Debug)]
+pub struct DuctFlight {
+    spec: Spec,
+    model: Model,
+    shape: DroneShape,
+    weights: [f64; NUM_TERMS],
+    wp_radius2: f64,
+    cos_max_tilt: f64,
+    inv_side: f64,
+    dt: f64,
+}
+
+impl DuctFlight {
+    /// The env of a validated spec.
+    pub fn new(spec: &Spec) -> Self {
+        DuctFlight {
+            spec: spec.clone(),
+            model: Model::new(&spec.vehicle, &spec.dynamics),
+            shape: DroneShape { radius_m: spec.vehicle.collision_radius_m, length_m: spec.vehicle.collision_length_m },
+            weights: spec.reward.as_array(),
+            wp_radius2: (spec.env.waypoint_radius_factor * spec.duct.side_m).powi(2),
+            cos_max_tilt: libm::cos(spec.env.max_tilt_deg.to_radians()),
+            inv_side: 1.0 / spec.duct.side_m,
+            dt: spec.dynamics.dt_s,
+        }
+    }
+
+    /// The spec.
+    pub fn spec(&self) -> &Spec {
+        &self.spec
+    }
+
+    /// The dynamics model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The duct of the episode addressed by `key` (training: `Component::DuctGen`, evaluation:
+    /// `Component::EvalDuct`, at (env, episode)).
+    ///
+    /// # Panics
+    /// If no duct can be drawn (the spec's generation limits are exhausted).
+    pub fn duct_for(&self, key: &EpisodeKey) -> Duct {
+        let mut rng = key.stream(Component::DuctGen, Component::EvalDuct);
+        Duct::generate(&self.spec.duct, &mut rng).unwrap_or_else(|e| panic!("duct generation failed: {e}"))
+    }
+
+    /// The duct of state `s`.
+    #[inline]
+    pub fn duct<'a>(&self, s: &'a FlightState) -> &'a Arc<Duct> {
+        s.duct.0.get_or_init(|| Arc::new(self.duct_for(&s.key)))
+    }
+
+    /// The start state in duct `duct` for `key`: at rest on the centerline `start_offset_m`
+    /// into segment 1, facing along it, level, rotors at hover.
+    pub fn start_state(&self, key: EpisodeKey, duct: Arc<Duct>) -> FlightState {
+        let s0 = duct.segments()[0];
+        let p = s0.start + s0.dir * self.spec.env.start_offset_m.min(s0.length_m);
+        let yaw = libm::atan2(s0.dir.y, s0.dir.x);
+        let mut d = DynState::at_rest(p, &self.spec.vehicle);
+        d.q = Quat::from_axis_angle(Vec3::Z, yaw);
+        let cell = DuctCell::default();
+        let _ = cell.0.set(duct);
+        FlightState { key, dynamics: d, target: 0, steps: 0, prev_action: [0.0; ACT_DIM], duct: cell }
+    }
+
+    /// The current target waypoint of `s` (the last one once finished).
+    #[inline]
+    pub fn target_point(&self, s: &FlightState) -> Vec3 {
+        let wps = self.duct(s).waypoints();
+        wps[(s.target as usize).min(wps.len() - 1)]
+    }
+
+    /// One step with the full breakdown (the [`Env::step`] of this env).
+    pub fn step_info(&self, s: &FlightState, action: &[f32]) -> (FlightState, StepInfo) {
+        let duct = self.duct(s);
+        let a = [0, 1, 2, 3].map(|i| {
+            let x = action[i];
+            if x.is_nan() {
+                0.0
+            } else {
+                x.clamp(-1.0, 1.0)
+            }
+        });
+        let cmd = self.model.action_to_rpm(a);
+        let seg_i = (s.target as usize).min(duct.segments().len() - 1);
+        let seg = duct.segments()[seg_i];
+        let walls;
+        let wall_slice: &[WallPlane] = if self.spec.dynamics.wall_effect {
+            let h = 0.5 * duct.side_m();
+            walls = [
+                WallPlane::new(seg.start + seg.u * h, -seg.u),
+                WallPlane::new(seg.start - seg.u * h, seg.u),
+                WallPlane::new(seg.start + seg.w * h, -seg.w),
+                WallPlane::new(seg.start - seg.w * h, seg.w),
+            ];
+            &walls
+        } else {
+            &[]
+        };
+        let d0 = s.dynamics;
+        let d1 = self.model.step(d0, cmd, wall_slice);
+        let wp = duct.waypoints()[seg_i];
+        let env = &self.spec.env;
+        let w = &self.weights;
+
+        let finite = d1.is_finite();
+        let p = d1.p;
+        let closest = duct.closest_centerline(p);
+        let to_wp0 = wp - d0.p;
+        let dist0 = to_wp0.norm();
+        let dir0 = if dist0 > 0.0 { to_wp0 * (1.0 / dist0) } else { Vec3::ZERO };
+        let to_wp = wp - p;
+        let up = d1.q.body_z();
+        let fwd = d1.q.body_x();
+        let horiz = Vec3::new(to_wp.x, to_wp.y, 0.0);
+        let hn = horiz.norm();
+        let d_h = if hn > 0.0 { horiz * (1.0 / hn) } else { Vec3::ZERO };
+        let v_err = d1.v - seg.dir * env.target_speed_m_s;
+        let da = [0, 1, 2, 3].map(|i| (a[i] - s.prev_action[i]) as f64);
+
+        let mut r = [0.0; NUM_TERMS];
+        r[0] = w[0] * (p - d0.p).dot(dir0);
+        r[1] = -w[1] * closest.distance * self.inv_side;
+        r[2] = w[2] * libm::exp(-env.beta_v * v_err.norm());
+        r[3] = w[3] * (env.alpha_yaw * fwd.dot(d_h) + env.alpha_level * up.z) / (env.alpha_yaw + env.alpha_level);
+        r[4] = -w[4] * d1.w.norm2();
+        r[5] = -w[5] * (da[0] * da[0] + da[1] * da[1] + da[2] * da[2] + da[3] * da[3]);
+
+        let mut target = s.target;
+        let mut event = Event::None;
+        let mut terminated = false;
+        let violation = !finite || up.z < self.cos_max_tilt || matches!(duct.locate(p), Location::BeforeEntrance);
+        if violation {
+            event = Event::Violation;
+        } else if duct.collides(p, d1.q, &self.shape, env.collision) {
+            event = Event::Collision;
+        }
+        if event != Event::None {
+            r[8] = -w[8];
+            terminated = true;
+        } else if to_wp.norm2() < self.wp_radius2 {
+            r[6] = w[6];
+            target += 1;
+            event = Event::Waypoint;
+            if target as usize == duct.waypoints().len() {
+                r[7] = w[7];
+                event = Event::Finish;
+                terminated = true;
+            }
+        }
+        if !finite {
+            // Keep the reward finite: the terms of a non-finite state carry no information.
+            r[..6].iter_mut().for_each(|x| *x = 0.0);
+        }
+        let steps = s.steps + 1;
+        let truncated = !terminated && steps >= env.episode_steps;
+        if truncated {
+            event = Event::Timeout;
+        }
+        let reward = r.iter().sum();
+        let next = FlightState { key: s.key, dynamics: d1, target, steps, prev_action: a, duct: s.duct.clone() };
+        let info = StepInfo {
+            step: Step { reward, terminated, truncated },
+            terms: r,
+            event,
+            deviation_m: if finite { closest.distance } else { f64::NAN },
+        };
+        (next, info)
+    }
+}
+
+#[inline]
+fn clip1(x: f64) -> f32 {
+    x.clamp(-1.0, 1.0) as f32
+}
+
+impl Env for DuctFlight {
+    type State = FlightState;
+
+    fn obs_dim(&self) -> usize {
+        OBS_DIM
+    }
+
+    fn act_dim(&self) -> usize {
+        ACT_DIM
+    }
+
+    fn reset(&self, key: &EpisodeKey) -> FlightState {
+        self.start_state(*key, Arc::new(self.duct_for(key)))
+    }
+
+    fn observe(&self, s: &FlightState, obs: &mut [f32]) {
+        let env = &self.spec.env;
+        let d = &s.dynamics;
+        let rel = self.target_point(s) - d.p;
+        let n = rel.norm();
+        let rel_b = d.q.inverse_rotate(if n > 0.0 { rel * (1.0 / n) } else { Vec3::ZERO });
+        let v_b = d.q.inverse_rotate(d.v);
+        let (ps, vs, ws) = (env.pos_obs_scale, env.vel_obs_scale, env.ang_obs_scale);
+        let o: [f32; OBS_DIM] = [
+            clip1(rel.x * ps),
+            clip1(rel.y * ps),
+            clip1(rel.z * ps),
+            rel_b.x as f32,
+            rel_b.y as f32,
+            rel_b.z as f32,
+            d.q.w as f32,
+            d.q.x as f32,
+            d.q.y as f32,
+            d.q.z as f32,
+            clip1(v_b.x * vs),
+            clip1(v_b.y * vs),
+            clip1(v_b.z * vs),
+            clip1(d.w.x * ws),
+            clip1(d.w.y * ws),
+            clip1(d.w.z * ws),
+            s.prev_action[0],
+            s.prev_action[1],
+            s.prev_action[2],
+            s.prev_action[3],
+        ];
+        obs[..OBS_DIM].copy_from_slice(&o);
+        if !o.iter().all(|x| x.is_finite()) {
+            obs[..OBS_DIM].iter_mut().for_each(|x| *x = if x.is_finite() { *x } else { 0.0 });
+        }
+    }
+
+    fn step(&self, s: &FlightState, action: &[f32]) -> (FlightState, Step) {
+        let (n, info) = self.step_info(s, action);
+        (n, info.step)
+    }
+}
+
+impl DuctFlight {
+    /// Control step length, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// The collision mode in use.
+    pub fn collision_mode(&self) -> CollisionMode {
+        self.spec.env.collision
+    }
+}
