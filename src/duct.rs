@@ -1,7 +1,42 @@
 //! The duct: a procedurally generated square tube (SPEC §3, paper §III-B). Pure geometry.
+//!
+//! # Construction
+//! A duct is `N_s` straight segments of square cross-section (side `R_d`). Segment 0 starts at
+//! the origin with direction `initial_direction`; its cross-section frame is
+//! `w = plane_normal`, `u = w × dir` (so `(dir, u, w)` is right-handed). Each further segment's
+//! frame is the previous one rotated by Rodrigues' formula (paper Eq. 4) about `k` by an angle
+//! θ uniform in the open interval (−max_turn, max_turn); `k` is the plane normal (planar ducts)
+//! or a random unit vector ⟂ the current direction (`axis = "random"`). Because `k ⟂ dir`, the
+//! reflection in the bisector ("mitre") plane maps one prism onto the next: joints are mitred
+//! and watertight.
+//!
+//! Draw order per attempt (part of the value-stability contract): for each segment `i`, if
+//! `i > 0`: [`random` axis only: the axis angle φ, `uniform()·2π`], then θ (`uniform()` mapped
+//! to the open interval, redrawn while outside it); then the length (`range(min, max)`). An
+//! attempt is rejected and redrawn from the same stream when (a) two non-adjacent segments'
+//! centerlines come closer than `separation_factor × side_m`, (b) a segment is so short that
+//! its two mitre planes meet inside its walls, or (c) the free space of a segment (ends extended
+//! by [`END_EXTENSION_FACTOR`]` × side_m`) comes within the wall thickness of a non-adjacent
+//! segment (separating-axis test in f64). (c) keeps the walls of one segment out of another
+//! segment's free space, which the collision tests rely on.
+//!
+//! # Free space and queries
+//! Free space is the union of the mitred segment prisms; both ends are open. Segment `i`'s
+//! *slab* is the region between its entry and exit mitre planes; its prism is the slab ∩ the
+//! infinite square tube of its cross-section. The signed distance (positive inside) is
+//! `max_i (R_d/2 − max(|a_i|, |b_i|))` over the slabs containing the point, where `a_i`, `b_i`
+//! are the point's cross-section coordinates. Inside, that is a lower bound of the Euclidean
+//! distance to the walls (exact in the straight parts; near a joint the reflection argument in
+//! `collision.rs` shows the ball stays in the two prisms). The first and last slabs are
+//! extended beyond the open ends by `E = END_EXTENSION_FACTOR × side_m`, with a virtual cap at
+//! `E`, so a drone straddling an end plane is not "in a wall"; whether a point has left through
+//! an end is reported by [`Duct::locate`].
 
+use crate::math::Vec3;
+use crate::seed::Stream;
 use crate::spec::Validator;
 use serde::{Deserialize, Serialize};
+use std::sync::OnceLock;
 
 /// How the turn axis between segments is chosen.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -69,5 +104,692 @@ impl DuctSpec {
         v.range_open_lo(&format!("{at}.max_turn_deg"), self.max_turn_deg, 0.0, 90.0, "degrees");
         v.range(&format!("{at}.separation_factor"), self.separation_factor, 0.0, 10.0, "× side_m");
         v.int_range(&format!("{at}.max_redraws"), self.max_redraws as u64, 1, 1_000_000);
+    }
+}
+
+/// Wall thickness of the parry3d wall solids, m (our choice; thin, because the exact test also
+/// flags a drone whose centre has left the free space, so walls cannot be tunnelled through).
+pub const WALL_THICKNESS_M: f64 = 0.01;
+
+/// The open ends' slabs extend this many `side_m` beyond the end planes (virtual cap there).
+pub const END_EXTENSION_FACTOR: f64 = 1.0;
+
+/// One straight segment, world frame, metres.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Segment {
+    /// Start point on the centerline (the previous segment's end).
+    pub start: Vec3,
+    /// End point on the centerline (this segment's waypoint).
+    pub end: Vec3,
+    /// Unit direction, `end − start = length_m · dir`.
+    pub dir: Vec3,
+    /// Unit cross-section axis ⟂ `dir` (for planar ducts: in the plane, to the left).
+    pub u: Vec3,
+    /// Unit cross-section axis, `w = dir × u` (for planar ducts: the plane normal).
+    pub w: Vec3,
+    /// Length, m.
+    pub length_m: f64,
+    /// Turn from the previous segment's direction, rad, in (−max_turn, max_turn); 0 for the first.
+    pub turn_rad: f64,
+    /// Arc length of `start` along the centerline, m.
+    pub arc_start_m: f64,
+}
+
+/// Precomputed per-segment data of the hot queries (all unit normals point "forward").
+#[derive(Clone, Copy, Debug)]
+struct Geom {
+    s: Vec3,
+    d: Vec3,
+    u: Vec3,
+    w: Vec3,
+    /// Entry mitre normal (plane through `s`).
+    m_in: Vec3,
+    /// Exit mitre normal; exit plane is `(p − s)·m_out = c_out`.
+    m_out: Vec3,
+    c_out: f64,
+    len: f64,
+    arc0: f64,
+    /// Slab tests: `f_in + ext_in >= 0`, `f_out − ext_out <= 0` (ext = E at open ends, else 0).
+    ext_in: f64,
+    ext_out: f64,
+    /// Caps: `min(lat, f_in + cap_in, cap_out − f_out)`; +∞ except at the open ends (E).
+    cap_in: f64,
+    cap_out: f64,
+}
+
+/// The closest centerline point to a query point.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ClosestPoint {
+    /// The point on the centerline, m.
+    pub point: Vec3,
+    /// Euclidean distance from the query point, m.
+    pub distance: f64,
+    /// Arc length of `point` along the centerline from the duct's start, m.
+    pub arc_m: f64,
+    /// Index of the segment holding `point` (first one on ties).
+    pub segment: usize,
+}
+
+/// Where a point is relative to the duct.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Location {
+    /// Inside the free space, in the prism of this segment (the first one on shared faces).
+    Inside {
+        /// Segment index.
+        segment: usize,
+    },
+    /// Behind the entrance plane, within the entrance opening's square (left through the entrance).
+    BeforeEntrance,
+    /// Beyond the exit plane, within the exit opening's square (left through the exit).
+    PastExit,
+    /// Outside the free space, i.e. in or beyond a wall.
+    Outside,
+}
+
+/// Why generation failed.
+#[derive(Clone, Debug, PartialEq, thiserror::Error)]
+pub enum GenerateError {
+    /// Plane normal or initial direction unusable (zero, or parallel to each other).
+    #[error("{0}")]
+    BadFrame(String),
+    /// Every attempt was rejected.
+    #[error(
+        "no valid duct in {attempts} attempts (last rejection: {last}); allow longer segments, \
+         smaller turns, a smaller separation_factor or more max_redraws"
+    )]
+    NoValidDuct {
+        /// Attempts made (1 + max_redraws).
+        attempts: u64,
+        /// The last attempt's rejection reason.
+        last: String,
+    },
+}
+
+/// A generated duct with precomputed query data. Immutable; `Sync`.
+#[derive(Debug)]
+pub struct Duct {
+    side_m: f64,
+    half: f64,
+    segments: Vec<Segment>,
+    geom: Vec<Geom>,
+    waypoints: Vec<Vec3>,
+    redraws: u32,
+    /// Broad-phase bound per segment: max distance of its wall solids from its centerline, m.
+    pub(crate) wall_reach: Vec<f64>,
+    /// parry3d wall solids, built on first use by the exact collision test.
+    pub(crate) walls: OnceLock<crate::collision::Walls>,
+}
+
+impl Clone for Duct {
+    fn clone(&self) -> Self {
+        Duct {
+            side_m: self.side_m,
+            half: self.half,
+            segments: self.segments.clone(),
+            geom: self.geom.clone(),
+            waypoints: self.waypoints.clone(),
+            redraws: self.redraws,
+            wall_reach: self.wall_reach.clone(),
+            walls: OnceLock::new(),
+        }
+    }
+}
+
+/// A convex polytope for the separating-axis test: 8 vertices, 4 face-normal directions, 5 edge
+/// directions.
+struct Poly {
+    v: [Vec3; 8],
+    n: [Vec3; 4],
+    e: [Vec3; 5],
+}
+
+impl Duct {
+    /// Draws a duct from `rng` (see the module docs for the draw order and the redraw rule).
+    ///
+    /// Deterministic: the same spec and stream state give the same duct, bit for bit.
+    pub fn generate(spec: &DuctSpec, rng: &mut Stream) -> Result<Duct, GenerateError> {
+        let n = Vec3::from_array(spec.plane_normal);
+        if !(n.norm2() > 1e-18) || !n.is_finite() {
+            return Err(GenerateError::BadFrame(format!(
+                "duct.plane_normal = {:?} is not a usable direction",
+                spec.plane_normal
+            )));
+        }
+        let n = n.normalize();
+        let d0 = Vec3::from_array(spec.initial_direction);
+        let d0 = d0 - n * d0.dot(n);
+        if !(d0.norm2() > 1e-18) || !d0.is_finite() {
+            return Err(GenerateError::BadFrame(format!(
+                "duct.initial_direction = {:?} must be a direction not parallel to plane_normal",
+                spec.initial_direction
+            )));
+        }
+        let d0 = d0.normalize();
+        let attempts = 1 + spec.max_redraws as u64;
+        let mut last = String::new();
+        for attempt in 0..attempts {
+            let segs = draw(spec, rng, n, d0);
+            match Duct::build(spec.side_m, segs, attempt as u32, spec.separation_factor) {
+                Ok(d) => return Ok(d),
+                Err(why) => last = why,
+            }
+        }
+        Err(GenerateError::NoValidDuct { attempts, last })
+    }
+
+    /// The duct of `--index index` for master seed `master`: the one drawn from
+    /// `stream(master, Component::DuctGen, index, 0)`, i.e. the first duct env `index` gets in
+    /// training. `index < 65536`.
+    pub fn for_index(spec: &DuctSpec, master: u64, index: u32) -> Result<Duct, GenerateError> {
+        let mut rng = crate::seed::stream(master, crate::seed::Component::DuctGen, index, 0);
+        Duct::generate(spec, &mut rng)
+    }
+
+    /// Validates drawn segments and precomputes query data; `Err` holds the rejection reason.
+    fn build(side_m: f64, segments: Vec<Segment>, redraws: u32, sep_factor: f64) -> Result<Duct, String> {
+        let nseg = segments.len();
+        let half = 0.5 * side_m;
+        let ext = END_EXTENSION_FACTOR * side_m;
+        // (a) centerline separation of non-adjacent segments.
+        let min_sep = sep_factor * side_m;
+        for i in 0..nseg {
+            for j in i + 2..nseg {
+                let (a, b) = (&segments[i], &segments[j]);
+                let dist = segment_distance(a.start, a.end, b.start, b.end);
+                if dist < min_sep {
+                    return Err(format!("segments {i} and {j} are {dist:.4} m apart (< {min_sep} m)"));
+                }
+            }
+        }
+        let mut geom = Vec::with_capacity(nseg);
+        for (i, s) in segments.iter().enumerate() {
+            let m_in = if i == 0 { s.dir } else { (segments[i - 1].dir + s.dir).normalize() };
+            let m_out = if i + 1 == nseg { s.dir } else { (s.dir + segments[i + 1].dir).normalize() };
+            let (ext_in, cap_in) = if i == 0 { (ext, ext) } else { (0.0, f64::INFINITY) };
+            let (ext_out, cap_out) = if i + 1 == nseg { (ext, ext) } else { (0.0, f64::INFINITY) };
+            geom.push(Geom {
+                s: s.start,
+                d: s.dir,
+                u: s.u,
+                w: s.w,
+                m_in,
+                m_out,
+                c_out: (s.end - s.start).dot(m_out),
+                len: s.length_m,
+                arc0: s.arc_start_m,
+                ext_in,
+                ext_out,
+                cap_in,
+                cap_out,
+            });
+        }
+        let waypoints = segments.iter().map(|s| s.end).collect();
+        let mut duct = Duct {
+            side_m,
+            half,
+            segments,
+            geom,
+            waypoints,
+            redraws,
+            wall_reach: Vec::new(),
+            walls: OnceLock::new(),
+        };
+        // (b) non-degenerate prisms, at the outer face of the wall solids.
+        let outer = half + WALL_THICKNESS_M;
+        for i in 0..nseg {
+            let v = duct.prism_vertices(i, outer, 0.0);
+            for k in 0..4 {
+                let gap = (v[k + 4] - v[k]).dot(duct.segments[i].dir);
+                if !(gap > 0.0) {
+                    return Err(format!("segment {i} is too short for its mitred joints"));
+                }
+            }
+        }
+        // (c) free space of each segment (open ends extended) stays off non-adjacent walls.
+        for i in 0..nseg {
+            for j in 0..nseg {
+                if i.abs_diff(j) < 2 {
+                    continue;
+                }
+                let free = duct.poly(i, half, ext);
+                let solid = duct.poly(j, outer, 0.0);
+                if !sat_separated(&free, &solid) {
+                    return Err(format!("segment {i}'s free space touches segment {j}'s walls"));
+                }
+            }
+        }
+        duct.wall_reach = (0..nseg)
+            .map(|i| {
+                let s = &duct.segments[i];
+                duct.prism_vertices(i, outer, 0.0)
+                    .iter()
+                    .map(|&p| point_segment_distance(p, s.start, s.end))
+                    .fold(0.0, f64::max)
+            })
+            .collect();
+        Ok(duct)
+    }
+
+    /// Side of the square cross-section R_d, m.
+    #[inline]
+    pub fn side_m(&self) -> f64 {
+        self.side_m
+    }
+
+    /// The segments, in order from the entrance.
+    #[inline]
+    pub fn segments(&self) -> &[Segment] {
+        &self.segments
+    }
+
+    /// The waypoints (segment ends on the centerline), world frame, m.
+    #[inline]
+    pub fn waypoints(&self) -> &[Vec3] {
+        &self.waypoints
+    }
+
+    /// Total centerline length, m.
+    pub fn length_m(&self) -> f64 {
+        let s = self.segments.last().expect("at least one segment");
+        s.arc_start_m + s.length_m
+    }
+
+    /// Attempts rejected before this duct was accepted.
+    #[inline]
+    pub fn redraws(&self) -> u32 {
+        self.redraws
+    }
+
+    /// The centerline point at arc length `arc_m` (clamped to the duct) and its segment.
+    pub fn centerline_point(&self, arc_m: f64) -> (Vec3, usize) {
+        let arc = arc_m.clamp(0.0, self.length_m());
+        let mut i = 0;
+        while i + 1 < self.segments.len() && arc > self.segments[i + 1].arc_start_m {
+            i += 1;
+        }
+        let s = &self.segments[i];
+        let t = (arc - s.arc_start_m).clamp(0.0, s.length_m);
+        (s.start + s.dir * t, i)
+    }
+
+    /// Entry and exit mitre-plane unit normals of segment `i` (forward-pointing; the entry
+    /// plane passes through `start`, the exit plane through `end`; the duct's ends use `dir`).
+    pub fn mitre_normals(&self, i: usize) -> (Vec3, Vec3) {
+        (self.geom[i].m_in, self.geom[i].m_out)
+    }
+
+    /// The 8 corners of segment `i`'s prism with half-width `half_m`: indices 0..4 on the entry
+    /// plane, 4..8 on the exit plane, corner `k` at `(±u, ±w)` = `[(+,+), (−,+), (−,−), (+,−)]`.
+    /// `ext_m` moves the duct's open ends outward (0 for the real prism). Corner `k` of segment
+    /// `i`'s exit equals corner `k` of segment `i + 1`'s entry (watertight mitre).
+    pub fn prism_vertices(&self, i: usize, half_m: f64, ext_m: f64) -> [Vec3; 8] {
+        let g = &self.geom[i];
+        let nseg = self.geom.len();
+        let signs = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)];
+        let mut v = [Vec3::ZERO; 8];
+        let e = g.s + g.d * g.len;
+        let ein = if i == 0 { ext_m } else { 0.0 };
+        let eout = if i + 1 == nseg { ext_m } else { 0.0 };
+        for (k, &(a, b)) in signs.iter().enumerate() {
+            let off = g.u * (a * half_m) + g.w * (b * half_m);
+            let t_in = -off.dot(g.m_in) / g.d.dot(g.m_in) - ein;
+            let t_out = -off.dot(g.m_out) / g.d.dot(g.m_out) + eout;
+            v[k] = g.s + off + g.d * t_in;
+            v[k + 4] = e + off + g.d * t_out;
+        }
+        v
+    }
+
+    fn poly(&self, i: usize, half_m: f64, ext_m: f64) -> Poly {
+        let g = &self.geom[i];
+        Poly {
+            v: self.prism_vertices(i, half_m, ext_m),
+            n: [g.u, g.w, g.m_in, g.m_out],
+            e: [g.d, g.m_in.cross(g.u), g.m_in.cross(g.w), g.m_out.cross(g.u), g.m_out.cross(g.w)],
+        }
+    }
+
+    /// Closest point of the centerline to `p` (allocation-free; O(N_s), no divisions).
+    #[inline]
+    pub fn closest_centerline(&self, p: Vec3) -> ClosestPoint {
+        let mut best = f64::INFINITY;
+        let mut bi = 0usize;
+        let mut bt = 0.0;
+        for (i, g) in self.geom.iter().enumerate() {
+            let r = p - g.s;
+            let t = r.dot(g.d).max(0.0).min(g.len);
+            let q = r - g.d * t;
+            let d2 = q.norm2();
+            if d2 < best {
+                best = d2;
+                bi = i;
+                bt = t;
+            }
+        }
+        let g = &self.geom[bi];
+        ClosestPoint { point: g.s + g.d * bt, distance: best.sqrt(), arc_m: g.arc0 + bt, segment: bi }
+    }
+
+    /// Signed distance of `p` to the walls, m: positive inside the free space (a lower bound
+    /// of the Euclidean distance to the walls, exact in straight parts; the open ends count as
+    /// free for `E = side_m` beyond them, with a virtual cap there), negative outside (the
+    /// cross-section overshoot of the nearest slab; not a metric distance). Allocation-free,
+    /// branch-free per segment.
+    #[inline]
+    pub fn signed_distance(&self, p: Vec3) -> f64 {
+        let mut best = f64::NEG_INFINITY;
+        for g in &self.geom {
+            let r = p - g.s;
+            let a = r.dot(g.u).abs();
+            let b = r.dot(g.w).abs();
+            let f_in = r.dot(g.m_in);
+            let f_out = r.dot(g.m_out) - g.c_out;
+            let lat = (self.half - a.max(b)).min(f_in + g.cap_in).min(g.cap_out - f_out);
+            let in_slab = (f_in + g.ext_in >= 0.0) & (f_out - g.ext_out <= 0.0);
+            let v = if in_slab { lat } else { f64::NEG_INFINITY };
+            best = best.max(v);
+        }
+        if best == f64::NEG_INFINITY {
+            // In no slab at all (far from the duct): outside.
+            -self.closest_centerline(p).distance - f64::MIN_POSITIVE
+        } else {
+            best
+        }
+    }
+
+    /// Signed distance of a sphere (centre `c`, radius `radius_m`) to the walls:
+    /// `signed_distance(c) − radius_m`; positive means the sphere is entirely in free space.
+    #[inline]
+    pub fn sphere_signed_distance(&self, c: Vec3, radius_m: f64) -> f64 {
+        self.signed_distance(c) - radius_m
+    }
+
+    /// Where `p` is: inside a segment's prism, left through the entrance or the exit, or
+    /// outside (in a wall). Points on a shared face belong to the lower segment.
+    #[inline]
+    pub fn locate(&self, p: Vec3) -> Location {
+        for (i, g) in self.geom.iter().enumerate() {
+            let r = p - g.s;
+            let lat = self.half - r.dot(g.u).abs().max(r.dot(g.w).abs());
+            let f_in = r.dot(g.m_in);
+            let f_out = r.dot(g.m_out) - g.c_out;
+            if (lat >= 0.0) & (f_in >= 0.0) & (f_out <= 0.0) {
+                return Location::Inside { segment: i };
+            }
+        }
+        let first = &self.geom[0];
+        let r = p - first.s;
+        if self.half - r.dot(first.u).abs().max(r.dot(first.w).abs()) >= 0.0 && r.dot(first.d) < 0.0 {
+            return Location::BeforeEntrance;
+        }
+        let last = self.geom.last().expect("at least one segment");
+        let r = p - last.s;
+        if self.half - r.dot(last.u).abs().max(r.dot(last.w).abs()) >= 0.0 && r.dot(last.m_out) > last.c_out {
+            return Location::PastExit;
+        }
+        Location::Outside
+    }
+
+    /// True when `p` is inside the free space (the union of the real prisms, ends not extended).
+    #[inline]
+    pub fn contains(&self, p: Vec3) -> bool {
+        matches!(self.locate(p), Location::Inside { .. })
+    }
+
+    /// The duct as a Wavefront OBJ: the wall faces (4 quads per segment, vertices shared at the
+    /// mitred joints) and the centerline as a polyline. `header` lines are written as comments.
+    pub fn to_obj(&self, header: &[String]) -> String {
+        use std::fmt::Write;
+        let mut o = String::new();
+        for h in header {
+            let _ = writeln!(o, "# {h}");
+        }
+        o.push_str("o duct_walls\n");
+        let nseg = self.segments.len();
+        let vtx = |o: &mut String, p: Vec3| {
+            let _ = writeln!(o, "v {} {} {}", f(p.x), f(p.y), f(p.z));
+        };
+        for i in 0..nseg {
+            let v = self.prism_vertices(i, self.half, 0.0);
+            for &p in &v[..4] {
+                vtx(&mut o, p);
+            }
+            if i + 1 == nseg {
+                for &p in &v[4..] {
+                    vtx(&mut o, p);
+                }
+            }
+        }
+        for i in 0..nseg {
+            let a = 4 * i + 1; // 1-based: entry corners a..a+4, exit corners a+4..a+8
+            for k in 0..4 {
+                let k1 = (k + 1) % 4;
+                let _ = writeln!(o, "f {} {} {} {}", a + k, a + 4 + k, a + 4 + k1, a + k1);
+            }
+        }
+        o.push_str("o centerline\n");
+        let base = 4 * (nseg + 1);
+        vtx(&mut o, self.segments[0].start);
+        for s in &self.segments {
+            vtx(&mut o, s.end);
+        }
+        o.push('l');
+        for k in 0..=nseg {
+            let _ = write!(o, " {}", base + 1 + k);
+        }
+        o.push('\n');
+        o
+    }
+}
+
+/// Fixed float format of OBJ/SVG coordinates: 6 decimals.
+fn f(x: f64) -> String {
+    crate::io::f6(x)
+}
+
+/// Draws one attempt's segments (see the module docs for the order of draws).
+fn draw(spec: &DuctSpec, rng: &mut Stream, n: Vec3, d0: Vec3) -> Vec<Segment> {
+    let max = spec.max_turn_deg * (core::f64::consts::PI / 180.0);
+    let [lo, hi] = spec.segment_length_m;
+    let mut d = d0;
+    let mut w = n;
+    let mut u = w.cross(d);
+    let mut start = Vec3::ZERO;
+    let mut arc = 0.0;
+    let mut out = Vec::with_capacity(spec.segments as usize);
+    for i in 0..spec.segments {
+        let mut turn = 0.0;
+        if i > 0 {
+            let k = match spec.axis {
+                TurnAxis::Plane => n,
+                TurnAxis::Random => {
+                    let phi = core::f64::consts::TAU * rng.uniform();
+                    (u * libm::cos(phi) + w * libm::sin(phi)).normalize()
+                }
+            };
+            turn = loop {
+                let t = max * (2.0 * rng.uniform() - 1.0);
+                if t > -max && t < max {
+                    break t;
+                }
+            };
+            let (d1, u1) = (d.rotate_about(k, turn), u.rotate_about(k, turn));
+            match spec.axis {
+                TurnAxis::Plane => {
+                    // Re-project so planar ducts stay in their plane to rounding.
+                    d = (d1 - n * d1.dot(n)).normalize();
+                    w = n;
+                    u = w.cross(d);
+                }
+                TurnAxis::Random => {
+                    d = d1.normalize();
+                    u = (u1 - d * u1.dot(d)).normalize();
+                    w = d.cross(u);
+                }
+            }
+        }
+        let len = rng.range(lo, hi);
+        let end = start + d * len;
+        out.push(Segment { start, end, dir: d, u, w, length_m: len, turn_rad: turn, arc_start_m: arc });
+        start = end;
+        arc += len;
+    }
+    out
+}
+
+/// Euclidean distance from `p` to segment `[a, b]`.
+pub(crate) fn point_segment_distance(p: Vec3, a: Vec3, b: Vec3) -> f64 {
+    let ab = b - a;
+    let l2 = ab.norm2();
+    let t = if l2 > 0.0 { ((p - a).dot(ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    (p - (a + ab * t)).norm()
+}
+
+/// Euclidean distance between segments `[p1, q1]` and `[p2, q2]` (Ericson, RTCD §5.1.9).
+pub fn segment_distance(p1: Vec3, q1: Vec3, p2: Vec3, q2: Vec3) -> f64 {
+    let d1 = q1 - p1;
+    let d2 = q2 - p2;
+    let r = p1 - p2;
+    let a = d1.norm2();
+    let e = d2.norm2();
+    let f = d2.dot(r);
+    let eps = 1e-300;
+    let (s, t);
+    if a <= eps && e <= eps {
+        return r.norm();
+    }
+    if a <= eps {
+        s = 0.0;
+        t = (f / e).clamp(0.0, 1.0);
+    } else {
+        let c = d1.dot(r);
+        if e <= eps {
+            t = 0.0;
+            s = (-c / a).clamp(0.0, 1.0);
+        } else {
+            let b = d1.dot(d2);
+            let denom = a * e - b * b;
+            let mut s0 = if denom > 0.0 { ((b * f - c * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+            let mut t0 = (b * s0 + f) / e;
+            if t0 < 0.0 {
+                t0 = 0.0;
+                s0 = (-c / a).clamp(0.0, 1.0);
+            } else if t0 > 1.0 {
+                t0 = 1.0;
+                s0 = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            s = s0;
+            t = t0;
+        }
+    }
+    ((p1 + d1 * s) - (p2 + d2 * t)).norm()
+}
+
+/// Separating-axis test of two convex polytopes (face normals and edge cross products).
+/// True when some tested axis separates them with a positive gap (then they are disjoint).
+fn sat_separated(a: &Poly, b: &Poly) -> bool {
+    let gap = |axis: Vec3| -> f64 {
+        let (mut amin, mut amax, mut bmin, mut bmax) =
+            (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for p in &a.v {
+            let x = p.dot(axis);
+            amin = amin.min(x);
+            amax = amax.max(x);
+        }
+        for p in &b.v {
+            let x = p.dot(axis);
+            bmin = bmin.min(x);
+            bmax = bmax.max(x);
+        }
+        (bmin - amax).max(amin - bmax)
+    };
+    let test = |axis: Vec3| -> bool {
+        let n2 = axis.norm2();
+        n2 > 1e-18 && gap(axis * (1.0 / n2.sqrt())) > 0.0
+    };
+    if a.n.iter().chain(b.n.iter()).any(|&n| test(n)) {
+        return true;
+    }
+    a.e.iter().any(|&ea| b.e.iter().any(|&eb| test(ea.cross(eb))))
+}
+
+/// One segment in a [`DuctRecord`] (world frame, z up, metres).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SegmentRecord {
+    /// Start point on the centerline, m.
+    pub start: [f64; 3],
+    /// End point on the centerline (waypoint), m.
+    pub end: [f64; 3],
+    /// Unit direction.
+    pub dir: [f64; 3],
+    /// Unit cross-section axis u.
+    pub u: [f64; 3],
+    /// Unit cross-section axis w = dir × u.
+    pub w: [f64; 3],
+    /// Length, m.
+    pub length_m: f64,
+    /// Turn from the previous segment, degrees (0 for the first).
+    pub turn_deg: f64,
+}
+
+/// The JSON export of one duct (`ductbench duct --format json`; `ductbench fly` writes lists).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct DuctRecord {
+    /// Crate version that produced it.
+    pub crate_version: String,
+    /// Content hash of the spec ([`crate::spec::Spec::hash`]).
+    pub spec_hash: String,
+    /// Master seed.
+    pub seed: u64,
+    /// Duct index (env index of `stream(seed, DuctGen, index, 0)`).
+    pub index: u32,
+    /// Side of the square cross-section R_d, m.
+    pub side_m: f64,
+    /// Wall thickness of the exact-collision wall solids, m.
+    pub wall_thickness_m: f64,
+    /// Attempts rejected before this duct.
+    pub redraws: u32,
+    /// Centerline length, m.
+    pub length_m: f64,
+    /// The segments, from the entrance.
+    pub segments: Vec<SegmentRecord>,
+    /// Waypoints (segment ends), m.
+    pub waypoints: Vec<[f64; 3]>,
+}
+
+impl DuctRecord {
+    /// The record of `duct` generated under `spec_hash`, `seed`, `index`.
+    pub fn new(duct: &Duct, spec_hash: &str, seed: u64, index: u32) -> DuctRecord {
+        DuctRecord {
+            crate_version: env!("CARGO_PKG_VERSION").to_string(),
+            spec_hash: spec_hash.to_string(),
+            seed,
+            index,
+            side_m: duct.side_m,
+            wall_thickness_m: WALL_THICKNESS_M,
+            redraws: duct.redraws,
+            length_m: duct.length_m(),
+            segments: duct
+                .segments
+                .iter()
+                .map(|s| SegmentRecord {
+                    start: s.start.to_array(),
+                    end: s.end.to_array(),
+                    dir: s.dir.to_array(),
+                    u: s.u.to_array(),
+                    w: s.w.to_array(),
+                    length_m: s.length_m,
+                    turn_deg: s.turn_rad * (180.0 / core::f64::consts::PI),
+                })
+                .collect(),
+            waypoints: duct.waypoints.iter().map(|p| p.to_array()).collect(),
+        }
+    }
+
+    /// Pretty JSON (serde_json's shortest round-trip floats; deterministic) with a final newline.
+    pub fn to_json(&self) -> String {
+        let mut s = serde_json::to_string_pretty(self).expect("record serialises");
+        s.push('\n');
+        s
     }
 }

@@ -34,3 +34,4 @@ pub mod ppo;
 pub mod sac;
 pub mod seed;
 pub mod spec;
+pub mod svg;
