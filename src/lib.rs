@@ -36,3 +36,4 @@ pub mod sac;
 pub mod seed;
 pub mod spec;
 pub mod stats;
+pub mod svg;
