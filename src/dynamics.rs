@@ -1,5 +1,27 @@
 //! Quadrotor rigid-body dynamics (SPEC §4): a pure function of state, command and params.
+//!
+//! Conventions: SI units, rotor speeds in rpm (as Genesis and the URDF's `kf`, `km`); world z
+//! up; body x forward, z up (thrust axis); the quaternion (w first) rotates body-frame vectors
+//! into the world frame; angular velocity is in the body frame.
+//!
+//! Model (per substep, rotor command held over the control step as Genesis' zero-order hold):
+//! - rotor i thrust `f_i = kf·ω_i²·(1 + wall_i)` along body z at `r_i`; yaw torque
+//!   `km·ω_i²·spin_i` about body z (Genesis `kernel_set_drone_rpm`);
+//! - body torque `τ = Σ r_i × (0, 0, f_i) + (0, 0, Σ km·ω_i²·spin_i)`;
+//! - `v̇ = (R·(0, 0, Σf_i) + drag)/m − g·ẑ`, `ω̇ = J⁻¹(τ − ω × Jω)`, `q̇ = ½ q ⊗ (0, ω)`;
+//! - optional first-order motor lag `ω̇_i = (cmd_i − ω_i)/T`, linear drag and the wall effect
+//!   (see [`Model::wrench`]).
+//!
+//! Integrators ([`Integrator`]): semi-implicit Euler as Genesis' free joint (v and ω first, then
+//! p with the new v, then `q ← q ⊗ exp(ω·h)` with the new body rates), or classic RK4 on the
+//! whole state. Either way the quaternion is renormalised after every substep.
+//!
+//! Determinism: f64 throughout, no `mul_add`, transcendentals only via `libm`; the hot path has
+//! no allocation. Explicit Euler treats the gyroscopic term explicitly (as Genesis and
+//! gym-pybullet-drones' `DYN`): it is stable while `h·|ω|·|I_z − I_x|/I_x` stays well below 1
+//! (|ω| ≲ 300 rad/s for the CF2X at h = 5 ms), far beyond what a flying Crazyflie reaches.
 
+use crate::math::{Quat, Vec3};
 use crate::spec::Validator;
 use serde::{Deserialize, Serialize};
 
@@ -148,4 +170,438 @@ impl DynamicsSpec {
         v.positive(&format!("{at}.prop_radius_m"), self.prop_radius_m, "m");
         v.positive(&format!("{at}.ground_effect_min_height_m"), self.ground_effect_min_height_m, "m");
     }
+}
+
+/// A wall plane for the wall effect: the points `x` with `(x − point)·normal = 0`, world frame.
+/// `normal` is unit length and points into free space (towards the vehicle).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WallPlane {
+    /// A point on the plane, m (world).
+    pub point: Vec3,
+    /// Unit normal pointing into free space (world).
+    pub normal: Vec3,
+}
+
+impl WallPlane {
+    /// Builds a plane; `normal` is normalised here.
+    pub fn new(point: Vec3, normal: Vec3) -> WallPlane {
+        WallPlane { point, normal: normal.normalize() }
+    }
+}
+
+/// The vehicle state. `Copy`, 17 f64.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct State {
+    /// Position of the centre of mass, m (world).
+    pub p: Vec3,
+    /// Velocity, m/s (world).
+    pub v: Vec3,
+    /// Attitude, unit quaternion rotating body vectors into the world frame.
+    pub q: Quat,
+    /// Angular velocity, rad/s (body frame).
+    pub w: Vec3,
+    /// Actual rotor speeds, rpm. With motor lag off, [`Model::step`] sets them to the command.
+    pub rpm: [f64; 4],
+}
+
+impl State {
+    /// At rest at `p`, level, rotors at `params.hover_rpm`.
+    pub fn at_rest(p: Vec3, params: &QuadrotorParams) -> State {
+        State { p, v: Vec3::ZERO, q: Quat::IDENTITY, w: Vec3::ZERO, rpm: [params.hover_rpm; 4] }
+    }
+
+    /// True when every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.p.is_finite()
+            && self.v.is_finite()
+            && self.q.is_finite()
+            && self.w.is_finite()
+            && self.rpm.iter().all(|r| r.is_finite())
+    }
+}
+
+/// Time derivative of a [`State`] (same units per second).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Derivative {
+    /// ṗ = v, m/s (world).
+    pub p_dot: Vec3,
+    /// v̇, m/s² (world).
+    pub v_dot: Vec3,
+    /// q̇ = ½ q ⊗ (0, ω), 1/s.
+    pub q_dot: Quat,
+    /// ω̇, rad/s² (body).
+    pub w_dot: Vec3,
+    /// Rotor acceleration, rpm/s (zero with motor lag off).
+    pub rpm_dot: [f64; 4],
+}
+
+/// External force and torque on the vehicle for given rotor speeds (no gyroscopic term).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Wrench {
+    /// Total force, N (world): thrust + gravity + drag.
+    pub force: Vec3,
+    /// Rotor torque about the centre of mass, N·m (body): Σ r_i × F_i + yaw torques.
+    pub torque: Vec3,
+    /// Per-rotor thrust including the wall effect, N.
+    pub thrust: [f64; 4],
+}
+
+/// [`QuadrotorParams`] and [`DynamicsSpec`] with everything that can be precomputed
+/// (J⁻¹, 1/m, substep length, per-rotor torque arms, lag factor). Build once, step many times;
+/// `Copy` and free of heap data.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Model {
+    h: f64,
+    substeps: u32,
+    integrator: Integrator,
+    mass: f64,
+    inv_mass: f64,
+    g: f64,
+    inertia: Vec3,
+    inv_inertia: Vec3,
+    rotor: [Vec3; 4],
+    kf: f64,
+    yaw: [f64; 4],
+    hover_rpm: f64,
+    gain_rpm: f64,
+    motor_lag: bool,
+    lag_alpha: f64,
+    inv_t: f64,
+    drag: bool,
+    drag_k: Vec3,
+    wall_effect: bool,
+    ge_c: f64,
+    ge_hmin: f64,
+}
+
+/// rpm → rad/s.
+const RPM_TO_RAD_S: f64 = 2.0 * std::f64::consts::PI / 60.0;
+
+impl Model {
+    /// Precomputes the model. `params` and `spec` are assumed validated.
+    pub fn new(params: &QuadrotorParams, spec: &DynamicsSpec) -> Model {
+        let substeps = spec.substeps.max(1);
+        let h = spec.dt_s / substeps as f64;
+        let inertia = Vec3::from_array(params.inertia_kg_m2);
+        let t = spec.motor_time_constant_s;
+        let r = spec.prop_radius_m;
+        Model {
+            h,
+            substeps,
+            integrator: spec.integrator,
+            mass: params.mass_kg,
+            inv_mass: 1.0 / params.mass_kg,
+            g: params.gravity_m_s2,
+            inertia,
+            inv_inertia: Vec3::new(1.0 / inertia.x, 1.0 / inertia.y, 1.0 / inertia.z),
+            rotor: params.rotor_positions_m.map(Vec3::from_array),
+            kf: params.kf,
+            yaw: [0, 1, 2, 3].map(|i| params.km * params.spin[i]),
+            hover_rpm: params.hover_rpm,
+            gain_rpm: spec.action_gain * params.hover_rpm,
+            motor_lag: spec.motor_lag,
+            lag_alpha: libm::exp(-h / t),
+            inv_t: 1.0 / t,
+            drag: spec.drag,
+            drag_k: Vec3::new(spec.drag_coeff[0], spec.drag_coeff[0], spec.drag_coeff[1])
+                * RPM_TO_RAD_S,
+            wall_effect: spec.wall_effect,
+            ge_c: spec.ground_effect_coeff * r * r / 16.0,
+            ge_hmin: spec.ground_effect_min_height_m,
+        }
+    }
+
+    /// Substep length `dt_s / substeps`, s.
+    pub fn substep_s(&self) -> f64 {
+        self.h
+    }
+
+    /// The paper's action map (Eq. 3): `ω_i = (1 + gain·clip(a_i, −1, 1))·ω_hover`, rpm.
+    /// NaN maps to 0 (hover), so the state stays finite whatever the policy outputs.
+    #[inline]
+    pub fn action_to_rpm(&self, a: [f32; 4]) -> [f64; 4] {
+        a.map(|x| {
+            let x = if x.is_nan() { 0.0 } else { x.clamp(-1.0, 1.0) as f64 };
+            self.hover_rpm + self.gain_rpm * x
+        })
+    }
+
+    /// Force and torque for rotor speeds `rpm` at state `s` (its `p`, `v`, `q`).
+    ///
+    /// **Drag** (when on): gym-pybullet-drones' `_drag` (BaseAviary.py) verbatim:
+    /// `F = −(Σ_i 2π·ω_i/60)·c ⊙ v_world` with `c = [c_xy, c_xy, c_z]`, N (it applies the
+    /// coefficients along the world axes; we use the current rotor speeds where it uses the
+    /// previous step's). Acts at the centre of mass: no torque.
+    ///
+    /// **Wall effect** (when on; `walls` is ignored otherwise): gym-pybullet-drones'
+    /// `_groundEffect`, `F_i = kf·ω_i²·GEC·(R/(4·h_i))²`, with `h_i` the distance of rotor i
+    /// to the plane clipped below at `ground_effect_min_height_m`, generalised to every plane
+    /// and weighted by `|n · z_body|`, the alignment of the wall normal with the rotor axis:
+    /// `f_i = kf·ω_i²·(1 + Σ_walls |n·z_body|·GEC·R²/(16·h_i²))`. Our choice (neither Genesis
+    /// nor the paper models it): a plane across the rotor axis raises thrust on either side,
+    /// the outflow side (ground effect, Cheeseman–Bennett; gym-pybullet-drones' fit) or the
+    /// inflow side (ceiling effect, measured as a thrust increase by Conyers, Rutherford and
+    /// Valavanis, ICUAS 2019, who found side walls' effect negligible); we give both the
+    /// ground-effect magnitude. So a level drone gains thrust near a floor or a ceiling and
+    /// none from side walls. gym-pybullet-drones' cut-off for |roll| or |pitch| > π/2 is not
+    /// needed: an inverted drone near a floor has it on its inflow side. The extra thrust acts
+    /// at the rotor (so it also adds roll/pitch torque); the yaw torque is unchanged.
+    #[inline]
+    pub fn wrench(&self, s: &State, rpm: &[f64; 4], walls: &[WallPlane]) -> Wrench {
+        let mut f = [0.0; 4];
+        for i in 0..4 {
+            f[i] = self.kf * rpm[i] * rpm[i];
+        }
+        if self.wall_effect && !walls.is_empty() {
+            let mut boost = [0.0; 4];
+            for wall in walls {
+                let nb = s.q.inverse_rotate(wall.normal);
+                let weight = nb.z.abs() * self.ge_c;
+                if weight == 0.0 {
+                    continue;
+                }
+                let d0 = (s.p - wall.point).dot(wall.normal);
+                for i in 0..4 {
+                    let hi = d0 + self.rotor[i].dot(nb);
+                    let hi = if hi > self.ge_hmin { hi } else { self.ge_hmin };
+                    boost[i] += weight / (hi * hi);
+                }
+            }
+            for i in 0..4 {
+                f[i] += f[i] * boost[i];
+            }
+        }
+        let thrust = f[0] + f[1] + f[2] + f[3];
+        let r = &self.rotor;
+        // r × (0, 0, f) = (r_y f, −r_x f, 0).
+        let torque = Vec3::new(
+            r[0].y * f[0] + r[1].y * f[1] + r[2].y * f[2] + r[3].y * f[3],
+            -(r[0].x * f[0] + r[1].x * f[1] + r[2].x * f[2] + r[3].x * f[3]),
+            self.yaw[0] * rpm[0] * rpm[0]
+                + self.yaw[1] * rpm[1] * rpm[1]
+                + self.yaw[2] * rpm[2] * rpm[2]
+                + self.yaw[3] * rpm[3] * rpm[3],
+        );
+        let mut force = s.q.body_z() * thrust;
+        force.z -= self.mass * self.g;
+        if self.drag {
+            let sum = rpm[0] + rpm[1] + rpm[2] + rpm[3];
+            force -= self.drag_k.mul_elem(s.v) * sum;
+        }
+        Wrench { force, torque, thrust: f }
+    }
+
+    /// ω̇ = J⁻¹(τ − ω × Jω), rad/s².
+    #[inline]
+    fn angular_accel(&self, w: Vec3, torque: Vec3) -> Vec3 {
+        let jw = self.inertia.mul_elem(w);
+        (torque - w.cross(jw)).mul_elem(self.inv_inertia)
+    }
+
+    /// The pure time derivative at `s` for rotor command `cmd` (rpm). The rotors act at
+    /// `s.rpm` with motor lag on, at `cmd` otherwise.
+    #[inline]
+    pub fn derivative(&self, s: &State, cmd: &[f64; 4], walls: &[WallPlane]) -> Derivative {
+        let (rpm, rpm_dot) = if self.motor_lag {
+            let mut d = [0.0; 4];
+            for i in 0..4 {
+                d[i] = (cmd[i] - s.rpm[i]) * self.inv_t;
+            }
+            (s.rpm, d)
+        } else {
+            (*cmd, [0.0; 4])
+        };
+        let wr = self.wrench(s, &rpm, walls);
+        let w = s.w;
+        let q = s.q;
+        // ½ q ⊗ (0, ω).
+        let q_dot = Quat::new(
+            -0.5 * (q.x * w.x + q.y * w.y + q.z * w.z),
+            0.5 * (q.w * w.x + q.y * w.z - q.z * w.y),
+            0.5 * (q.w * w.y - q.x * w.z + q.z * w.x),
+            0.5 * (q.w * w.z + q.x * w.y - q.y * w.x),
+        );
+        Derivative {
+            p_dot: s.v,
+            v_dot: wr.force * self.inv_mass,
+            q_dot,
+            w_dot: self.angular_accel(w, wr.torque),
+            rpm_dot,
+        }
+    }
+
+    /// One control step: `substeps` substeps of `dt_s/substeps` with `cmd` (rpm) held.
+    /// `walls` is read only when the wall effect is on. The returned quaternion is unit.
+    #[inline]
+    pub fn step(&self, s: State, cmd: [f64; 4], walls: &[WallPlane]) -> State {
+        match self.integrator {
+            Integrator::Euler => self.step_euler(s, &cmd, walls),
+            Integrator::Rk4 => {
+                let mut s = s;
+                if !self.motor_lag {
+                    s.rpm = cmd;
+                }
+                for _ in 0..self.substeps {
+                    s = self.substep_rk4(&s, &cmd, walls);
+                }
+                s
+            }
+        }
+    }
+
+    fn step_euler(&self, mut s: State, cmd: &[f64; 4], walls: &[WallPlane]) -> State {
+        let walls_on = self.wall_effect && !walls.is_empty();
+        if !self.motor_lag && !walls_on {
+            // Rotor forces are constant over the step: compute them once.
+            s.rpm = *cmd;
+            let f = [0, 1, 2, 3].map(|i| self.kf * cmd[i] * cmd[i]);
+            let thrust = f[0] + f[1] + f[2] + f[3];
+            let r = &self.rotor;
+            let torque = Vec3::new(
+                r[0].y * f[0] + r[1].y * f[1] + r[2].y * f[2] + r[3].y * f[3],
+                -(r[0].x * f[0] + r[1].x * f[1] + r[2].x * f[2] + r[3].x * f[3]),
+                self.yaw[0] * cmd[0] * cmd[0]
+                    + self.yaw[1] * cmd[1] * cmd[1]
+                    + self.yaw[2] * cmd[2] * cmd[2]
+                    + self.yaw[3] * cmd[3] * cmd[3],
+            );
+            let drag_sum = cmd[0] + cmd[1] + cmd[2] + cmd[3];
+            for _ in 0..self.substeps {
+                let mut force = s.q.body_z() * thrust;
+                force.z -= self.mass * self.g;
+                if self.drag {
+                    force -= self.drag_k.mul_elem(s.v) * drag_sum;
+                }
+                self.euler_update(&mut s, force, torque);
+            }
+            return s;
+        }
+        for _ in 0..self.substeps {
+            if self.motor_lag {
+                // Exact solution of the first-order lag over the substep, taken first
+                // (semi-implicit): the forces use the updated rotor speeds.
+                for i in 0..4 {
+                    s.rpm[i] = cmd[i] + (s.rpm[i] - cmd[i]) * self.lag_alpha;
+                }
+            } else {
+                s.rpm = *cmd;
+            }
+            let wr = self.wrench(&s, &s.rpm, walls);
+            self.euler_update(&mut s, wr.force, wr.torque);
+        }
+        s
+    }
+
+    /// Genesis' free-joint update: v, ω first; then p with the new v; then q ⊗ exp(ω h).
+    #[inline(always)]
+    fn euler_update(&self, s: &mut State, force: Vec3, torque: Vec3) {
+        let h = self.h;
+        let w_dot = self.angular_accel(s.w, torque);
+        s.v += force * (self.inv_mass * h);
+        s.w += w_dot * h;
+        s.p += s.v * h;
+        s.q = s.q.mul(exp_map(s.w * h)).normalize();
+    }
+
+    fn substep_rk4(&self, s: &State, cmd: &[f64; 4], walls: &[WallPlane]) -> State {
+        let h = self.h;
+        let k1 = self.derivative(s, cmd, walls);
+        let k2 = self.derivative(&advance(s, &k1, 0.5 * h), cmd, walls);
+        let k3 = self.derivative(&advance(s, &k2, 0.5 * h), cmd, walls);
+        let k4 = self.derivative(&advance(s, &k3, h), cmd, walls);
+        let c = h / 6.0;
+        let comb3 = |a: Vec3, b: Vec3, cc: Vec3, d: Vec3| (a + (b + cc) * 2.0 + d) * c;
+        let comb = |a: f64, b: f64, cc: f64, d: f64| (a + (b + cc) * 2.0 + d) * c;
+        let mut n = *s;
+        n.p += comb3(k1.p_dot, k2.p_dot, k3.p_dot, k4.p_dot);
+        n.v += comb3(k1.v_dot, k2.v_dot, k3.v_dot, k4.v_dot);
+        n.w += comb3(k1.w_dot, k2.w_dot, k3.w_dot, k4.w_dot);
+        n.q = Quat::new(
+            s.q.w + comb(k1.q_dot.w, k2.q_dot.w, k3.q_dot.w, k4.q_dot.w),
+            s.q.x + comb(k1.q_dot.x, k2.q_dot.x, k3.q_dot.x, k4.q_dot.x),
+            s.q.y + comb(k1.q_dot.y, k2.q_dot.y, k3.q_dot.y, k4.q_dot.y),
+            s.q.z + comb(k1.q_dot.z, k2.q_dot.z, k3.q_dot.z, k4.q_dot.z),
+        )
+        .normalize();
+        if self.motor_lag {
+            for i in 0..4 {
+                n.rpm[i] += comb(k1.rpm_dot[i], k2.rpm_dot[i], k3.rpm_dot[i], k4.rpm_dot[i]);
+            }
+        }
+        n
+    }
+}
+
+/// `s + d·h` (the quaternion is not renormalised: RK4 stages).
+#[inline(always)]
+fn advance(s: &State, d: &Derivative, h: f64) -> State {
+    let mut rpm = s.rpm;
+    for i in 0..4 {
+        rpm[i] += d.rpm_dot[i] * h;
+    }
+    State {
+        p: s.p + d.p_dot * h,
+        v: s.v + d.v_dot * h,
+        q: Quat::new(
+            s.q.w + d.q_dot.w * h,
+            s.q.x + d.q_dot.x * h,
+            s.q.y + d.q_dot.y * h,
+            s.q.z + d.q_dot.z * h,
+        ),
+        w: s.w + d.w_dot * h,
+        rpm,
+    }
+}
+
+/// The unit quaternion `exp(θ/2)` of rotation vector `theta` (rad): `(cos(|θ|/2),
+/// sin(|θ|/2)·θ/|θ|)`. For |θ| < 0.1 rad both factors come from their Taylor series to
+/// x⁴ (x = |θ|²/4), whose truncation error (< 3e-20) is below one ulp: no transcendental and
+/// no division on the common path, and exact at θ = 0; otherwise `libm::sincos`.
+#[inline(always)]
+pub fn exp_map(theta: Vec3) -> Quat {
+    let t2 = theta.norm2();
+    let (c, s) = if t2 < 0.01 {
+        let x = 0.25 * t2;
+        let c = 1.0 + x * (-0.5 + x * (1.0 / 24.0 + x * (-1.0 / 720.0 + x * (1.0 / 40320.0))));
+        let s = 0.5
+            * (1.0 + x * (-1.0 / 6.0 + x * (1.0 / 120.0 + x * (-1.0 / 5040.0 + x * (1.0 / 362880.0)))));
+        (c, s)
+    } else {
+        let t = t2.sqrt();
+        let (sn, cs) = libm::sincos(0.5 * t);
+        (cs, sn / t)
+    };
+    Quat::new(c, theta.x * s, theta.y * s, theta.z * s)
+}
+
+/// [`Model::action_to_rpm`] without a prebuilt model.
+pub fn action_to_rpm(a: [f32; 4], params: &QuadrotorParams, spec: &DynamicsSpec) -> [f64; 4] {
+    let gain = spec.action_gain * params.hover_rpm;
+    a.map(|x| {
+        let x = if x.is_nan() { 0.0 } else { x.clamp(-1.0, 1.0) as f64 };
+        params.hover_rpm + gain * x
+    })
+}
+
+/// [`Model::derivative`] without a prebuilt model (builds one: use [`Model`] in hot loops).
+pub fn derivative(
+    s: &State,
+    cmd: &[f64; 4],
+    params: &QuadrotorParams,
+    spec: &DynamicsSpec,
+    walls: &[WallPlane],
+) -> Derivative {
+    Model::new(params, spec).derivative(s, cmd, walls)
+}
+
+/// [`Model::step`] without a prebuilt model (builds one, a few divisions and an `exp`: use
+/// [`Model`] in hot loops). Bit-identical to [`Model::step`].
+pub fn step(
+    s: State,
+    cmd: [f64; 4],
+    params: &QuadrotorParams,
+    spec: &DynamicsSpec,
+    walls: &[WallPlane],
+) -> State {
+    Model::new(params, spec).step(s, cmd, walls)
 }
