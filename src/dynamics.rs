@@ -190,7 +190,7 @@ impl WallPlane {
 }
 
 /// The vehicle state. `Copy`, 17 f64.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct State {
     /// Position of the centre of mass, m (world).
     pub p: Vec3,

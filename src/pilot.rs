@@ -140,7 +140,7 @@ impl Pilot {
         let rd = [x_des, y_des, z_des];
         let r = [bx, by, bz];
         let m = |i: usize, j: usize| rd[i].dot(r[j]) - r[i].dot(rd[j]);
-        let e_r = Vec3::new(m(1, 2), m(2, 0), m(0, 1)) * 0.5;
+        let e_r = Vec3::new(m(2, 1), m(0, 2), m(1, 0)) * 0.5;
         let (wrp, wy) = (k.wn_rp, k.wn_yaw);
         let kp = Vec3::new(wrp * wrp, wrp * wrp, wy * wy);
         let kd = Vec3::new(2.0 * 0.8 * wrp, 2.0 * 0.8 * wrp, 2.0 * 0.8 * wy);

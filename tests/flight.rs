@@ -1,0 +1,214 @@
+//! The duct-flight env: a Gymnasium-style checker, each reward term on hand-made states,
+//! termination and truncation, and batch determinism across thread counts.
+
+use ductbench::batch::VecEnv;
+use ductbench::env::{Env, EpisodeKey};
+use ductbench::flight::{DuctFlight, Event, FlightState, OBS_DIM, TERM_NAMES};
+use ductbench::math::{Quat, Vec3};
+use ductbench::spec::Spec;
+use std::path::Path;
+
+fn env_with(extra: &str) -> DuctFlight {
+    let spec = Spec::from_toml(&format!("name = \"t\"\n{extra}"), Path::new("t.toml")).unwrap();
+    DuctFlight::new(&spec)
+}
+
+/// Exact hover: g = 9.8 matches ω_hover, so a = 0 holds altitude.
+const EXACT_HOVER: &str = "[vehicle]\ngravity_m_s2 = 9.8\n";
+
+#[test]
+fn env_checker_reset_step_determinism_obs_and_flags() {
+    let env = env_with("");
+    assert_eq!((env.obs_dim(), env.act_dim()), (20, 4));
+    let key = EpisodeKey::train(5, 3, 2);
+    let (a, b) = (env.reset(&key), env.reset(&key));
+    let (mut oa, mut ob) = ([0f32; OBS_DIM], [0f32; OBS_DIM]);
+    env.observe(&a, &mut oa);
+    env.observe(&b, &mut ob);
+    assert_eq!(oa, ob);
+    assert!(oa.iter().all(|x| x.is_finite()));
+    let other = env.reset(&EpisodeKey::train(5, 3, 3));
+    assert_ne!(env.duct(&a).waypoints(), env.duct(&other).waypoints(), "next episode, new duct");
+    let mut s = a.clone();
+    let mut t = b.clone();
+    for k in 0..3000 {
+        let act = [((k % 7) as f32 - 3.0) / 3.0, 0.3, -0.2, 0.1];
+        let (s2, st) = env.step(&s, &act);
+        let (t2, tt) = env.step(&t, &act);
+        assert_eq!(st, tt);
+        assert!(!(st.terminated && st.truncated));
+        env.observe(&s2, &mut oa);
+        assert!(oa.iter().all(|x| x.is_finite()));
+        if st.terminated || st.truncated {
+            break;
+        }
+        s = s2;
+        t = t2;
+    }
+}
+
+#[test]
+fn flying_down_the_centerline_at_target_speed_scores_each_term_as_expected() {
+    let env = env_with(EXACT_HOVER);
+    let mut s = env.reset(&EpisodeKey::eval(11, 0));
+    let seg = env.duct(&s).segments()[0];
+    s.dynamics.v = seg.dir * 1.0;
+    let (next, info) = env.step_info(&s, &[0.0; 4]);
+    let w = &env.spec().reward;
+    let t = info.terms;
+    assert!((t[0] - w.progress * 0.01).abs() < 1e-12, "progress {}", t[0]);
+    assert!(t[1].abs() < 1e-12, "deviation {}", t[1]);
+    assert!((t[2] - w.velocity).abs() < 1e-12, "velocity {}", t[2]);
+    assert!((t[3] - w.orientation).abs() < 1e-12, "orientation {}", t[3]);
+    assert_eq!((t[4], t[5], t[6], t[7], t[8]), (0.0, 0.0, 0.0, 0.0, 0.0));
+    assert_eq!(info.step.reward, t.iter().sum::<f64>());
+    assert_eq!(info.event, Event::None);
+    assert!((next.dynamics.p - (s.dynamics.p + seg.dir * 0.01)).norm() < 1e-12);
+    assert_eq!(TERM_NAMES.len(), t.len());
+}
+
+#[test]
+fn deviation_angular_and_smoothness_terms_match_their_formulas() {
+    let env = env_with(EXACT_HOVER);
+    let mut s = env.reset(&EpisodeKey::eval(11, 0));
+    let seg = env.duct(&s).segments()[0];
+    s.dynamics.p += seg.u * 0.1;
+    s.dynamics.w = Vec3::new(0.0, 0.0, 2.0);
+    s.prev_action = [0.5, 0.0, 0.0, 0.0];
+    let a = [-0.5, 0.0, 0.0, 0.0];
+    let (next, info) = env.step_info(&s, &a);
+    let w = &env.spec().reward;
+    assert!((info.terms[1] + w.deviation * info.deviation_m / 0.5).abs() < 1e-12);
+    assert!((info.deviation_m - 0.1).abs() < 2e-3, "{}", info.deviation_m);
+    assert_eq!(info.terms[4], -w.angular * next.dynamics.w.norm2());
+    assert!((info.terms[5] + w.smoothness * 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn a_drone_pushed_into_a_wall_is_terminated_with_the_crash_penalty() {
+    let env = env_with("");
+    let mut s = env.reset(&EpisodeKey::eval(3, 1));
+    let seg = env.duct(&s).segments()[0];
+    s.dynamics.v = seg.u * 3.0;
+    let mut last = None;
+    for _ in 0..100 {
+        let (n, info) = env.step_info(&s, &[0.0; 4]);
+        if info.step.terminated || info.step.truncated {
+            last = Some(info);
+            break;
+        }
+        s = n;
+    }
+    let info = last.expect("ended");
+    assert_eq!(info.event, Event::Collision);
+    assert!(info.step.terminated && !info.step.truncated);
+    assert_eq!(info.terms[8], -env.spec().reward.crash);
+}
+
+#[test]
+fn a_drone_held_at_hover_times_out_without_crash_penalty() {
+    let env = env_with(&format!("{EXACT_HOVER}[env]\nepisode_steps = 50\n"));
+    let mut s = env.reset(&EpisodeKey::eval(3, 1));
+    for k in 1..=50 {
+        let (n, info) = env.step_info(&s, &[0.0; 4]);
+        assert_eq!(info.step.truncated, k == 50);
+        assert!(!info.step.terminated);
+        assert_eq!(info.terms[8], 0.0);
+        if k == 50 {
+            assert_eq!(info.event, Event::Timeout);
+        }
+        s = n;
+    }
+}
+
+#[test]
+fn reaching_the_last_waypoint_finishes_with_the_bonus() {
+    let env = env_with(EXACT_HOVER);
+    let mut s = env.reset(&EpisodeKey::eval(3, 2));
+    let d = env.duct(&s).clone();
+    let last = d.segments().len() - 1;
+    let seg = d.segments()[last];
+    s.target = last as u32;
+    s.dynamics.p = seg.end - seg.dir * 0.3;
+    s.dynamics.q = Quat::from_axis_angle(Vec3::Z, libm::atan2(seg.dir.y, seg.dir.x));
+    let (n, info) = env.step_info(&s, &[0.0; 4]);
+    assert_eq!(info.event, Event::Finish);
+    assert!(info.step.terminated);
+    assert_eq!((info.terms[6], info.terms[7]), (22.0, 50.0));
+    assert_eq!(n.waypoints_passed(), d.segments().len() as u32);
+}
+
+#[test]
+fn passing_a_waypoint_advances_the_target_once() {
+    let env = env_with(EXACT_HOVER);
+    let mut s = env.reset(&EpisodeKey::eval(3, 2));
+    let seg = env.duct(&s).segments()[0];
+    s.dynamics.p = seg.end - seg.dir * 0.5;
+    let (n, info) = env.step_info(&s, &[0.0; 4]);
+    assert_eq!((info.event, n.target, info.terms[6]), (Event::Waypoint, 1, 22.0));
+    let (_, info2) = env.step_info(&n, &[0.0; 4]);
+    assert_eq!(info2.terms[6], 0.0, "the next target is a whole segment away");
+}
+
+#[test]
+fn tilt_beyond_90_degrees_and_leaving_through_the_entrance_are_violations() {
+    let env = env_with("");
+    let mut s = env.reset(&EpisodeKey::eval(3, 2));
+    s.dynamics.q = Quat::from_axis_angle(Vec3::X, 2.0);
+    let (_, info) = env.step_info(&s, &[0.0; 4]);
+    assert_eq!(info.event, Event::Violation);
+    assert_eq!(info.terms[8], -17.0);
+    let mut s = env.reset(&EpisodeKey::eval(3, 2));
+    let seg = env.duct(&s).segments()[0];
+    s.dynamics.p = seg.start - seg.dir * 0.05;
+    s.dynamics.v = -seg.dir * 1.0;
+    let (_, info) = env.step_info(&s, &[0.0; 4]);
+    assert_eq!(info.event, Event::Violation);
+    let mut s = env.reset(&EpisodeKey::eval(3, 2));
+    s.dynamics.v = Vec3::new(f64::NAN, 0.0, 0.0);
+    let (_, info) = env.step_info(&s, &[0.0; 4]);
+    assert_eq!(info.event, Event::Violation);
+    assert!(info.step.reward.is_finite());
+}
+
+fn run_batch(env: &DuctFlight, n: usize, threads: usize, steps: usize) -> (Vec<f32>, Vec<u64>, Vec<f64>) {
+    let mut v = VecEnv::new(env, n, 77, threads);
+    let mut rewards = Vec::new();
+    for k in 0..steps {
+        let act: Vec<f32> = (0..n * 4).map(|i| (((i * 31 + k * 17) % 200) as f32 / 100.0) - 1.0).collect();
+        v.step(&act);
+        rewards.extend(v.steps().iter().map(|s| s.reward));
+    }
+    (v.obs().to_vec(), v.episodes().to_vec(), rewards)
+}
+
+#[test]
+fn batch_env_is_identical_for_1_2_and_3_threads_and_for_single_envs() {
+    let env = env_with("");
+    let (n, steps) = (37, 300);
+    let one = run_batch(&env, n, 1, steps);
+    assert_eq!(one, run_batch(&env, n, 2, steps));
+    assert_eq!(one, run_batch(&env, n, 3, steps));
+    assert!(one.1.iter().any(|&e| e > 0), "some envs auto-reset");
+    // Sequential single envs, each replaying its own episodes.
+    let mut obs = vec![0f32; n * OBS_DIM];
+    for i in 0..n {
+        let mut ep = 0;
+        let mut s: FlightState = env.reset(&EpisodeKey::train(77, i as u32, 0));
+        for k in 0..steps {
+            let act: Vec<f32> =
+                (i * 4..i * 4 + 4).map(|j| (((j * 31 + k * 17) % 200) as f32 / 100.0) - 1.0).collect();
+            let (nx, st) = env.step(&s, &act);
+            assert_eq!(st.reward, one.2[k * n + i]);
+            if st.terminated || st.truncated {
+                ep += 1;
+                s = env.reset(&EpisodeKey::train(77, i as u32, ep));
+            } else {
+                s = nx;
+            }
+        }
+        env.observe(&s, &mut obs[i * OBS_DIM..(i + 1) * OBS_DIM]);
+        assert_eq!(ep, one.1[i]);
+    }
+    assert_eq!(obs, one.0);
+}

@@ -1,0 +1,25 @@
+//! The scripted pilot as a test oracle: the default ducts are flyable.
+
+use ductbench::eval::{evaluate, fly, Metrics};
+use ductbench::flight::DuctFlight;
+use ductbench::pilot::Pilot;
+use ductbench::spec::Spec;
+use std::path::Path;
+
+#[test]
+fn scripted_pilot_finishes_95_percent_of_100_eval_ducts_without_collision() {
+    let mut spec = Spec::from_toml("name = \"pilot\"\n[eval]\nepisodes = 100\n", Path::new("t.toml")).unwrap();
+    spec.eval.episodes = 100;
+    let env = DuctFlight::new(&spec);
+    let pilot = Pilot::new(&env);
+    let (m, res) = evaluate(&env, &pilot, 20250822);
+    let clean = res.iter().filter(|r| r.finished && !r.crashed).count();
+    eprintln!("{}\n{}", Metrics::header(), m.csv("x"));
+    for (i, r) in res.iter().enumerate() {
+        if !r.finished {
+            eprintln!("episode {i}: {r:?}");
+        }
+    }
+    assert!(clean >= 95, "pilot finished {clean}/100 without collision");
+    let _ = fly;
+}
