@@ -1,12 +1,127 @@
-//! `ductbench fly` (in progress).
+//! `ductbench fly`: fly a policy on the evaluation ducts and write metrics, ducts,
+//! trajectories and a trajectory figure.
 
+use crate::duct::DuctRecord;
+use crate::env::EpisodeKey;
 use crate::error::{Error, Result};
+use crate::eval::{fly, traj_header, EpisodeResult, Metrics, Policy, TrajRow};
+use crate::flight::DuctFlight;
+use crate::io::write_atomic;
+use crate::pilot::Pilot;
+use crate::spec::Spec;
+use crate::svg::{duct_svg, Overlay, SvgOptions};
+use std::path::{Path, PathBuf};
 
 /// Arguments of `ductbench fly`.
 #[derive(Debug, clap::Args)]
-pub struct FlyArgs {}
+pub struct FlyArgs {
+    /// Bench-spec file (its `[eval]` section sets the number of episodes).
+    #[arg(long)]
+    pub spec: PathBuf,
+    /// Master seed: the evaluation ducts are episodes 0.. of its evaluation stream.
+    #[arg(long)]
+    pub seed: u64,
+    /// `scripted` (the geometric pilot) or a saved policy file `DIR/ckpt-<k>.policy`.
+    #[arg(long, default_value = "scripted")]
+    pub policy: String,
+    /// Number of evaluation episodes (default: the spec's `eval.episodes`).
+    #[arg(long)]
+    pub episodes: Option<u32>,
+    /// Replay only evaluation episode K (its rows are byte-identical to the full run's).
+    #[arg(long)]
+    pub episode: Option<u64>,
+    /// Output folder: eval.csv, ducts.json, trajectories.csv, trajectory.svg.
+    #[arg(long)]
+    pub out: PathBuf,
+}
 
 /// Runs `ductbench fly`.
-pub fn run(_args: FlyArgs) -> Result<()> {
-    Err(Error::Usage("`ductbench fly` is not implemented yet".into()))
+pub fn run(a: FlyArgs) -> Result<()> {
+    let spec = Spec::load(&a.spec)?;
+    let policy = load_policy(&a.policy, &spec)?;
+    let n = a.episodes.unwrap_or(spec.eval.episodes);
+    if n == 0 {
+        return Err(Error::Invalid {
+            path: "<command line>".into(),
+            field: "--episodes".into(),
+            value: "0".into(),
+            allowed: "at least 1".into(),
+        });
+    }
+    let episodes: Vec<u64> = match a.episode {
+        Some(k) => vec![k],
+        None => (0..n as u64).collect(),
+    };
+    fly_to_dir(&spec, a.seed, policy.as_ref(), &episodes, &a.out, &a.policy)
+}
+
+/// Resolves `--policy`: `scripted` or a saved policy file.
+pub fn load_policy(name: &str, spec: &Spec) -> Result<Box<dyn Policy>> {
+    let env = DuctFlight::new(spec);
+    if name == "scripted" {
+        return Ok(Box::new(Pilot::new(&env)));
+    }
+    crate::train::load_policy_file(Path::new(name))
+}
+
+/// Flies `episodes` and writes the four outputs into `out` (eval.csv last, so its presence
+/// marks a complete folder).
+pub fn fly_to_dir(spec: &Spec, seed: u64, policy: &dyn Policy, episodes: &[u64], out: &Path, label: &str) -> Result<()> {
+    let env = DuctFlight::new(spec);
+    let hash = spec.hash();
+    let mut rows: Vec<TrajRow> = Vec::new();
+    let results = fly(&env, policy, seed, episodes, Some(&mut rows));
+    let metrics = Metrics::from_results(&results, spec.duct.segments);
+
+    let ducts: Vec<DuctRecord> = episodes
+        .iter()
+        .map(|&e| DuctRecord::new(&env.duct_for(&EpisodeKey::eval(seed, e)), &hash, seed, e as u32))
+        .collect();
+    let mut json = serde_json::to_string_pretty(&ducts).expect("ducts serialise");
+    json.push('\n');
+
+    let mut traj = traj_header();
+    for r in &rows {
+        traj.push_str(&r.csv());
+    }
+    let svg = best_episode_svg(&env, seed, episodes, &results, &rows, &format!("{} · policy {label}", spec.name));
+
+    let mut eval = String::from("policy,episodes,");
+    eval.push_str(&Metrics::header());
+    eval.push('\n');
+    eval.push_str(&format!("{label},{},{}\n", episodes.len(), metrics.csv(&hash)));
+
+    write_atomic(&out.join("ducts.json"), json.as_bytes())?;
+    write_atomic(&out.join("trajectories.csv"), traj.as_bytes())?;
+    write_atomic(&out.join("trajectory.svg"), svg.as_bytes())?;
+    write_atomic(&out.join("eval.csv"), eval.as_bytes())?;
+    Ok(())
+}
+
+/// The top and side views of the best episode (highest return) inside its duct, coloured by speed.
+pub fn best_episode_svg(
+    env: &DuctFlight,
+    seed: u64,
+    episodes: &[u64],
+    results: &[EpisodeResult],
+    rows: &[TrajRow],
+    title: &str,
+) -> String {
+    let best = (0..results.len()).fold(0, |b, i| if results[i].ret > results[b].ret { i } else { b });
+    let ep = episodes[best];
+    let duct = env.duct_for(&EpisodeKey::eval(seed, ep));
+    let pts: Vec<_> = rows.iter().filter(|r| r.episode == ep).map(|r| r.state.p).collect();
+    let speeds: Vec<f64> = rows.iter().filter(|r| r.episode == ep).map(|r| r.state.v.norm()).collect();
+    let r = &results[best];
+    let opts = SvgOptions {
+        title: format!(
+            "{title} · best episode {ep}: return {:.1}, {}/{} waypoints{}",
+            r.ret,
+            r.waypoints,
+            env.spec().duct.segments,
+            if r.crashed { ", crashed" } else { "" }
+        ),
+        ..SvgOptions::default()
+    };
+    duct_svg(&duct, &opts, &[Overlay { points: &pts, values: &speeds }])
 }
