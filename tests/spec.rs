@@ -14,7 +14,7 @@ fn every_shipped_spec_loads() {
     let mut n = 0;
     for e in std::fs::read_dir("bench-spec").unwrap() {
         let p = e.unwrap().path();
-        if p.extension().is_some_and(|x| x == "toml") {
+        if p.extension().is_some_and(|x| x == "toml") && p.file_name().unwrap() != "profiles.toml" {
             let s = Spec::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
             assert_eq!(p.file_stem().unwrap().to_str().unwrap(), s.name, "file name = spec name");
             n += 1;

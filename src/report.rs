@@ -1,0 +1,541 @@
+//! The reproduction report: the paper's Tables II and III beside ours (mean ± std over seeds),
+//! the scripted pilot's row, the SAC ablation, rliable-style statistics, learning curves,
+//! best trajectories, a verdict per paper claim computed from the data, and provenance.
+//! Written as `report.md` and `index.html` (the same content) plus SVG figures.
+
+use crate::error::{Error, Result};
+use crate::profile::{run_dir, Profile, Role};
+use crate::spec::{Algo, Spec};
+use crate::stats::{mean, std, summarize};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+/// A CSV read as header + rows of cells.
+#[derive(Clone, Debug, Default)]
+pub struct Csv {
+    /// Column names.
+    pub header: Vec<String>,
+    /// Rows of cells.
+    pub rows: Vec<Vec<String>>,
+}
+
+impl Csv {
+    /// Reads a CSV file.
+    pub fn read(path: &Path) -> Result<Csv> {
+        let text = crate::io::read_to_string(path)?;
+        let mut lines = text.lines();
+        let header = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
+        let rows = lines.filter(|l| !l.is_empty()).map(|l| l.split(',').map(str::to_string).collect()).collect();
+        Ok(Csv { header, rows })
+    }
+    /// The numeric column `name` (NaN where unparsable); empty when absent.
+    pub fn col(&self, name: &str) -> Vec<f64> {
+        match self.header.iter().position(|h| h == name) {
+            Some(i) => self.rows.iter().map(|r| r.get(i).and_then(|c| c.parse().ok()).unwrap_or(f64::NAN)).collect(),
+            None => Vec::new(),
+        }
+    }
+}
+
+/// One table of the paper, transcribed in `reports/paper-tables.toml`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperTable {
+    /// Caption.
+    pub caption: String,
+    /// Unit of the checkpoint labels.
+    pub checkpoint_unit: String,
+    /// Checkpoint labels.
+    pub checkpoints: Vec<f64>,
+    /// Average reward per checkpoint.
+    pub avg_reward: Vec<f64>,
+    /// Waypoints passed per checkpoint.
+    pub avg_waypoints_passed: Vec<f64>,
+    /// Waypoints per duct.
+    pub waypoints_total: u32,
+    /// Collisions per episode.
+    pub avg_collisions: Vec<f64>,
+    /// Average deviation, m.
+    pub avg_deviation_m: Vec<f64>,
+    /// Maximum deviation, m.
+    pub max_deviation_m: Vec<f64>,
+}
+
+/// Both tables.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperTables {
+    /// Table II.
+    pub ppo: PaperTable,
+    /// Table III.
+    pub sac: PaperTable,
+}
+
+impl PaperTable {
+    fn row(&self, metric: &str) -> &[f64] {
+        match metric {
+            "avg_reward" => &self.avg_reward,
+            "avg_waypoints_passed" => &self.avg_waypoints_passed,
+            "avg_collisions" => &self.avg_collisions,
+            "avg_deviation_m" => &self.avg_deviation_m,
+            "max_deviation_m" => &self.max_deviation_m,
+            _ => &[],
+        }
+    }
+}
+
+/// Loads `reports/paper-tables.toml` under `root`.
+pub fn load_paper_tables(root: &Path) -> Result<PaperTables> {
+    let p = root.join("reports/paper-tables.toml");
+    let t = crate::io::read_to_string(&p)?;
+    toml::from_str(&t).map_err(|e| Error::Parse { path: p, message: e.to_string() })
+}
+
+/// The per-checkpoint metrics of one learner spec over all seeds.
+#[derive(Clone, Debug)]
+pub struct LearnerData {
+    /// Checkpoint labels (updates or timesteps).
+    pub checkpoints: Vec<f64>,
+    /// Env steps per checkpoint (first seed's).
+    pub env_steps: Vec<f64>,
+    /// metric → per checkpoint → values over seeds.
+    pub metrics: BTreeMap<String, Vec<Vec<f64>>>,
+}
+
+/// Metrics shown in the tables, with their labels.
+pub const TABLE_METRICS: [(&str, &str); 6] = [
+    ("avg_reward", "Average reward"),
+    ("avg_waypoints_passed", "Avg. waypoints passed"),
+    ("avg_collisions", "Avg. collisions / episode"),
+    ("finish_rate", "Course finish rate"),
+    ("avg_deviation_m", "Average deviation (m)"),
+    ("max_deviation_m", "Maximum deviation (m)"),
+];
+
+/// Reads `checkpoints.csv` of every seed of a learner spec.
+pub fn learner_data(out: &Path, spec: &Spec, seeds: &[u64]) -> Result<LearnerData> {
+    let mut d = LearnerData { checkpoints: Vec::new(), env_steps: Vec::new(), metrics: BTreeMap::new() };
+    for (i, &s) in seeds.iter().enumerate() {
+        let c = Csv::read(&run_dir(out, spec, s).join("checkpoints.csv"))?;
+        if i == 0 {
+            d.checkpoints = c.col("checkpoint");
+            d.env_steps = c.col("env_steps");
+        }
+        for (m, _) in TABLE_METRICS {
+            let col = c.col(m);
+            let e = d.metrics.entry(m.to_string()).or_insert_with(|| vec![Vec::new(); d.checkpoints.len()]);
+            for (k, v) in col.into_iter().enumerate().take(e.len()) {
+                e[k].push(v);
+            }
+        }
+    }
+    Ok(d)
+}
+
+fn fmt_val(metric: &str, x: f64, total: u32) -> String {
+    if !x.is_finite() {
+        return "—".into();
+    }
+    match metric {
+        "avg_reward" if x.abs() >= 1000.0 => format!("{:.1}k", x / 1000.0),
+        "avg_reward" => format!("{x:.0}"),
+        "avg_waypoints_passed" => format!("{x:.1}/{total}"),
+        "finish_rate" => format!("{:.0}%", 100.0 * x),
+        "avg_collisions" => format!("{x:.2}"),
+        _ => format!("{x:.3}"),
+    }
+}
+
+fn fmt_std(metric: &str, x: f64) -> String {
+    match metric {
+        "avg_reward" if x.abs() >= 1000.0 => format!("{:.1}k", x / 1000.0),
+        "avg_reward" => format!("{x:.0}"),
+        "avg_waypoints_passed" => format!("{x:.1}"),
+        "finish_rate" => format!("{:.0}%", 100.0 * x),
+        "avg_collisions" => format!("{x:.2}"),
+        _ => format!("{x:.3}"),
+    }
+}
+
+/// A block of the report.
+#[derive(Clone, Debug)]
+pub enum Block {
+    /// A heading (level 1–3).
+    Heading(u8, String),
+    /// A paragraph (plain text; `**bold**` allowed).
+    Para(String),
+    /// A table: header cells and rows.
+    Table(Vec<String>, Vec<Vec<String>>),
+    /// A figure: relative path and caption.
+    Figure(String, String),
+    /// A bullet list.
+    List(Vec<String>),
+}
+
+/// Renders blocks as Markdown.
+pub fn to_markdown(blocks: &[Block]) -> String {
+    let mut s = String::new();
+    for b in blocks {
+        match b {
+            Block::Heading(l, t) => {
+                let _ = writeln!(s, "{} {t}\n", "#".repeat(*l as usize));
+            }
+            Block::Para(t) => {
+                let _ = writeln!(s, "{t}\n");
+            }
+            Block::Table(h, rows) => {
+                let _ = writeln!(s, "| {} |", h.join(" | "));
+                let _ = writeln!(s, "|{}", h.iter().map(|_| "---|").collect::<String>());
+                for r in rows {
+                    let _ = writeln!(s, "| {} |", r.join(" | "));
+                }
+                s.push('\n');
+            }
+            Block::Figure(p, c) => {
+                let _ = writeln!(s, "![{c}]({p})\n\n*{c}*\n");
+            }
+            Block::List(items) => {
+                for i in items {
+                    let _ = writeln!(s, "- {i}");
+                }
+                s.push('\n');
+            }
+        }
+    }
+    s
+}
+
+fn html_escape(t: &str) -> String {
+    let e = crate::svg::xml_escape(t);
+    // **bold** → <b>bold</b>
+    let mut out = String::new();
+    for (i, part) in e.split("**").enumerate() {
+        if i % 2 == 1 {
+            let _ = write!(out, "<b>{part}</b>");
+        } else {
+            out.push_str(part);
+        }
+    }
+    out.replace("&lt;br&gt;", "<br>")
+}
+
+/// Renders blocks as a self-contained HTML page (figures referenced by relative path).
+pub fn to_html(title: &str, blocks: &[Block]) -> String {
+    let mut s = format!(
+        "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>{}</title>\n<style>body{{font-family:sans-serif;max-width:1100px;margin:2em auto;padding:0 1em}}table{{border-collapse:collapse;margin:1em 0}}td,th{{border:1px solid #ccc;padding:4px 8px;text-align:right}}td:first-child,th:first-child{{text-align:left}}img{{max-width:100%;border:1px solid #eee}}</style></head><body>\n",
+        html_escape(title)
+    );
+    for b in blocks {
+        match b {
+            Block::Heading(l, t) => {
+                let _ = writeln!(s, "<h{l}>{}</h{l}>", html_escape(t));
+            }
+            Block::Para(t) => {
+                let _ = writeln!(s, "<p>{}</p>", html_escape(t));
+            }
+            Block::Table(h, rows) => {
+                s.push_str("<table><tr>");
+                for c in h {
+                    let _ = write!(s, "<th>{}</th>", html_escape(c));
+                }
+                s.push_str("</tr>\n");
+                for r in rows {
+                    s.push_str("<tr>");
+                    for c in r {
+                        let _ = write!(s, "<td>{}</td>", html_escape(c));
+                    }
+                    s.push_str("</tr>\n");
+                }
+                s.push_str("</table>\n");
+            }
+            Block::Figure(p, c) => {
+                let _ = writeln!(s, "<figure><img src=\"{p}\" alt=\"{0}\"><figcaption>{0}</figcaption></figure>", html_escape(c));
+            }
+            Block::List(items) => {
+                s.push_str("<ul>");
+                for i in items {
+                    let _ = write!(s, "<li>{}</li>", html_escape(i));
+                }
+                s.push_str("</ul>\n");
+            }
+        }
+    }
+    s.push_str("</body></html>\n");
+    s
+}
+
+/// The table of one learner in the paper's layout: rows = metrics, columns = checkpoints;
+/// each cell "ours mean ± std (paper value)".
+pub fn learner_table(d: &LearnerData, paper: Option<&PaperTable>, total: u32, unit: &str) -> Block {
+    let mut h = vec![format!("Checkpoint ({unit})")];
+    h.extend(d.checkpoints.iter().map(|c| format!("{c}")));
+    let mut rows = Vec::new();
+    for (m, label) in TABLE_METRICS {
+        let mut r = vec![label.to_string()];
+        let cells = d.metrics.get(m).cloned().unwrap_or_default();
+        for (k, v) in cells.iter().enumerate() {
+            let mut c = format!("{} ± {}", fmt_val(m, mean(v), total), fmt_std(m, std(v)));
+            if let Some(p) = paper {
+                if let Some(pv) = p.row(m).get(k) {
+                    let _ = write!(c, " (paper {})", fmt_val(m, *pv, p.waypoints_total));
+                }
+            }
+            r.push(c);
+        }
+        rows.push(r);
+    }
+    if let Some(p) = paper {
+        let mut r = vec![format!("Paper's checkpoint ({})", p.checkpoint_unit)];
+        r.extend(p.checkpoints.iter().take(d.checkpoints.len()).map(|c| format!("{c}")));
+        rows.push(r);
+    }
+    Block::Table(h, rows)
+}
+
+/// A verdict on one paper claim.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Claim {
+    /// The claim as the paper makes it.
+    pub claim: String,
+    /// Supported by our data?
+    pub supported: bool,
+    /// What our data shows.
+    pub evidence: String,
+}
+
+fn means(d: &LearnerData, m: &str) -> Vec<f64> {
+    d.metrics.get(m).map(|v| v.iter().map(|x| mean(x)).collect()).unwrap_or_default()
+}
+
+/// The paper's claims, judged on our data (PPO and SAC learner data).
+pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
+    let mut out = Vec::new();
+    let n = ppo.checkpoints.len();
+    // Claim 1: by the 6th of 8 checkpoints (paper: 300 updates) PPO finishes every episode
+    // with no collisions, and stays so.
+    let fin = means(ppo, "finish_rate");
+    let col = means(ppo, "avg_collisions");
+    let clean: Vec<bool> = (0..n).map(|k| fin[k] >= 1.0 && col[k] <= 0.0).collect();
+    let first_clean_from = (0..n).find(|&k| clean[k..].iter().all(|&c| c));
+    let pos = (n * 6).div_ceil(8).saturating_sub(1);
+    out.push(Claim {
+        claim: "PPO completes the course with no collisions by checkpoint 300 (6th of 8) and from then on".into(),
+        supported: first_clean_from.is_some_and(|k| k <= pos),
+        evidence: match first_clean_from {
+            Some(k) => format!(
+                "mean finish rate 100% and 0 collisions from checkpoint {} (column {} of {n}) on",
+                ppo.checkpoints[k],
+                k + 1
+            ),
+            None => format!(
+                "final checkpoint: finish rate {:.0}%, collisions {:.2}",
+                100.0 * fin.last().copied().unwrap_or(f64::NAN),
+                col.last().copied().unwrap_or(f64::NAN)
+            ),
+        },
+    });
+    let wp = means(ppo, "avg_waypoints_passed");
+    out.push(Claim {
+        claim: "PPO passes all 7/7 waypoints at the final checkpoints".into(),
+        supported: n >= 2 && wp[n - 2..].iter().all(|&w| w >= 7.0 - 1e-9),
+        evidence: format!("mean waypoints at the last two checkpoints: {:?}", wp.iter().rev().take(2).rev().map(|w| format!("{w:.2}")).collect::<Vec<_>>()),
+    });
+    let dev = means(ppo, "avg_deviation_m");
+    let late_min = dev[pos.min(n.saturating_sub(1))..].iter().copied().fold(f64::INFINITY, f64::min);
+    out.push(Claim {
+        claim: "PPO's average deviation falls to about 0.06 m (paper 0.063–0.064 m; we accept 0.034–0.094 m)".into(),
+        supported: (late_min - 0.064).abs() <= 0.03,
+        evidence: format!("lowest mean average deviation from the 6th checkpoint on: {late_min:.3} m"),
+    });
+    let sfin = means(sac, "finish_rate");
+    let scol = means(sac, "avg_collisions");
+    let swp = means(sac, "avg_waypoints_passed");
+    out.push(Claim {
+        claim: "SAC (paper settings) never finishes and collides every episode".into(),
+        supported: sfin.iter().all(|&f| f <= 0.0) && scol.iter().all(|&c| c >= 1.0),
+        evidence: format!(
+            "max finish rate {:.0}%, min collisions/episode {:.2}",
+            100.0 * sfin.iter().copied().fold(0.0, f64::max),
+            scol.iter().copied().fold(f64::INFINITY, f64::min)
+        ),
+    });
+    out.push(Claim {
+        claim: "SAC passes at most 3 of 7 waypoints".into(),
+        supported: swp.iter().all(|&w| w <= 3.0 + 1e-9),
+        evidence: format!("max mean waypoints passed: {:.2}", swp.iter().copied().fold(0.0, f64::max)),
+    });
+    out
+}
+
+/// Where the figures of a report go, and what flies the best trajectories.
+pub struct ReportInputs<'a> {
+    /// Project root (for reports/paper-tables.toml).
+    pub root: &'a Path,
+    /// The run folder of `reproduce` (report written there).
+    pub out: &'a Path,
+    /// The profile.
+    pub profile: &'a Profile,
+    /// Provenance lines (crate version, commit, threads, wall-clock...).
+    pub provenance: Vec<(String, String)>,
+}
+
+fn spec_of(p: &Profile, role: Role) -> &Spec {
+    &p.specs.iter().find(|(r, _)| *r == role).expect("profile has every role").1
+}
+
+/// Writes `report.md`, `index.html` and the figures into `inputs.out`.
+pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
+    let (out, prof) = (inputs.out, inputs.profile);
+    let paper = load_paper_tables(inputs.root)?;
+    let ppo_spec = spec_of(prof, Role::Ppo);
+    let sac_spec = spec_of(prof, Role::Sac);
+    let abl_spec = spec_of(prof, Role::SacAblation);
+    let scr_spec = spec_of(prof, Role::Scripted);
+    let ppo = learner_data(out, ppo_spec, &prof.seeds)?;
+    let sac = learner_data(out, sac_spec, &prof.seeds)?;
+    let abl = learner_data(out, abl_spec, &prof.seeds)?;
+    let total = ppo_spec.duct.segments;
+    let mut written = Vec::new();
+    let mut b = Vec::new();
+    b.push(Block::Heading(1, format!("ductbench reproduction report — profile `{}`", prof.name)));
+    b.push(Block::Para(format!(
+        "Tayar et al., \"Autonomous UAV Flight Navigation in Confined Spaces: A Reinforcement Learning Approach\": Tables II and III \
+         reproduced from fixed seeds ({} seeds: {}). Cells are our mean ± std over seeds, the paper's value in parentheses. \
+         Checkpoint columns are matched to the paper's by position.",
+        prof.seeds.len(),
+        prof.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+    )));
+    b.push(Block::Heading(2, format!("Table II — PPO (`{}`)", ppo_spec.name)));
+    b.push(learner_table(&ppo, Some(&paper.ppo), total, "updates"));
+    b.push(Block::Heading(2, format!("Table III — SAC with the paper's settings (`{}`)", sac_spec.name)));
+    b.push(learner_table(&sac, Some(&paper.sac), total, "timesteps"));
+    b.push(Block::Heading(2, format!("SAC ablation: learning rate 3e-4 (`{}`)", abl_spec.name)));
+    b.push(Block::Para("The paper's §III-D leaves this run out; its 3e-2 is probably a typo for 3e-4.".into()));
+    b.push(learner_table(&abl, None, total, "timesteps"));
+
+    b.push(Block::Heading(2, format!("Reference: scripted pilot (`{}`)", scr_spec.name)));
+    let mut h = vec!["Metric".to_string()];
+    let mut scripted_vals: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    for &s in &prof.seeds {
+        let c = Csv::read(&run_dir(out, scr_spec, s).join("eval.csv"))?;
+        for (m, _) in TABLE_METRICS {
+            scripted_vals.entry(m).or_default().extend(c.col(m));
+        }
+    }
+    h.push("Scripted pilot (mean ± std over seeds)".into());
+    let rows = TABLE_METRICS
+        .iter()
+        .map(|(m, l)| {
+            let v = &scripted_vals[m];
+            vec![l.to_string(), format!("{} ± {}", fmt_val(m, mean(v), total), fmt_std(m, std(v)))]
+        })
+        .collect();
+    b.push(Block::Table(h, rows));
+
+    b.push(Block::Heading(2, "Final checkpoint over seeds: mean, std, IQM and its bootstrap 95% CI".into()));
+    let mut rows = Vec::new();
+    for (label, d) in [("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)] {
+        for (m, ml) in [TABLE_METRICS[0], TABLE_METRICS[1], TABLE_METRICS[2], TABLE_METRICS[4]] {
+            let v = d.metrics.get(m).and_then(|x| x.last()).cloned().unwrap_or_default();
+            let key = crate::hash::fnv1a64(format!("{label}/{m}").as_bytes());
+            let s = summarize(&v, key);
+            rows.push(vec![
+                label.to_string(),
+                ml.to_string(),
+                format!("{:.4}", s.mean),
+                format!("{:.4}", s.std),
+                format!("{:.4}", s.iqm),
+                format!("[{:.4}, {:.4}]", s.ci_lo, s.ci_hi),
+            ]);
+        }
+    }
+    b.push(Block::Table(
+        ["Learner", "Metric", "Mean", "Std", "IQM", "IQM 95% CI"].iter().map(|s| s.to_string()).collect(),
+        rows,
+    ));
+
+    b.push(Block::Heading(2, "The paper's claims, checked against our data".into()));
+    let cl = claims(&ppo, &sac);
+    b.push(Block::Table(
+        vec!["Claim".into(), "Our runs".into(), "Evidence".into()],
+        cl.iter()
+            .map(|c| vec![c.claim.clone(), if c.supported { "**supported**".into() } else { "**not supported**".into() }, c.evidence.clone()])
+            .collect(),
+    ));
+
+    // Figures.
+    let fig = out.join("figures");
+    let mut curves = Vec::new();
+    for (m, label) in [("avg_reward", "average return"), ("avg_waypoints_passed", "waypoints passed"), ("avg_collisions", "collisions / episode")] {
+        let series: Vec<crate::plot::Series> = [("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)]
+            .iter()
+            .map(|(l, d)| crate::plot::Series { label: l.to_string(), x: d.env_steps.clone(), ys: d.metrics[m].clone() })
+            .collect();
+        let svg = crate::plot::curves_svg(&format!("{label} vs env steps (mean, min–max band over seeds)"), "env steps", label, &series);
+        let name = format!("curve-{m}.svg");
+        crate::io::write_atomic(&fig.join(&name), svg.as_bytes())?;
+        written.push(fig.join(&name));
+        curves.push((name, label));
+    }
+    b.push(Block::Heading(2, "Learning curves".into()));
+    for (name, label) in &curves {
+        b.push(Block::Figure(format!("figures/{name}"), format!("Evaluation {label} at the checkpoints vs env steps")));
+    }
+    b.push(Block::Heading(2, "Best trajectories (paper Figs. 4 and 5)".into()));
+    for (role, d, label) in [(Role::Ppo, &ppo, "PPO"), (Role::Sac, &sac, "SAC")] {
+        let spec = spec_of(prof, role);
+        if let Some((seed, ck)) = best_run(d, &prof.seeds) {
+            let file = format!("best-{}.svg", label.to_lowercase());
+            match crate::train::best_trajectory_svg(spec, &run_dir(out, spec, seed), seed, ck, &format!("{label} best: seed {seed}, checkpoint {ck}")) {
+                Ok(svg) => {
+                    crate::io::write_atomic(&fig.join(&file), svg.as_bytes())?;
+                    written.push(fig.join(&file));
+                    b.push(Block::Figure(
+                        format!("figures/{file}"),
+                        format!("{label}: best evaluation episode of the best checkpoint (seed {seed}, checkpoint {ck}), top and side views, coloured by speed"),
+                    ));
+                }
+                Err(e) => b.push(Block::Para(format!("{label} trajectory not drawn: {e}"))),
+            }
+        }
+    }
+    b.push(Block::Heading(2, "Provenance".into()));
+    let mut prov = inputs.provenance.clone();
+    for (r, s) in &prof.specs {
+        prov.push((format!("spec {} ({})", s.name, r.label()), format!("hash {}", s.hash())));
+    }
+    b.push(Block::Table(vec!["Item".into(), "Value".into()], prov.into_iter().map(|(k, v)| vec![k, v]).collect()));
+
+    let md = to_markdown(&b);
+    let html = to_html(&format!("ductbench report — {}", prof.name), &b);
+    crate::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    crate::io::write_atomic(&out.join("index.html"), html.as_bytes())?;
+    written.push(out.join("report.md"));
+    written.push(out.join("index.html"));
+    Ok(written)
+}
+
+/// (seed, checkpoint) with the highest evaluation return.
+fn best_run(d: &LearnerData, seeds: &[u64]) -> Option<(u64, u64)> {
+    let r = d.metrics.get("avg_reward")?;
+    let mut best: Option<(f64, u64, u64)> = None;
+    for (k, vals) in r.iter().enumerate() {
+        for (i, &v) in vals.iter().enumerate() {
+            if best.is_none_or(|b| v > b.0) {
+                best = Some((v, seeds[i], d.checkpoints[k] as u64));
+            }
+        }
+    }
+    best.map(|b| (b.1, b.2))
+}
+
+/// The algorithm label of a spec.
+pub fn algo_label(s: &Spec) -> &'static str {
+    match s.algo {
+        Algo::Ppo => "ppo",
+        Algo::Sac => "sac",
+        Algo::Scripted => "scripted",
+    }
+}
