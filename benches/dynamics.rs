@@ -1,0 +1,69 @@
+//! Dynamics steps per second on one core, per integrator (issue 3; the learning-to-fly C++
+//! reference does ~3.3 M steps/s per core). Each iteration replays 1000 control steps of a
+//! fixed small-action sequence from hover (dt 0.01 s, 2 substeps); throughput is in steps.
+//!
+//! `cargo bench --bench dynamics -- --warm-up-time 1 --measurement-time 3`
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use ductbench::dynamics::{DynamicsSpec, Integrator, Model, QuadrotorParams, State, WallPlane};
+use ductbench::math::Vec3;
+use std::hint::black_box;
+
+const STEPS: usize = 1000;
+
+fn bench(c: &mut Criterion) {
+    let p = QuadrotorParams::crazyflie2();
+    // A deterministic pseudo-random action sequence in [-0.2, 0.2] (LCG).
+    let mut x: u64 = 0x2545F4914F6CDD1D;
+    let acts: Vec<[f32; 4]> = (0..STEPS)
+        .map(|_| {
+            [0; 4].map(|_| {
+                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                ((x >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.4
+            })
+        })
+        .collect();
+    let walls = [
+        WallPlane::new(Vec3::new(0.0, 0.0, 0.75), Vec3::Z),
+        WallPlane::new(Vec3::new(0.0, 0.0, 1.25), -Vec3::Z),
+        WallPlane::new(Vec3::new(0.0, -0.25, 0.0), Vec3::Y),
+        WallPlane::new(Vec3::new(0.0, 0.25, 0.0), -Vec3::Y),
+    ];
+    let mut g = c.benchmark_group("dynamics_step");
+    g.throughput(Throughput::Elements(STEPS as u64));
+    let cases = [
+        ("euler", DynamicsSpec::default()),
+        ("rk4", DynamicsSpec { integrator: Integrator::Rk4, ..DynamicsSpec::default() }),
+        (
+            "euler_all_effects",
+            DynamicsSpec { motor_lag: true, drag: true, wall_effect: true, ..DynamicsSpec::default() },
+        ),
+        (
+            "rk4_all_effects",
+            DynamicsSpec {
+                integrator: Integrator::Rk4,
+                motor_lag: true,
+                drag: true,
+                wall_effect: true,
+                ..DynamicsSpec::default()
+            },
+        ),
+    ];
+    for (name, spec) in cases {
+        let m = Model::new(&p, &spec);
+        let w: &[WallPlane] = if spec.wall_effect { &walls } else { &[] };
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                let mut s = State::at_rest(Vec3::new(0.0, 0.0, 1.0), &p);
+                for a in &acts {
+                    s = m.step(s, m.action_to_rpm(black_box(*a)), black_box(w));
+                }
+                black_box(s)
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);
