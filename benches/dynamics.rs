@@ -1,6 +1,9 @@
 //! Dynamics steps per second on one core, per integrator (issue 3; the learning-to-fly C++
 //! reference does ~3.3 M steps/s per core). Each iteration replays 1000 control steps of a
 //! fixed small-action sequence from hover (dt 0.01 s, 2 substeps); throughput is in steps.
+//! `flying`: the differential part of the actions flips sign every step, so body rates stay
+//! at a few rad/s as under a stabilising policy (exp map by its series). `tumbling`: i.i.d.
+//! actions, rates random-walk to tens of rad/s (exp map via `libm::sincos`).
 //!
 //! `cargo bench --bench dynamics -- --warm-up-time 1 --measurement-time 3`
 
@@ -15,12 +18,23 @@ fn bench(c: &mut Criterion) {
     let p = QuadrotorParams::crazyflie2();
     // A deterministic pseudo-random action sequence in [-0.2, 0.2] (LCG).
     let mut x: u64 = 0x2545F4914F6CDD1D;
-    let acts: Vec<[f32; 4]> = (0..STEPS)
+    let tumbling: Vec<[f32; 4]> = (0..STEPS)
         .map(|_| {
             [0; 4].map(|_| {
-                x = x.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+                x = x
+                    .wrapping_mul(6364136223846793005)
+                    .wrapping_add(1442695040888963407);
                 ((x >> 40) as f32 / (1u64 << 24) as f32 - 0.5) * 0.4
             })
+        })
+        .collect();
+    let flying: Vec<[f32; 4]> = tumbling
+        .iter()
+        .enumerate()
+        .map(|(k, a)| {
+            let mean = 0.25 * (a[0] + a[1] + a[2] + a[3]);
+            let sign = if k % 2 == 0 { 0.1 } else { -0.1 };
+            a.map(|ai| mean + sign * (ai - mean))
         })
         .collect();
     let walls = [
@@ -31,12 +45,24 @@ fn bench(c: &mut Criterion) {
     ];
     let mut g = c.benchmark_group("dynamics_step");
     g.throughput(Throughput::Elements(STEPS as u64));
+    let rk4 = DynamicsSpec {
+        integrator: Integrator::Rk4,
+        ..DynamicsSpec::default()
+    };
     let cases = [
-        ("euler", DynamicsSpec::default()),
-        ("rk4", DynamicsSpec { integrator: Integrator::Rk4, ..DynamicsSpec::default() }),
+        ("euler", DynamicsSpec::default(), &flying),
+        ("rk4", rk4.clone(), &flying),
+        ("euler_tumbling", DynamicsSpec::default(), &tumbling),
+        ("rk4_tumbling", rk4, &tumbling),
         (
             "euler_all_effects",
-            DynamicsSpec { motor_lag: true, drag: true, wall_effect: true, ..DynamicsSpec::default() },
+            DynamicsSpec {
+                motor_lag: true,
+                drag: true,
+                wall_effect: true,
+                ..DynamicsSpec::default()
+            },
+            &flying,
         ),
         (
             "rk4_all_effects",
@@ -47,15 +73,16 @@ fn bench(c: &mut Criterion) {
                 wall_effect: true,
                 ..DynamicsSpec::default()
             },
+            &flying,
         ),
     ];
-    for (name, spec) in cases {
+    for (name, spec, acts) in cases {
         let m = Model::new(&p, &spec);
         let w: &[WallPlane] = if spec.wall_effect { &walls } else { &[] };
         g.bench_function(name, |b| {
             b.iter(|| {
                 let mut s = State::at_rest(Vec3::new(0.0, 0.0, 1.0), &p);
-                for a in &acts {
+                for a in acts.iter() {
                     s = m.step(s, m.action_to_rpm(black_box(*a)), black_box(w));
                 }
                 black_box(s)

@@ -21,6 +21,9 @@
 //! gym-pybullet-drones' `DYN`): it is stable while `h·|ω|·|I_z − I_x|/I_x` stays well below 1
 //! (|ω| ≲ 300 rad/s for the CF2X at h = 5 ms), far beyond what a flying Crazyflie reaches.
 
+// Per-rotor loops index several parallel [_; 4] arrays; `for i in 0..4` is the clearest form.
+#![allow(clippy::needless_range_loop)]
+
 use crate::math::{Quat, Vec3};
 use crate::spec::Validator;
 use serde::{Deserialize, Serialize};
@@ -88,12 +91,25 @@ impl QuadrotorParams {
         v.positive(&format!("{at}.kf"), self.kf, "N/rpm²");
         v.non_negative(&format!("{at}.km"), self.km, "N·m/rpm²");
         for (i, s) in self.spin.iter().enumerate() {
-            v.check(&format!("{at}.spin[{i}]"), *s == 1.0 || *s == -1.0, s, "allowed -1 or 1");
+            v.check(
+                &format!("{at}.spin[{i}]"),
+                *s == 1.0 || *s == -1.0,
+                s,
+                "allowed -1 or 1",
+            );
         }
         v.non_negative(&format!("{at}.gravity_m_s2"), self.gravity_m_s2, "m/s²");
         v.positive(&format!("{at}.hover_rpm"), self.hover_rpm, "rpm");
-        v.positive(&format!("{at}.collision_radius_m"), self.collision_radius_m, "m");
-        v.positive(&format!("{at}.collision_length_m"), self.collision_length_m, "m");
+        v.positive(
+            &format!("{at}.collision_radius_m"),
+            self.collision_radius_m,
+            "m",
+        );
+        v.positive(
+            &format!("{at}.collision_length_m"),
+            self.collision_length_m,
+            "m",
+        );
     }
 }
 
@@ -163,12 +179,24 @@ impl DynamicsSpec {
         v.range_open_lo(&format!("{at}.dt_s"), self.dt_s, 0.0, 1.0, "s");
         v.int_range(&format!("{at}.substeps"), self.substeps as u64, 1, 1000);
         v.range(&format!("{at}.action_gain"), self.action_gain, 0.0, 1.0, "");
-        v.positive(&format!("{at}.motor_time_constant_s"), self.motor_time_constant_s, "s");
+        v.positive(
+            &format!("{at}.motor_time_constant_s"),
+            self.motor_time_constant_s,
+            "s",
+        );
         v.non_negative(&format!("{at}.drag_coeff[0]"), self.drag_coeff[0], "");
         v.non_negative(&format!("{at}.drag_coeff[1]"), self.drag_coeff[1], "");
-        v.non_negative(&format!("{at}.ground_effect_coeff"), self.ground_effect_coeff, "");
+        v.non_negative(
+            &format!("{at}.ground_effect_coeff"),
+            self.ground_effect_coeff,
+            "",
+        );
         v.positive(&format!("{at}.prop_radius_m"), self.prop_radius_m, "m");
-        v.positive(&format!("{at}.ground_effect_min_height_m"), self.ground_effect_min_height_m, "m");
+        v.positive(
+            &format!("{at}.ground_effect_min_height_m"),
+            self.ground_effect_min_height_m,
+            "m",
+        );
     }
 }
 
@@ -185,7 +213,10 @@ pub struct WallPlane {
 impl WallPlane {
     /// Builds a plane; `normal` is normalised here.
     pub fn new(point: Vec3, normal: Vec3) -> WallPlane {
-        WallPlane { point, normal: normal.normalize() }
+        WallPlane {
+            point,
+            normal: normal.normalize(),
+        }
     }
 }
 
@@ -207,7 +238,13 @@ pub struct State {
 impl State {
     /// At rest at `p`, level, rotors at `params.hover_rpm`.
     pub fn at_rest(p: Vec3, params: &QuadrotorParams) -> State {
-        State { p, v: Vec3::ZERO, q: Quat::IDENTITY, w: Vec3::ZERO, rpm: [params.hover_rpm; 4] }
+        State {
+            p,
+            v: Vec3::ZERO,
+            q: Quat::IDENTITY,
+            w: Vec3::ZERO,
+            rpm: [params.hover_rpm; 4],
+        }
     }
 
     /// True when every component is finite.
@@ -321,7 +358,11 @@ impl Model {
     #[inline]
     pub fn action_to_rpm(&self, a: [f32; 4]) -> [f64; 4] {
         a.map(|x| {
-            let x = if x.is_nan() { 0.0 } else { x.clamp(-1.0, 1.0) as f64 };
+            let x = if x.is_nan() {
+                0.0
+            } else {
+                x.clamp(-1.0, 1.0) as f64
+            };
             self.hover_rpm + self.gain_rpm * x
         })
     }
@@ -388,7 +429,11 @@ impl Model {
             let sum = rpm[0] + rpm[1] + rpm[2] + rpm[3];
             force -= self.drag_k.mul_elem(s.v) * sum;
         }
-        Wrench { force, torque, thrust: f }
+        Wrench {
+            force,
+            torque,
+            thrust: f,
+        }
     }
 
     /// ω̇ = J⁻¹(τ − ω × Jω), rad/s².
@@ -564,7 +609,9 @@ pub fn exp_map(theta: Vec3) -> Quat {
         let x = 0.25 * t2;
         let c = 1.0 + x * (-0.5 + x * (1.0 / 24.0 + x * (-1.0 / 720.0 + x * (1.0 / 40320.0))));
         let s = 0.5
-            * (1.0 + x * (-1.0 / 6.0 + x * (1.0 / 120.0 + x * (-1.0 / 5040.0 + x * (1.0 / 362880.0)))));
+            * (1.0
+                + x * (-1.0 / 6.0
+                    + x * (1.0 / 120.0 + x * (-1.0 / 5040.0 + x * (1.0 / 362880.0)))));
         (c, s)
     } else {
         let t = t2.sqrt();
@@ -578,7 +625,11 @@ pub fn exp_map(theta: Vec3) -> Quat {
 pub fn action_to_rpm(a: [f32; 4], params: &QuadrotorParams, spec: &DynamicsSpec) -> [f64; 4] {
     let gain = spec.action_gain * params.hover_rpm;
     a.map(|x| {
-        let x = if x.is_nan() { 0.0 } else { x.clamp(-1.0, 1.0) as f64 };
+        let x = if x.is_nan() {
+            0.0
+        } else {
+            x.clamp(-1.0, 1.0) as f64
+        };
         params.hover_rpm + gain * x
     })
 }

@@ -1,7 +1,9 @@
 //! The quadrotor dynamics core (issue 3): analytic checks, sign conventions, invariants.
+#![allow(clippy::needless_range_loop)]
 
 use ductbench::dynamics::{
-    action_to_rpm, exp_map, step, DynamicsSpec, Integrator, Model, QuadrotorParams, State, WallPlane,
+    action_to_rpm, exp_map, step, DynamicsSpec, Integrator, Model, QuadrotorParams, State,
+    WallPlane,
 };
 use ductbench::math::{Quat, Vec3};
 use proptest::prelude::*;
@@ -11,7 +13,10 @@ fn cf2() -> QuadrotorParams {
 }
 
 fn spec(integrator: Integrator) -> DynamicsSpec {
-    DynamicsSpec { integrator, ..DynamicsSpec::default() }
+    DynamicsSpec {
+        integrator,
+        ..DynamicsSpec::default()
+    }
 }
 
 fn rest() -> State {
@@ -59,7 +64,12 @@ fn hover_rpm_for_9_81_stays_within_1e_9_m_for_10_s() {
         p.hover_rpm = (p.mass_kg * 9.81 / (4.0 * p.kf)).sqrt();
         let sp = spec(integ);
         let m = Model::new(&p, &sp);
-        let s = run(&m, State::at_rest(Vec3::ZERO, &p), action_to_rpm([0.0; 4], &p, &sp), 1000);
+        let s = run(
+            &m,
+            State::at_rest(Vec3::ZERO, &p),
+            action_to_rpm([0.0; 4], &p, &sp),
+            1000,
+        );
         assert!(s.p.norm() < 1e-9, "{integ:?}: drift {:?}", s.p);
     }
 }
@@ -74,7 +84,10 @@ fn free_fall_matches_half_g_t_squared_to_the_integrators_order() {
     let t = 1.0;
     let mut errs = Vec::new();
     for substeps in [1u32, 2, 4] {
-        let sp = DynamicsSpec { substeps, ..spec(Integrator::Euler) };
+        let sp = DynamicsSpec {
+            substeps,
+            ..spec(Integrator::Euler)
+        };
         let s = run(&Model::new(&cf2(), &sp), rest(), [0.0; 4], 100);
         let n = 100.0 * substeps as f64;
         let h = 0.01 / substeps as f64;
@@ -82,12 +95,27 @@ fn free_fall_matches_half_g_t_squared_to_the_integrators_order() {
         let err = s.p.z - (-0.5 * g * t * t);
         assert!(rel(err, -0.5 * g * h * t) < 1e-9, "err {err}");
         errs.push(err);
-        let r = run(&Model::new(&cf2(), &DynamicsSpec { substeps, ..spec(Integrator::Rk4) }), rest(), [0.0; 4], 100);
+        let r = run(
+            &Model::new(
+                &cf2(),
+                &DynamicsSpec {
+                    substeps,
+                    ..spec(Integrator::Rk4)
+                },
+            ),
+            rest(),
+            [0.0; 4],
+            100,
+        );
         assert!((r.p.z + 0.5 * g * t * t).abs() < 1e-12, "rk4 {}", r.p.z);
         assert!((r.v.z + g * t).abs() < 1e-12);
     }
     for w in errs.windows(2) {
-        assert!((w[0] / w[1] - 2.0).abs() < 1e-6, "Euler ratio {}", w[0] / w[1]);
+        assert!(
+            (w[0] / w[1] - 2.0).abs() < 1e-6,
+            "Euler ratio {}",
+            w[0] / w[1]
+        );
     }
 }
 
@@ -107,7 +135,10 @@ fn convergence_orders_with_thrust_and_rotation() {
     for (integ, lo, hi) in [(Integrator::Rk4, 14.0, 18.0), (Integrator::Euler, 1.8, 2.2)] {
         let mut errs = Vec::new();
         for substeps in [1u32, 2, 4] {
-            let sp = DynamicsSpec { substeps, ..spec(integ) };
+            let sp = DynamicsSpec {
+                substeps,
+                ..spec(integ)
+            };
             let mut s0 = rest();
             s0.w = Vec3::new(om, 0.0, 0.0);
             let s = run(&Model::new(&p, &sp), s0, [w; 4], 100);
@@ -154,17 +185,37 @@ fn roll_pitch_yaw_commands_turn_the_right_way() {
     let go = |a: [f32; 4], n| run(&m, rest(), m.action_to_rpm(a), n);
 
     let s = go([-d, -d, d, d], 1);
-    assert!(s.w.x > 0.0 && s.w.y.abs() < 1e-12 && s.w.z.abs() < 1e-12, "roll {:?}", s.w);
+    assert!(
+        s.w.x > 0.0 && s.w.y.abs() < 1e-12 && s.w.z.abs() < 1e-12,
+        "roll {:?}",
+        s.w
+    );
     let s = go([-d, -d, d, d], 20);
-    assert!(s.q.body_z().y < 0.0 && s.v.y < 0.0, "roll tilt {:?}", s.q.body_z());
+    assert!(
+        s.q.body_z().y < 0.0 && s.v.y < 0.0,
+        "roll tilt {:?}",
+        s.q.body_z()
+    );
 
     let s = go([d, -d, -d, d], 1);
-    assert!(s.w.y < 0.0 && s.w.x.abs() < 1e-12 && s.w.z.abs() < 1e-12, "pitch {:?}", s.w);
+    assert!(
+        s.w.y < 0.0 && s.w.x.abs() < 1e-12 && s.w.z.abs() < 1e-12,
+        "pitch {:?}",
+        s.w
+    );
     let s = go([d, -d, -d, d], 20);
-    assert!(s.q.body_x().z > 0.0 && s.v.x < 0.0, "nose up {:?}", s.q.body_x());
+    assert!(
+        s.q.body_x().z > 0.0 && s.v.x < 0.0,
+        "nose up {:?}",
+        s.q.body_x()
+    );
 
     let s = go([-d, d, -d, d], 1);
-    assert!(s.w.z > 0.0 && s.w.x.abs() < 1e-12 && s.w.y.abs() < 1e-12, "yaw {:?}", s.w);
+    assert!(
+        s.w.z > 0.0 && s.w.x.abs() < 1e-12 && s.w.y.abs() < 1e-12,
+        "yaw {:?}",
+        s.w
+    );
     let s = go([-d, d, -d, d], 20);
     assert!(s.q.body_x().y > 0.0, "yaw left {:?}", s.q.body_x());
 }
@@ -187,8 +238,13 @@ fn torques_match_r_cross_f_and_km() {
         tau += Vec3::new(0.0, 0.0, p.km * rpm[i] * rpm[i] * p.spin[i]);
         assert!(rel(wr.thrust[i], f) < 1e-15);
     }
-    assert!((wr.torque - tau).norm() <= 1e-12 * tau.norm(), "{:?} vs {tau:?}", wr.torque);
-    let f = s.q.rotate(Vec3::new(0.0, 0.0, thrust)) - Vec3::new(0.0, 0.0, p.mass_kg * p.gravity_m_s2);
+    assert!(
+        (wr.torque - tau).norm() <= 1e-12 * tau.norm(),
+        "{:?} vs {tau:?}",
+        wr.torque
+    );
+    let f =
+        s.q.rotate(Vec3::new(0.0, 0.0, thrust)) - Vec3::new(0.0, 0.0, p.mass_kg * p.gravity_m_s2);
     assert!((wr.force - f).norm() <= 1e-12 * f.norm());
     // ω̇ = J⁻¹(τ − ω × Jω).
     let j = Vec3::from_array(p.inertia_kg_m2);
@@ -202,14 +258,21 @@ fn torques_match_r_cross_f_and_km() {
 fn motor_lag_reaches_63_percent_of_a_step_in_t() {
     let p = cf2();
     for (integ, tol) in [(Integrator::Euler, 1e-12), (Integrator::Rk4, 1e-7)] {
-        let sp = DynamicsSpec { motor_lag: true, ..spec(integ) };
+        let sp = DynamicsSpec {
+            motor_lag: true,
+            ..spec(integ)
+        };
         let m = Model::new(&p, &sp);
         let cmd = m.action_to_rpm([0.625; 4]); // 1.5 ω_hover
         let frac = |s: &State| (s.rpm[0] - p.hover_rpm) / (cmd[0] - p.hover_rpm);
         let s14 = run(&m, rest(), cmd, 14);
         let s15 = run(&m, rest(), cmd, 15); // T = 0.15 s = 15 control steps
         assert!(frac(&s14) < 0.63);
-        assert!((frac(&s15) - (1.0 - libm::exp(-1.0))).abs() < tol, "{integ:?}: {}", frac(&s15));
+        assert!(
+            (frac(&s15) - (1.0 - libm::exp(-1.0))).abs() < tol,
+            "{integ:?}: {}",
+            frac(&s15)
+        );
         assert!(s15.rpm.iter().all(|r| *r == s15.rpm[0]));
     }
     // Lag off: the rotors follow the command at once.
@@ -221,7 +284,10 @@ fn motor_lag_reaches_63_percent_of_a_step_in_t() {
 #[test]
 fn wall_effect_raises_thrust_near_a_floor_or_ceiling_and_is_zero_when_off() {
     let p = cf2();
-    let on = DynamicsSpec { wall_effect: true, ..DynamicsSpec::default() };
+    let on = DynamicsSpec {
+        wall_effect: true,
+        ..DynamicsSpec::default()
+    };
     let m_on = Model::new(&p, &on);
     let m_off = Model::new(&p, &DynamicsSpec::default());
     let mut s = rest();
@@ -234,7 +300,12 @@ fn wall_effect_raises_thrust_near_a_floor_or_ceiling_and_is_zero_when_off() {
     // gym-pybullet-drones: F = kf ω² GEC (R/(4h))², h = 0.1 m for every rotor when level.
     let ge = |h: f64| on.ground_effect_coeff * (on.prop_radius_m / (4.0 * h)).powi(2);
     let t_floor = m_on.wrench(&s, &w, &[floor]).thrust;
-    assert!(t_floor.iter().all(|t| rel(*t, f0 * (1.0 + ge(0.1))) < 1e-12), "{t_floor:?}");
+    assert!(
+        t_floor
+            .iter()
+            .all(|t| rel(*t, f0 * (1.0 + ge(0.1))) < 1e-12),
+        "{t_floor:?}"
+    );
     let t_ceil = m_on.wrench(&s, &w, &[ceiling]).thrust;
     assert!(t_ceil.iter().all(|t| rel(*t, f0 * (1.0 + ge(0.2))) < 1e-12));
     assert_eq!(m_on.wrench(&s, &w, &[side]).thrust, [f0; 4]);
@@ -249,7 +320,10 @@ fn wall_effect_raises_thrust_near_a_floor_or_ceiling_and_is_zero_when_off() {
     assert!(wr.thrust[0] > wr.thrust[3] && wr.torque.x < 0.0, "{wr:?}");
     // Off: walls are ignored, bit for bit.
     s.q = Quat::IDENTITY;
-    assert_eq!(m_off.wrench(&s, &w, &[floor, ceiling]), m_off.wrench(&s, &w, &[]));
+    assert_eq!(
+        m_off.wrench(&s, &w, &[floor, ceiling]),
+        m_off.wrench(&s, &w, &[])
+    );
     let a = run(&m_off, s, w, 10);
     let mut b = s;
     for _ in 0..10 {
@@ -270,12 +344,18 @@ fn wall_effect_raises_thrust_near_a_floor_or_ceiling_and_is_zero_when_off() {
 #[test]
 fn drag_follows_gym_pybullet_drones() {
     let p = cf2();
-    let sp = DynamicsSpec { drag: true, ..DynamicsSpec::default() };
+    let sp = DynamicsSpec {
+        drag: true,
+        ..DynamicsSpec::default()
+    };
     let m = Model::new(&p, &sp);
     let mut s = rest();
     s.v = Vec3::new(1.0, -2.0, 0.5);
     let w = [14000.0, 14500.0, 15000.0, 13000.0];
-    let sum: f64 = w.iter().map(|r| 2.0 * std::f64::consts::PI * r / 60.0).sum();
+    let sum: f64 = w
+        .iter()
+        .map(|r| 2.0 * std::f64::consts::PI * r / 60.0)
+        .sum();
     let c = Vec3::new(sp.drag_coeff[0], sp.drag_coeff[0], sp.drag_coeff[1]);
     let expect = -(c.mul_elem(s.v) * sum);
     let off = Model::new(&p, &DynamicsSpec::default()).wrench(&s, &w, &[]);
@@ -292,7 +372,10 @@ fn action_map_is_eq_3_with_clipping() {
     assert!(rel(r[0], 0.2 * p.hover_rpm) < 1e-15 && rel(r[1], 1.8 * p.hover_rpm) < 1e-15);
     assert_eq!(r[2], r[1]);
     assert_eq!(r[3], p.hover_rpm);
-    assert_eq!(Model::new(&p, &sp).action_to_rpm([-1.0, 1.0, 3.0, f32::NAN]), r);
+    assert_eq!(
+        Model::new(&p, &sp).action_to_rpm([-1.0, 1.0, 3.0, f32::NAN]),
+        r
+    );
 }
 
 #[test]
@@ -312,7 +395,13 @@ fn free_functions_equal_the_prebuilt_model() {
     let p = cf2();
     for sp in [
         DynamicsSpec::default(),
-        DynamicsSpec { integrator: Integrator::Rk4, motor_lag: true, drag: true, wall_effect: true, ..DynamicsSpec::default() },
+        DynamicsSpec {
+            integrator: Integrator::Rk4,
+            motor_lag: true,
+            drag: true,
+            wall_effect: true,
+            ..DynamicsSpec::default()
+        },
     ] {
         let m = Model::new(&p, &sp);
         let walls = [WallPlane::new(Vec3::new(0.0, 0.0, -0.2), Vec3::Z)];
@@ -334,7 +423,9 @@ fn random_state() -> impl Strategy<Value = State> {
         prop::array::uniform4(-1.0f64..1.0),
         prop::array::uniform3(-10.0f64..10.0),
     )
-        .prop_filter("non-degenerate quaternion", |(_, _, q, _)| q.iter().map(|x| x * x).sum::<f64>() > 0.01)
+        .prop_filter("non-degenerate quaternion", |(_, _, q, _)| {
+            q.iter().map(|x| x * x).sum::<f64>() > 0.01
+        })
         .prop_map(|(p, v, q, w)| State {
             p: Vec3::from_array(p),
             v: Vec3::from_array(v),
@@ -349,14 +440,24 @@ fn actions(n: usize) -> impl Strategy<Value = Vec<[f32; 4]>> {
 }
 
 fn all_effects(integrator: Integrator) -> DynamicsSpec {
-    DynamicsSpec { integrator, motor_lag: true, drag: true, wall_effect: true, ..DynamicsSpec::default() }
+    DynamicsSpec {
+        integrator,
+        motor_lag: true,
+        drag: true,
+        wall_effect: true,
+        ..DynamicsSpec::default()
+    }
 }
 
 /// Reflections of a state: `m = 0` mirrors y → −y (rotors 0↔3, 1↔2), `m = 1` mirrors x → −x
 /// (rotors 0↔1, 2↔3). Positions and velocities reflect; the body rate (a pseudovector) and the
 /// quaternion's vector part flip the other two components.
 fn mirror(s: &State, m: usize) -> State {
-    let (perm, sx, sy) = if m == 0 { ([3, 2, 1, 0], 1.0, -1.0) } else { ([1, 0, 3, 2], -1.0, 1.0) };
+    let (perm, sx, sy) = if m == 0 {
+        ([3, 2, 1, 0], 1.0, -1.0)
+    } else {
+        ([1, 0, 3, 2], -1.0, 1.0)
+    };
     State {
         p: Vec3::new(sx * s.p.x, sy * s.p.y, s.p.z),
         v: Vec3::new(sx * s.v.x, sy * s.v.y, s.v.z),

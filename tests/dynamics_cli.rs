@@ -20,7 +20,9 @@ use std::process::{Command, Output};
 const BIN: &str = env!("CARGO_BIN_EXE_ductbench");
 
 fn data(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/dynamics").join(name)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/dynamics")
+        .join(name)
 }
 
 fn dynamics(args: &[&Path], flags: &[&str]) -> Output {
@@ -33,7 +35,11 @@ fn dynamics(args: &[&Path], flags: &[&str]) -> Output {
 }
 
 fn ok(out: &Output) {
-    assert!(out.status.success(), "stderr: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "stderr: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }
 
 #[test]
@@ -44,30 +50,59 @@ fn golden_trajectories_match_byte_for_byte() {
         &[&data("euler.toml"), &data("actions.csv"), &euler],
         &["--spec", "--actions", "--out"],
     ));
-    assert!(std::fs::read(&euler).unwrap() == std::fs::read(data("euler.csv")).unwrap(), "euler.csv differs");
+    assert!(
+        std::fs::read(&euler).unwrap() == std::fs::read(data("euler.csv")).unwrap(),
+        "euler.csv differs"
+    );
     let rk4 = dir.path().join("rk4.csv");
     ok(&dynamics(
-        &[&data("rk4-effects.toml"), &data("actions.csv"), &data("walls.csv"), &rk4],
+        &[
+            &data("rk4-effects.toml"),
+            &data("actions.csv"),
+            &data("walls.csv"),
+            &rk4,
+        ],
         &["--spec", "--actions", "--walls", "--out"],
     ));
-    assert!(std::fs::read(&rk4).unwrap() == std::fs::read(data("rk4-effects.csv")).unwrap(), "rk4-effects.csv differs");
+    assert!(
+        std::fs::read(&rk4).unwrap() == std::fs::read(data("rk4-effects.csv")).unwrap(),
+        "rk4-effects.csv differs"
+    );
 }
 
 #[test]
 fn output_has_the_documented_header_and_one_row_per_step_plus_t0() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o.csv");
-    ok(&dynamics(&[&data("euler.toml"), &data("actions.csv"), &out], &["--spec", "--actions", "--out"]));
+    ok(&dynamics(
+        &[&data("euler.toml"), &data("actions.csv"), &out],
+        &["--spec", "--actions", "--out"],
+    ));
     let text = std::fs::read_to_string(&out).unwrap();
     let lines: Vec<&str> = text.lines().collect();
-    assert_eq!(lines[0], "t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3");
+    assert_eq!(
+        lines[0],
+        "t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3"
+    );
     assert_eq!(lines.len(), 1 + 201);
     assert!(lines[1].starts_with("0.0000000000000000e0,0.0000000000000000e0,"));
     assert!(lines.iter().skip(1).all(|l| l.split(',').count() == 18));
     // Row 5's action (1.5, -1.2, 0, 1) is clipped: rotors at 1.8, 0.2, 1.0, 1.8 ω_hover.
-    let rpm: Vec<f64> = lines[6].split(',').skip(14).map(|x| x.parse().unwrap()).collect();
+    let rpm: Vec<f64> = lines[6]
+        .split(',')
+        .skip(14)
+        .map(|x| x.parse().unwrap())
+        .collect();
     let hover = 14468.429183500699;
-    assert_eq!(rpm, vec![hover + 0.8 * hover, hover - 0.8 * hover, hover, hover + 0.8 * hover]);
+    assert_eq!(
+        rpm,
+        vec![
+            hover + 0.8 * hover,
+            hover - 0.8 * hover,
+            hover,
+            hover + 0.8 * hover
+        ]
+    );
 }
 
 /// A row of the output, fed back as the init state (with its rotor speeds), continues the
@@ -80,14 +115,31 @@ fn an_output_row_round_trips_as_init_state() {
     let k = 120;
     let init = dir.path().join("init.csv");
     let row: Vec<&str> = lines[1 + k].split(',').collect();
-    std::fs::write(&init, format!("x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3\n{}\n", row[1..].join(","))).unwrap();
+    std::fs::write(
+        &init,
+        format!(
+            "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3\n{}\n",
+            row[1..].join(",")
+        ),
+    )
+    .unwrap();
     let acts = std::fs::read_to_string(data("actions.csv")).unwrap();
     let alines: Vec<&str> = acts.lines().collect();
     let rest = dir.path().join("rest.csv");
-    std::fs::write(&rest, format!("{}\n{}\n", alines[0], alines[1 + k..].join("\n"))).unwrap();
+    std::fs::write(
+        &rest,
+        format!("{}\n{}\n", alines[0], alines[1 + k..].join("\n")),
+    )
+    .unwrap();
     let out = dir.path().join("o.csv");
     ok(&dynamics(
-        &[&data("rk4-effects.toml"), &rest, &init, &data("walls.csv"), &out],
+        &[
+            &data("rk4-effects.toml"),
+            &rest,
+            &init,
+            &data("walls.csv"),
+            &out,
+        ],
         &["--spec", "--actions", "--init", "--walls", "--out"],
     ));
     let got = std::fs::read_to_string(&out).unwrap();
@@ -102,9 +154,16 @@ fn an_output_row_round_trips_as_init_state() {
 fn explicit_default_init_equals_the_default() {
     let dir = tempfile::tempdir().unwrap();
     let init = dir.path().join("init.csv");
-    std::fs::write(&init, "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz\n0,0,0,1,0,0,0,0,0,0,0,0,0\n").unwrap();
+    std::fs::write(
+        &init,
+        "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz\n0,0,0,1,0,0,0,0,0,0,0,0,0\n",
+    )
+    .unwrap();
     let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
-    ok(&dynamics(&[&data("euler.toml"), &data("actions.csv"), &a], &["--spec", "--actions", "--out"]));
+    ok(&dynamics(
+        &[&data("euler.toml"), &data("actions.csv"), &a],
+        &["--spec", "--actions", "--out"],
+    ));
     ok(&dynamics(
         &[&data("euler.toml"), &data("actions.csv"), &init, &b],
         &["--spec", "--actions", "--init", "--out"],
@@ -114,10 +173,21 @@ fn explicit_default_init_equals_the_default() {
 
 #[test]
 fn help_documents_the_formats() {
-    let out = Command::new(BIN).args(["dynamics", "--help"]).output().unwrap();
+    let out = Command::new(BIN)
+        .args(["dynamics", "--help"])
+        .output()
+        .unwrap();
     ok(&out);
     let text = String::from_utf8_lossy(&out.stdout);
-    for needle in ["--spec", "--actions", "--init", "--out", "a0,a1,a2,a3", "t,x,y,z,qw", "rpm"] {
+    for needle in [
+        "--spec",
+        "--actions",
+        "--init",
+        "--out",
+        "a0,a1,a2,a3",
+        "t,x,y,z,qw",
+        "rpm",
+    ] {
         assert!(text.contains(needle), "help lacks {needle}: {text}");
     }
 }
@@ -131,18 +201,67 @@ fn bad_inputs_exit_2_with_file_row_and_column_and_no_output() {
         std::fs::write(&p, text).unwrap();
         p
     };
-    let good_init = write("good_init.csv", "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz\n0,0,1,1,0,0,0,0,0,0,0,0,0\n");
+    let good_init = write(
+        "good_init.csv",
+        "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz\n0,0,1,1,0,0,0,0,0,0,0,0,0\n",
+    );
     let cases: Vec<(PathBuf, PathBuf, Vec<&str>)> = vec![
-        (dir.path().join("missing.csv"), good_init.clone(), vec!["missing.csv"]),
-        (write("hdr.csv", "a0,a1,a2,a4\n0,0,0,0\n"), good_init.clone(), vec!["hdr.csv", "line 1", "a0,a1,a2,a3"]),
-        (write("empty.csv", ""), good_init.clone(), vec!["empty.csv", "header"]),
-        (write("nan.csv", "a0,a1,a2,a3\n0,0,0,0\n0.1,abc,0,0\n"), good_init.clone(), vec!["nan.csv", "line 3", "column 2", "a1", "abc"]),
-        (write("inf.csv", "a0,a1,a2,a3\n0,0,0,inf\n"), good_init.clone(), vec!["inf.csv", "line 2", "column 4"]),
-        (write("cols.csv", "a0,a1,a2,a3\n0,0,0,0\n0,0,0\n"), good_init.clone(), vec!["cols.csv", "line 3", "3 columns", "expected 4"]),
-        (data("actions.csv"), write("qbad.csv", "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz\n0,0,1,2,0,0,0,0,0,0,0,0,0\n"), vec!["qbad.csv", "quaternion"]),
-        (data("actions.csv"), write("rows.csv", "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz\n"), vec!["rows.csv", "exactly 1"]),
-        (data("actions.csv"), write("ihdr.csv", "x,y,z\n0,0,0\n"), vec!["ihdr.csv", "line 1"]),
-        (data("actions.csv"), write("ival.csv", "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz\n0,0,1,1,0,0,0,0,0,0,0,zz,0\n"), vec!["ival.csv", "line 2", "column 12", "wy"]),
+        (
+            dir.path().join("missing.csv"),
+            good_init.clone(),
+            vec!["missing.csv"],
+        ),
+        (
+            write("hdr.csv", "a0,a1,a2,a4\n0,0,0,0\n"),
+            good_init.clone(),
+            vec!["hdr.csv", "line 1", "a0,a1,a2,a3"],
+        ),
+        (
+            write("empty.csv", ""),
+            good_init.clone(),
+            vec!["empty.csv", "header"],
+        ),
+        (
+            write("nan.csv", "a0,a1,a2,a3\n0,0,0,0\n0.1,abc,0,0\n"),
+            good_init.clone(),
+            vec!["nan.csv", "line 3", "column 2", "a1", "abc"],
+        ),
+        (
+            write("inf.csv", "a0,a1,a2,a3\n0,0,0,inf\n"),
+            good_init.clone(),
+            vec!["inf.csv", "line 2", "column 4"],
+        ),
+        (
+            write("cols.csv", "a0,a1,a2,a3\n0,0,0,0\n0,0,0\n"),
+            good_init.clone(),
+            vec!["cols.csv", "line 3", "3 columns", "expected 4"],
+        ),
+        (
+            data("actions.csv"),
+            write(
+                "qbad.csv",
+                "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz\n0,0,1,2,0,0,0,0,0,0,0,0,0\n",
+            ),
+            vec!["qbad.csv", "quaternion"],
+        ),
+        (
+            data("actions.csv"),
+            write("rows.csv", "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz\n"),
+            vec!["rows.csv", "exactly 1"],
+        ),
+        (
+            data("actions.csv"),
+            write("ihdr.csv", "x,y,z\n0,0,0\n"),
+            vec!["ihdr.csv", "line 1"],
+        ),
+        (
+            data("actions.csv"),
+            write(
+                "ival.csv",
+                "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz\n0,0,1,1,0,0,0,0,0,0,0,zz,0\n",
+            ),
+            vec!["ival.csv", "line 2", "column 12", "wy"],
+        ),
     ];
     for (actions, init, needles) in cases {
         let out_path = dir.path().join("out.csv");
@@ -160,7 +279,11 @@ fn bad_inputs_exit_2_with_file_row_and_column_and_no_output() {
     // A missing spec, too.
     let out_path = dir.path().join("out.csv");
     let out = dynamics(
-        &[&dir.path().join("nospec.toml"), &data("actions.csv"), &out_path],
+        &[
+            &dir.path().join("nospec.toml"),
+            &data("actions.csv"),
+            &out_path,
+        ],
         &["--spec", "--actions", "--out"],
     );
     assert_eq!(out.status.code(), Some(2));
