@@ -26,11 +26,13 @@ use std::path::{Path, PathBuf};
 
 /// Arguments of `ductbench dynamics`.
 #[derive(Debug, clap::Args)]
-#[command(after_help = "Output columns: t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3 \
+#[command(
+    after_help = "Output columns: t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3 \
 (SI units, world frame with z up for position and velocity, body frame for angular velocity, \
 quaternion w first rotating body vectors into the world frame, rotor speeds in rpm). The first \
 row is the initial state at t = 0, then one row per action. Numbers are printed with 17 \
-significant digits ({:.16e}), so they round-trip exactly.")]
+significant digits ({:.16e}), so they round-trip exactly."
+)]
 pub struct DynamicsArgs {
     /// Bench-spec TOML; its `[vehicle]` and `[dynamics]` sections are used.
     #[arg(long, value_name = "FILE")]
@@ -53,8 +55,8 @@ pub struct DynamicsArgs {
 
 const ACTION_COLS: [&str; 4] = ["a0", "a1", "a2", "a3"];
 const INIT_COLS: [&str; 17] = [
-    "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz", "rpm0", "rpm1", "rpm2",
-    "rpm3",
+    "x", "y", "z", "qw", "qx", "qy", "qz", "vx", "vy", "vz", "wx", "wy", "wz", "rpm0", "rpm1",
+    "rpm2", "rpm3",
 ];
 const WALL_COLS: [&str; 6] = ["px", "py", "pz", "nx", "ny", "nz"];
 const OUT_HEADER: &str = "t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3";
@@ -120,7 +122,10 @@ fn write_row(out: &mut String, t: f64, s: &State) {
 }
 
 fn parse_err(path: &Path, message: String) -> Error {
-    Error::Parse { path: path.to_path_buf(), message }
+    Error::Parse {
+        path: path.to_path_buf(),
+        message,
+    }
 }
 
 /// Reads a numeric CSV whose header is the first `n` names of `cols` for some `n` in
@@ -139,16 +144,27 @@ fn read_table<T: Copy>(
         .trim(csv::Trim::All)
         .from_reader(text.as_bytes());
     let mut records = rdr.records();
-    let expected: Vec<String> = lengths.iter().map(|n| format!("`{}`", cols[..*n].join(","))).collect();
+    let expected: Vec<String> = lengths
+        .iter()
+        .map(|n| format!("`{}`", cols[..*n].join(",")))
+        .collect();
     let expected = expected.join(" or ");
     let header = match records.next() {
-        None => return Err(parse_err(path, format!("empty file: expected the header {expected}"))),
+        None => {
+            return Err(parse_err(
+                path,
+                format!("empty file: expected the header {expected}"),
+            ))
+        }
         Some(r) => r.map_err(|e| parse_err(path, e.to_string()))?,
     };
     let names: Vec<&str> = header.iter().collect();
     let ncols = names.len();
     if !lengths.contains(&ncols) || names.iter().zip(cols).any(|(a, b)| a != b) {
-        return Err(parse_err(path, format!("line 1: header `{}`, expected {expected}", names.join(","))));
+        return Err(parse_err(
+            path,
+            format!("line 1: header `{}`, expected {expected}", names.join(",")),
+        ));
     }
     let mut rows = Vec::new();
     for rec in records {
@@ -157,7 +173,11 @@ fn read_table<T: Copy>(
         if rec.len() != ncols {
             return Err(parse_err(
                 path,
-                format!("line {line}: {} columns, expected {ncols} ({})", rec.len(), names.join(",")),
+                format!(
+                    "line {line}: {} columns, expected {ncols} ({})",
+                    rec.len(),
+                    names.join(",")
+                ),
             ));
         }
         let mut vals = Vec::with_capacity(ncols);
@@ -187,28 +207,47 @@ fn f64_cell(s: &str) -> Option<f64> {
 
 /// Actions are parsed as f32 directly (the env's action type), not via f64.
 fn read_actions(path: &Path) -> Result<Vec<[f32; 4]>> {
-    let rows = read_table(path, &ACTION_COLS, &[4], |s| s.parse::<f32>().ok().filter(|x| x.is_finite()))?;
-    Ok(rows.into_iter().map(|(_, r)| [r[0], r[1], r[2], r[3]]).collect())
+    let rows = read_table(path, &ACTION_COLS, &[4], |s| {
+        s.parse::<f32>().ok().filter(|x| x.is_finite())
+    })?;
+    Ok(rows
+        .into_iter()
+        .map(|(_, r)| [r[0], r[1], r[2], r[3]])
+        .collect())
 }
 
 fn read_init(path: &Path, hover_rpm: f64) -> Result<State> {
     let rows = read_table(path, &INIT_COLS, &[13, 17], f64_cell)?;
     if rows.len() != 1 {
-        return Err(parse_err(path, format!("{} data rows, expected exactly 1", rows.len())));
+        return Err(parse_err(
+            path,
+            format!("{} data rows, expected exactly 1", rows.len()),
+        ));
     }
     let (line, r) = &rows[0];
     let q = Quat::new(r[3], r[4], r[5], r[6]);
     if (q.norm() - 1.0).abs() > 1e-6 {
         return Err(parse_err(
             path,
-            format!("line {line}: quaternion (qw,qx,qy,qz) has norm {}, expected 1 (to 1e-6)", q.norm()),
+            format!(
+                "line {line}: quaternion (qw,qx,qy,qz) has norm {}, expected 1 (to 1e-6)",
+                q.norm()
+            ),
         ));
     }
-    let rpm = if r.len() == 17 { [r[13], r[14], r[15], r[16]] } else { [hover_rpm; 4] };
+    let rpm = if r.len() == 17 {
+        [r[13], r[14], r[15], r[16]]
+    } else {
+        [hover_rpm; 4]
+    };
     if let Some(i) = rpm.iter().position(|x| *x < 0.0) {
         return Err(parse_err(
             path,
-            format!("line {line}, column {} (`{}`): rotor speed must be >= 0", 14 + i, INIT_COLS[13 + i]),
+            format!(
+                "line {line}, column {} (`{}`): rotor speed must be >= 0",
+                14 + i,
+                INIT_COLS[13 + i]
+            ),
         ));
     }
     Ok(State {
@@ -226,7 +265,10 @@ fn read_walls(path: &Path) -> Result<Vec<WallPlane>> {
     for (line, r) in rows {
         let n = Vec3::new(r[3], r[4], r[5]);
         if n.norm() == 0.0 {
-            return Err(parse_err(path, format!("line {line}: the normal (nx,ny,nz) is zero")));
+            return Err(parse_err(
+                path,
+                format!("line {line}: the normal (nx,ny,nz) is zero"),
+            ));
         }
         walls.push(WallPlane::new(Vec3::new(r[0], r[1], r[2]), n));
     }
