@@ -25,10 +25,14 @@ pub struct VecEnv<'a, E: Env> {
 impl<'a, E: Env> VecEnv<'a, E> {
     /// `n` envs under master seed `master`, all reset to their episode 0; `threads >= 1`.
     pub fn new(env: &'a E, n: usize, master: u64, threads: usize) -> Self {
-        assert!(n > 0 && n < (1 << 16), "env count {n} out of range 1..65536");
+        assert!(
+            n > 0 && n < (1 << 16),
+            "env count {n} out of range 1..65536"
+        );
         let od = env.obs_dim();
-        let states: Vec<E::State> =
-            (0..n).map(|i| env.reset(&EpisodeKey::train(master, i as u32, 0))).collect();
+        let states: Vec<E::State> = (0..n)
+            .map(|i| env.reset(&EpisodeKey::train(master, i as u32, 0)))
+            .collect();
         let mut obs = vec![0.0; n * od];
         for (s, o) in states.iter().zip(obs.chunks_exact_mut(od)) {
             env.observe(s, o);
@@ -124,7 +128,14 @@ impl<'a, E: Env> VecEnv<'a, E> {
             }
         };
         if self.threads == 1 || n < 2 {
-            work(0, &mut self.states, &mut self.episodes, &mut self.obs, &mut self.final_obs, &mut self.steps);
+            work(
+                0,
+                &mut self.states,
+                &mut self.episodes,
+                &mut self.obs,
+                &mut self.final_obs,
+                &mut self.steps,
+            );
             return;
         }
         std::thread::scope(|scope| {

@@ -25,11 +25,21 @@ pub struct EpisodeKey {
 impl EpisodeKey {
     /// A training episode's key.
     pub fn train(master: u64, env: u32, episode: u64) -> Self {
-        EpisodeKey { master, env, episode, eval: false }
+        EpisodeKey {
+            master,
+            env,
+            episode,
+            eval: false,
+        }
     }
     /// An evaluation episode's key (env index 0).
     pub fn eval(master: u64, episode: u64) -> Self {
-        EpisodeKey { master, env: 0, episode, eval: true }
+        EpisodeKey {
+            master,
+            env: 0,
+            episode,
+            eval: true,
+        }
     }
     /// The stream of `train` (or of `eval` for evaluation keys) at this address.
     pub fn stream(&self, train: Component, eval: Component) -> Stream {
@@ -129,9 +139,18 @@ impl Default for EnvSpec {
 impl EnvSpec {
     /// Checks ranges; `at` is the section's dotted path.
     pub fn validate(&self, v: &mut Validator, at: &str) {
-        v.int_range(&format!("{at}.episode_steps"), self.episode_steps as u64, 1, 10_000_000);
+        v.int_range(
+            &format!("{at}.episode_steps"),
+            self.episode_steps as u64,
+            1,
+            10_000_000,
+        );
         v.non_negative(&format!("{at}.start_offset_m"), self.start_offset_m, "m");
-        v.non_negative(&format!("{at}.target_speed_m_s"), self.target_speed_m_s, "m/s");
+        v.non_negative(
+            &format!("{at}.target_speed_m_s"),
+            self.target_speed_m_s,
+            "m/s",
+        );
         v.non_negative(&format!("{at}.beta_v"), self.beta_v, "s/m");
         v.non_negative(&format!("{at}.alpha_yaw"), self.alpha_yaw, "");
         v.non_negative(&format!("{at}.alpha_level"), self.alpha_level, "");
@@ -141,11 +160,23 @@ impl EnvSpec {
             self.alpha_yaw,
             "alpha_yaw + alpha_level must be > 0",
         );
-        v.range_open_lo(&format!("{at}.waypoint_radius_factor"), self.waypoint_radius_factor, 0.0, 100.0, "× side_m");
+        v.range_open_lo(
+            &format!("{at}.waypoint_radius_factor"),
+            self.waypoint_radius_factor,
+            0.0,
+            100.0,
+            "× side_m",
+        );
         v.positive(&format!("{at}.pos_obs_scale"), self.pos_obs_scale, "1/m");
         v.positive(&format!("{at}.vel_obs_scale"), self.vel_obs_scale, "s/m");
         v.positive(&format!("{at}.ang_obs_scale"), self.ang_obs_scale, "s/rad");
-        v.range_open_lo(&format!("{at}.max_tilt_deg"), self.max_tilt_deg, 0.0, 180.0, "degrees");
+        v.range_open_lo(
+            &format!("{at}.max_tilt_deg"),
+            self.max_tilt_deg,
+            0.0,
+            180.0,
+            "degrees",
+        );
     }
 }
 
@@ -196,7 +227,12 @@ impl RewardWeights {
     }
     /// Table I, SAC column.
     pub fn sac() -> Self {
-        RewardWeights { progress: 50.0, deviation: 10.0, velocity: 4.0, ..Self::ppo() }
+        RewardWeights {
+            progress: 50.0,
+            deviation: 10.0,
+            velocity: 4.0,
+            ..Self::ppo()
+        }
     }
     /// The weights in term order (see `TERM_NAMES` in the duct-flight env).
     pub fn as_array(&self) -> [f64; 9] {
@@ -226,7 +262,11 @@ impl RewardWeights {
             "crash",
         ];
         for (n, w) in names.iter().zip(self.as_array()) {
-            v.non_negative(&format!("{at}.{n}"), w, "(weights are magnitudes; signs are in the terms)");
+            v.non_negative(
+                &format!("{at}.{n}"),
+                w,
+                "(weights are magnitudes; signs are in the terms)",
+            );
         }
     }
 }

@@ -25,7 +25,9 @@ impl EvalSpec {
 }
 
 use crate::env::{Env, EpisodeKey};
-use crate::flight::{DuctFlight, Event, FlightState, Terms, ACT_DIM, NUM_TERMS, OBS_DIM, TERM_NAMES};
+use crate::flight::{
+    DuctFlight, Event, FlightState, Terms, ACT_DIM, NUM_TERMS, OBS_DIM, TERM_NAMES,
+};
 use crate::io::f6;
 use crate::pilot::Pilot;
 
@@ -103,7 +105,10 @@ impl TrajRow {
     pub fn csv(&self) -> String {
         let d = &self.state;
         let mut v: Vec<String> = vec![self.episode.to_string(), crate::io::fixed(self.t, 2)];
-        for x in [d.p.x, d.p.y, d.p.z, d.q.w, d.q.x, d.q.y, d.q.z, d.v.x, d.v.y, d.v.z, d.w.x, d.w.y, d.w.z] {
+        for x in [
+            d.p.x, d.p.y, d.p.z, d.q.w, d.q.x, d.q.y, d.q.z, d.v.x, d.v.y, d.v.z, d.w.x, d.w.y,
+            d.w.z,
+        ] {
             v.push(f6(x));
         }
         v.extend(self.action.iter().map(|&a| f6(a as f64)));
@@ -128,7 +133,10 @@ pub fn fly(
     mut record: Option<&mut Vec<TrajRow>>,
 ) -> Vec<EpisodeResult> {
     let n = episodes.len();
-    let mut states: Vec<FlightState> = episodes.iter().map(|&e| env.reset(&EpisodeKey::eval(master, e))).collect();
+    let mut states: Vec<FlightState> = episodes
+        .iter()
+        .map(|&e| env.reset(&EpisodeKey::eval(master, e)))
+        .collect();
     let mut results = vec![EpisodeResult::default(); n];
     let mut rows: Vec<Vec<TrajRow>> = vec![Vec::new(); if record.is_some() { n } else { 0 }];
     let mut live: Vec<usize> = (0..n).collect();
@@ -265,7 +273,11 @@ impl Metrics {
 }
 
 /// Runs the evaluation protocol: `spec.eval.episodes` evaluation ducts of `master`.
-pub fn evaluate(env: &DuctFlight, policy: &dyn Policy, master: u64) -> (Metrics, Vec<EpisodeResult>) {
+pub fn evaluate(
+    env: &DuctFlight,
+    policy: &dyn Policy,
+    master: u64,
+) -> (Metrics, Vec<EpisodeResult>) {
     let eps: Vec<u64> = (0..env.spec().eval.episodes as u64).collect();
     let res = fly(env, policy, master, &eps, None);
     (Metrics::from_results(&res, env.spec().duct.segments), res)

@@ -28,8 +28,17 @@ pub const ACT_DIM: usize = 4;
 /// Number of reward terms.
 pub const NUM_TERMS: usize = 9;
 /// Reward term names, in the order of [`Terms`] and of the CSV columns.
-pub const TERM_NAMES: [&str; NUM_TERMS] =
-    ["progress", "deviation", "velocity", "orientation", "angular", "smoothness", "waypoint", "finish", "crash"];
+pub const TERM_NAMES: [&str; NUM_TERMS] = [
+    "progress",
+    "deviation",
+    "velocity",
+    "orientation",
+    "angular",
+    "smoothness",
+    "waypoint",
+    "finish",
+    "crash",
+];
 
 /// Why an episode ended (or what happened this step).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -127,7 +136,10 @@ impl DuctFlight {
         DuctFlight {
             spec: spec.clone(),
             model: Model::new(&spec.vehicle, &spec.dynamics),
-            shape: DroneShape { radius_m: spec.vehicle.collision_radius_m, length_m: spec.vehicle.collision_length_m },
+            shape: DroneShape {
+                radius_m: spec.vehicle.collision_radius_m,
+                length_m: spec.vehicle.collision_length_m,
+            },
             weights: spec.reward.as_array(),
             wp_radius2: (spec.env.waypoint_radius_factor * spec.duct.side_m).powi(2),
             cos_max_tilt: libm::cos(spec.env.max_tilt_deg.to_radians()),
@@ -153,7 +165,8 @@ impl DuctFlight {
     /// If no duct can be drawn (the spec's generation limits are exhausted).
     pub fn duct_for(&self, key: &EpisodeKey) -> Duct {
         let mut rng = key.stream(Component::DuctGen, Component::EvalDuct);
-        Duct::generate(&self.spec.duct, &mut rng).unwrap_or_else(|e| panic!("duct generation failed: {e}"))
+        Duct::generate(&self.spec.duct, &mut rng)
+            .unwrap_or_else(|e| panic!("duct generation failed: {e}"))
     }
 
     /// The duct of state `s`.
@@ -172,7 +185,14 @@ impl DuctFlight {
         d.q = Quat::from_axis_angle(Vec3::Z, yaw);
         let cell = DuctCell::default();
         let _ = cell.0.set(duct);
-        FlightState { key, dynamics: d, target: 0, steps: 0, prev_action: [0.0; ACT_DIM], duct: cell }
+        FlightState {
+            key,
+            dynamics: d,
+            target: 0,
+            steps: 0,
+            prev_action: [0.0; ACT_DIM],
+            duct: cell,
+        }
     }
 
     /// The current target waypoint of `s` (the last one once finished).
@@ -220,13 +240,21 @@ impl DuctFlight {
         let closest = duct.closest_centerline(p);
         let to_wp0 = wp - d0.p;
         let dist0 = to_wp0.norm();
-        let dir0 = if dist0 > 0.0 { to_wp0 * (1.0 / dist0) } else { Vec3::ZERO };
+        let dir0 = if dist0 > 0.0 {
+            to_wp0 * (1.0 / dist0)
+        } else {
+            Vec3::ZERO
+        };
         let to_wp = wp - p;
         let up = d1.q.body_z();
         let fwd = d1.q.body_x();
         let horiz = Vec3::new(to_wp.x, to_wp.y, 0.0);
         let hn = horiz.norm();
-        let d_h = if hn > 0.0 { horiz * (1.0 / hn) } else { Vec3::ZERO };
+        let d_h = if hn > 0.0 {
+            horiz * (1.0 / hn)
+        } else {
+            Vec3::ZERO
+        };
         let v_err = d1.v - seg.dir * env.target_speed_m_s;
         let da = [0, 1, 2, 3].map(|i| (a[i] - s.prev_action[i]) as f64);
 
@@ -234,14 +262,17 @@ impl DuctFlight {
         r[0] = w[0] * (p - d0.p).dot(dir0);
         r[1] = -w[1] * closest.distance * self.inv_side;
         r[2] = w[2] * libm::exp(-env.beta_v * v_err.norm());
-        r[3] = w[3] * (env.alpha_yaw * fwd.dot(d_h) + env.alpha_level * up.z) / (env.alpha_yaw + env.alpha_level);
+        r[3] = w[3] * (env.alpha_yaw * fwd.dot(d_h) + env.alpha_level * up.z)
+            / (env.alpha_yaw + env.alpha_level);
         r[4] = -w[4] * d1.w.norm2();
         r[5] = -w[5] * (da[0] * da[0] + da[1] * da[1] + da[2] * da[2] + da[3] * da[3]);
 
         let mut target = s.target;
         let mut event = Event::None;
         let mut terminated = false;
-        let violation = !finite || up.z < self.cos_max_tilt || matches!(duct.locate(p), Location::BeforeEntrance);
+        let violation = !finite
+            || up.z < self.cos_max_tilt
+            || matches!(duct.locate(p), Location::BeforeEntrance);
         if violation {
             event = Event::Violation;
         } else if duct.collides(p, d1.q, &self.shape, env.collision) {
@@ -270,9 +301,20 @@ impl DuctFlight {
             event = Event::Timeout;
         }
         let reward = r.iter().sum();
-        let next = FlightState { key: s.key, dynamics: d1, target, steps, prev_action: a, duct: s.duct.clone() };
+        let next = FlightState {
+            key: s.key,
+            dynamics: d1,
+            target,
+            steps,
+            prev_action: a,
+            duct: s.duct.clone(),
+        };
         let info = StepInfo {
-            step: Step { reward, terminated, truncated },
+            step: Step {
+                reward,
+                terminated,
+                truncated,
+            },
             terms: r,
             event,
             deviation_m: if finite { closest.distance } else { f64::NAN },
@@ -306,7 +348,8 @@ impl Env for DuctFlight {
         let d = &s.dynamics;
         let rel = self.target_point(s) - d.p;
         let n = rel.norm();
-        let rel_b = d.q.inverse_rotate(if n > 0.0 { rel * (1.0 / n) } else { Vec3::ZERO });
+        let rel_b =
+            d.q.inverse_rotate(if n > 0.0 { rel * (1.0 / n) } else { Vec3::ZERO });
         let v_b = d.q.inverse_rotate(d.v);
         let (ps, vs, ws) = (env.pos_obs_scale, env.vel_obs_scale, env.ang_obs_scale);
         let o: [f32; OBS_DIM] = [
@@ -333,7 +376,9 @@ impl Env for DuctFlight {
         ];
         obs[..OBS_DIM].copy_from_slice(&o);
         if !o.iter().all(|x| x.is_finite()) {
-            obs[..OBS_DIM].iter_mut().for_each(|x| *x = if x.is_finite() { *x } else { 0.0 });
+            obs[..OBS_DIM]
+                .iter_mut()
+                .for_each(|x| *x = if x.is_finite() { *x } else { 0.0 });
         }
     }
 

@@ -45,13 +45,21 @@ pub fn diff_csv(expected: &str, actual: &str) -> Option<Mismatch> {
                 for c in 0..n {
                     let (ex, ac) = (xs.get(c).copied(), ys.get(c).copied());
                     if ex != ac || x.is_none() || y.is_none() {
-                        let column = header.get(c).map(|s| s.to_string()).unwrap_or(format!("#{c}"));
+                        let column = header
+                            .get(c)
+                            .map(|s| s.to_string())
+                            .unwrap_or(format!("#{c}"));
                         let miss = |s: Option<&str>, line: Option<&str>| match (s, line) {
                             (_, None) => "<missing row>".to_string(),
                             (None, _) => "<missing>".to_string(),
                             (Some(v), _) => v.to_string(),
                         };
-                        return Some(Mismatch { row, column, expected: miss(ex, x), actual: miss(ac, y) });
+                        return Some(Mismatch {
+                            row,
+                            column,
+                            expected: miss(ex, x),
+                            actual: miss(ac, y),
+                        });
                     }
                 }
                 unreachable!("lines differ but no cell differs");
@@ -65,8 +73,9 @@ pub fn diff_csv(expected: &str, actual: &str) -> Option<Mismatch> {
 pub fn check_file(golden: &Path, actual: &Path) -> Result<()> {
     let g = crate::io::read_to_string(golden)
         .map_err(|_| Error::CheckFailed(format!("{}: golden file missing", golden.display())))?;
-    let a = crate::io::read_to_string(actual)
-        .map_err(|_| Error::CheckFailed(format!("{}: re-derived file missing", actual.display())))?;
+    let a = crate::io::read_to_string(actual).map_err(|_| {
+        Error::CheckFailed(format!("{}: re-derived file missing", actual.display()))
+    })?;
     match diff_csv(&g, &a) {
         None => Ok(()),
         Some(m) => Err(Error::CheckFailed(format!(
@@ -89,10 +98,21 @@ mod tests {
         let g = "a,b,c\n1,2,3\n4,5,6\n";
         assert_eq!(diff_csv(g, g), None);
         let m = diff_csv(g, "a,b,c\n1,2,3\n4,5.5,6\n").unwrap();
-        assert_eq!((m.row, m.column.as_str(), m.expected.as_str(), m.actual.as_str()), (3, "b", "5", "5.5"));
+        assert_eq!(
+            (
+                m.row,
+                m.column.as_str(),
+                m.expected.as_str(),
+                m.actual.as_str()
+            ),
+            (3, "b", "5", "5.5")
+        );
         let m = diff_csv(g, "a,b,c\n1,2,3\n").unwrap();
         assert_eq!((m.row, m.actual.as_str()), (3, "<missing row>"));
         let m = diff_csv(g, "a,b,c\n1,2,3\n4,5,6,7\n").unwrap();
-        assert_eq!((m.row, m.column.as_str(), m.expected.as_str()), (3, "#3", "<missing>"));
+        assert_eq!(
+            (m.row, m.column.as_str(), m.expected.as_str()),
+            (3, "#3", "<missing>")
+        );
     }
 }

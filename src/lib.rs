@@ -40,4 +40,4 @@ pub mod seed;
 pub mod spec;
 pub mod stats;
 pub mod svg;
-pub mod train;
+

@@ -145,7 +145,8 @@ impl Pilot {
         let kp = Vec3::new(wrp * wrp, wrp * wrp, wy * wy);
         let kd = Vec3::new(2.0 * 0.8 * wrp, 2.0 * 0.8 * wrp, 2.0 * 0.8 * wy);
         let j = self.inertia;
-        let torque = -(e_r.mul_elem(kp).mul_elem(j)) - d.w.mul_elem(kd).mul_elem(j) + d.w.cross(d.w.mul_elem(j));
+        let torque = -(e_r.mul_elem(kp).mul_elem(j)) - d.w.mul_elem(kd).mul_elem(j)
+            + d.w.cross(d.w.mul_elem(j));
         let thrust = f.dot(bz).max(0.0);
         let u = [thrust, torque.x, torque.y, torque.z];
         let mut out = [0.0f32; ACT_DIM];
@@ -169,8 +170,13 @@ fn invert4(mut a: [[f64; 4]; 4]) -> [[f64; 4]; 4] {
         row[i] = 1.0;
     }
     for col in 0..4 {
-        let piv = (col..4).max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs())).unwrap();
-        assert!(a[piv][col].abs() > 1e-15, "rotor allocation matrix is singular");
+        let piv = (col..4)
+            .max_by(|&x, &y| a[x][col].abs().total_cmp(&a[y][col].abs()))
+            .unwrap();
+        assert!(
+            a[piv][col].abs() > 1e-15,
+            "rotor allocation matrix is singular"
+        );
         a.swap(col, piv);
         inv.swap(col, piv);
         let p = 1.0 / a[col][col];

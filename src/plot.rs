@@ -13,7 +13,12 @@ pub struct Series {
     pub ys: Vec<Vec<f64>>,
 }
 
-const COLORS: [RGBColor; 4] = [RGBColor(31, 119, 180), RGBColor(214, 39, 40), RGBColor(44, 160, 44), RGBColor(148, 103, 189)];
+const COLORS: [RGBColor; 4] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(148, 103, 189),
+];
 
 /// Renders a line chart with bands as an SVG string.
 pub fn curves_svg(title: &str, x_label: &str, y_label: &str, series: &[Series]) -> String {
@@ -22,8 +27,16 @@ pub fn curves_svg(title: &str, x_label: &str, y_label: &str, series: &[Series]) 
         let root = SVGBackend::with_string(&mut out, (720, 420)).into_drawing_area();
         root.fill(&WHITE).expect("fill");
         let finite = |v: &f64| v.is_finite();
-        let xs: Vec<f64> = series.iter().flat_map(|s| s.x.iter().copied()).filter(finite).collect();
-        let ys: Vec<f64> = series.iter().flat_map(|s| s.ys.iter().flatten().copied()).filter(finite).collect();
+        let xs: Vec<f64> = series
+            .iter()
+            .flat_map(|s| s.x.iter().copied())
+            .filter(finite)
+            .collect();
+        let ys: Vec<f64> = series
+            .iter()
+            .flat_map(|s| s.ys.iter().flatten().copied())
+            .filter(finite)
+            .collect();
         let (x0, x1) = bounds(&xs);
         let (y0, y1) = bounds(&ys);
         let mut chart = ChartBuilder::on(&root)
@@ -33,34 +46,52 @@ pub fn curves_svg(title: &str, x_label: &str, y_label: &str, series: &[Series]) 
             .y_label_area_size(60)
             .build_cartesian_2d(x0..x1, y0..y1)
             .expect("chart");
-        chart.configure_mesh().x_desc(x_label).y_desc(y_label).draw().expect("mesh");
+        chart
+            .configure_mesh()
+            .x_desc(x_label)
+            .y_desc(y_label)
+            .draw()
+            .expect("mesh");
         for (i, s) in series.iter().enumerate() {
             let c = COLORS[i % COLORS.len()];
-            let pts: Vec<(f64, f64, f64, f64)> = s
-                .x
-                .iter()
-                .zip(&s.ys)
-                .filter(|(_, v)| !v.is_empty())
-                .map(|(&x, v)| {
-                    let m = crate::stats::mean(v);
-                    let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
-                    let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-                    (x, m, lo, hi)
-                })
-                .collect();
+            let pts: Vec<(f64, f64, f64, f64)> =
+                s.x.iter()
+                    .zip(&s.ys)
+                    .filter(|(_, v)| !v.is_empty())
+                    .map(|(&x, v)| {
+                        let m = crate::stats::mean(v);
+                        let lo = v.iter().copied().fold(f64::INFINITY, f64::min);
+                        let hi = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+                        (x, m, lo, hi)
+                    })
+                    .collect();
             if pts.len() > 1 {
                 let mut band: Vec<(f64, f64)> = pts.iter().map(|p| (p.0, p.3)).collect();
                 band.extend(pts.iter().rev().map(|p| (p.0, p.2)));
-                chart.draw_series(std::iter::once(Polygon::new(band, c.mix(0.2).filled()))).expect("band");
+                chart
+                    .draw_series(std::iter::once(Polygon::new(band, c.mix(0.2).filled())))
+                    .expect("band");
             }
             chart
-                .draw_series(LineSeries::new(pts.iter().map(|p| (p.0, p.1)), c.stroke_width(2)))
+                .draw_series(LineSeries::new(
+                    pts.iter().map(|p| (p.0, p.1)),
+                    c.stroke_width(2),
+                ))
                 .expect("line")
                 .label(s.label.clone())
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2)));
-            chart.draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 3, c.filled()))).expect("points");
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], c.stroke_width(2))
+                });
+            chart
+                .draw_series(pts.iter().map(|p| Circle::new((p.0, p.1), 3, c.filled())))
+                .expect("points");
         }
-        chart.configure_series_labels().background_style(WHITE.mix(0.8)).border_style(BLACK).draw().expect("legend");
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .expect("legend");
         root.present().expect("present");
     }
     out
@@ -80,9 +111,16 @@ fn bounds(v: &[f64]) -> (f64, f64) {
 mod tests {
     #[test]
     fn renders_a_valid_svg() {
-        let s = super::Series { label: "a".into(), x: vec![0.0, 1.0, 2.0], ys: vec![vec![1.0, 2.0], vec![2.0, 3.0], vec![4.0]] };
+        let s = super::Series {
+            label: "a".into(),
+            x: vec![0.0, 1.0, 2.0],
+            ys: vec![vec![1.0, 2.0], vec![2.0, 3.0], vec![4.0]],
+        };
         let svg = super::curves_svg("t", "x", "y", &[s]);
-        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"), "{svg}");
+        assert!(
+            svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{svg}"
+        );
         assert!(svg.contains("<polyline") || svg.contains("<path"));
     }
 }

@@ -69,15 +69,24 @@ pub fn read_seeds(path: &Path) -> Result<Vec<u64>> {
         }
         let s = l.parse::<u64>().map_err(|_| Error::Parse {
             path: path.to_path_buf(),
-            message: format!("line {}: `{l}` is not a seed (allowed: an integer 0..=18446744073709551615)", i + 1),
+            message: format!(
+                "line {}: `{l}` is not a seed (allowed: an integer 0..=18446744073709551615)",
+                i + 1
+            ),
         })?;
         if seeds.contains(&s) {
-            return Err(Error::Parse { path: path.to_path_buf(), message: format!("line {}: seed {s} repeated", i + 1) });
+            return Err(Error::Parse {
+                path: path.to_path_buf(),
+                message: format!("line {}: seed {s} repeated", i + 1),
+            });
         }
         seeds.push(s);
     }
     if seeds.is_empty() {
-        return Err(Error::Parse { path: path.to_path_buf(), message: "no seeds".into() });
+        return Err(Error::Parse {
+            path: path.to_path_buf(),
+            message: "no seeds".into(),
+        });
     }
     Ok(seeds)
 }
@@ -87,22 +96,41 @@ pub fn read_seeds(path: &Path) -> Result<Vec<u64>> {
 pub fn load(root: &Path, name: &str, seeds: Option<&Path>) -> Result<Profile> {
     let path = root.join("bench-spec/profiles.toml");
     let text = crate::io::read_to_string(&path)?;
-    let all: BTreeMap<String, ProfileEntry> =
-        toml::from_str(&text).map_err(|e| Error::Parse { path: path.clone(), message: e.to_string() })?;
+    let all: BTreeMap<String, ProfileEntry> = toml::from_str(&text).map_err(|e| Error::Parse {
+        path: path.clone(),
+        message: e.to_string(),
+    })?;
     let e = all.get(name).ok_or_else(|| Error::Invalid {
         path: path.clone(),
         field: "--profile".into(),
         value: name.into(),
-        allowed: format!("one of: {}", all.keys().cloned().collect::<Vec<_>>().join(", ")),
+        allowed: format!(
+            "one of: {}",
+            all.keys().cloned().collect::<Vec<_>>().join(", ")
+        ),
     })?;
-    let seeds = read_seeds(&seeds.map(Path::to_path_buf).unwrap_or_else(|| root.join(&e.seeds)))?;
+    let seeds = read_seeds(
+        &seeds
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| root.join(&e.seeds)),
+    )?;
     let mut specs = Vec::new();
-    for (role, s) in
-        [(Role::Ppo, &e.ppo), (Role::Sac, &e.sac), (Role::SacAblation, &e.sac_ablation), (Role::Scripted, &e.scripted)]
-    {
-        specs.push((role, Spec::load(&root.join("bench-spec").join(format!("{s}.toml")))?));
+    for (role, s) in [
+        (Role::Ppo, &e.ppo),
+        (Role::Sac, &e.sac),
+        (Role::SacAblation, &e.sac_ablation),
+        (Role::Scripted, &e.scripted),
+    ] {
+        specs.push((
+            role,
+            Spec::load(&root.join("bench-spec").join(format!("{s}.toml")))?,
+        ));
     }
-    Ok(Profile { name: name.into(), seeds, specs })
+    Ok(Profile {
+        name: name.into(),
+        seeds,
+        specs,
+    })
 }
 
 /// The run folder of (spec, seed) under `out`.

@@ -26,14 +26,26 @@ impl Csv {
     pub fn read(path: &Path) -> Result<Csv> {
         let text = crate::io::read_to_string(path)?;
         let mut lines = text.lines();
-        let header = lines.next().unwrap_or("").split(',').map(str::to_string).collect();
-        let rows = lines.filter(|l| !l.is_empty()).map(|l| l.split(',').map(str::to_string).collect()).collect();
+        let header = lines
+            .next()
+            .unwrap_or("")
+            .split(',')
+            .map(str::to_string)
+            .collect();
+        let rows = lines
+            .filter(|l| !l.is_empty())
+            .map(|l| l.split(',').map(str::to_string).collect())
+            .collect();
         Ok(Csv { header, rows })
     }
     /// The numeric column `name` (NaN where unparsable); empty when absent.
     pub fn col(&self, name: &str) -> Vec<f64> {
         match self.header.iter().position(|h| h == name) {
-            Some(i) => self.rows.iter().map(|r| r.get(i).and_then(|c| c.parse().ok()).unwrap_or(f64::NAN)).collect(),
+            Some(i) => self
+                .rows
+                .iter()
+                .map(|r| r.get(i).and_then(|c| c.parse().ok()).unwrap_or(f64::NAN))
+                .collect(),
             None => Vec::new(),
         }
     }
@@ -90,7 +102,10 @@ impl PaperTable {
 pub fn load_paper_tables(root: &Path) -> Result<PaperTables> {
     let p = root.join("reports/paper-tables.toml");
     let t = crate::io::read_to_string(&p)?;
-    toml::from_str(&t).map_err(|e| Error::Parse { path: p, message: e.to_string() })
+    toml::from_str(&t).map_err(|e| Error::Parse {
+        path: p,
+        message: e.to_string(),
+    })
 }
 
 /// The per-checkpoint metrics of one learner spec over all seeds.
@@ -116,7 +131,11 @@ pub const TABLE_METRICS: [(&str, &str); 6] = [
 
 /// Reads `checkpoints.csv` of every seed of a learner spec.
 pub fn learner_data(out: &Path, spec: &Spec, seeds: &[u64]) -> Result<LearnerData> {
-    let mut d = LearnerData { checkpoints: Vec::new(), env_steps: Vec::new(), metrics: BTreeMap::new() };
+    let mut d = LearnerData {
+        checkpoints: Vec::new(),
+        env_steps: Vec::new(),
+        metrics: BTreeMap::new(),
+    };
     for (i, &s) in seeds.iter().enumerate() {
         let c = Csv::read(&run_dir(out, spec, s).join("checkpoints.csv"))?;
         if i == 0 {
@@ -125,7 +144,10 @@ pub fn learner_data(out: &Path, spec: &Spec, seeds: &[u64]) -> Result<LearnerDat
         }
         for (m, _) in TABLE_METRICS {
             let col = c.col(m);
-            let e = d.metrics.entry(m.to_string()).or_insert_with(|| vec![Vec::new(); d.checkpoints.len()]);
+            let e = d
+                .metrics
+                .entry(m.to_string())
+                .or_insert_with(|| vec![Vec::new(); d.checkpoints.len()]);
             for (k, v) in col.into_iter().enumerate().take(e.len()) {
                 e[k].push(v);
             }
@@ -251,7 +273,11 @@ pub fn to_html(title: &str, blocks: &[Block]) -> String {
                 s.push_str("</table>\n");
             }
             Block::Figure(p, c) => {
-                let _ = writeln!(s, "<figure><img src=\"{p}\" alt=\"{0}\"><figcaption>{0}</figcaption></figure>", html_escape(c));
+                let _ = writeln!(
+                    s,
+                    "<figure><img src=\"{p}\" alt=\"{0}\"><figcaption>{0}</figcaption></figure>",
+                    html_escape(c)
+                );
             }
             Block::List(items) => {
                 s.push_str("<ul>");
@@ -288,7 +314,12 @@ pub fn learner_table(d: &LearnerData, paper: Option<&PaperTable>, total: u32, un
     }
     if let Some(p) = paper {
         let mut r = vec![format!("Paper's checkpoint ({})", p.checkpoint_unit)];
-        r.extend(p.checkpoints.iter().take(d.checkpoints.len()).map(|c| format!("{c}")));
+        r.extend(
+            p.checkpoints
+                .iter()
+                .take(d.checkpoints.len())
+                .map(|c| format!("{c}")),
+        );
         rows.push(r);
     }
     Block::Table(h, rows)
@@ -306,7 +337,10 @@ pub struct Claim {
 }
 
 fn means(d: &LearnerData, m: &str) -> Vec<f64> {
-    d.metrics.get(m).map(|v| v.iter().map(|x| mean(x)).collect()).unwrap_or_default()
+    d.metrics
+        .get(m)
+        .map(|v| v.iter().map(|x| mean(x)).collect())
+        .unwrap_or_default()
 }
 
 /// The paper's claims, judged on our data (PPO and SAC learner data).
@@ -340,10 +374,21 @@ pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
     out.push(Claim {
         claim: "PPO passes all 7/7 waypoints at the final checkpoints".into(),
         supported: n >= 2 && wp[n - 2..].iter().all(|&w| w >= 7.0 - 1e-9),
-        evidence: format!("mean waypoints at the last two checkpoints: {:?}", wp.iter().rev().take(2).rev().map(|w| format!("{w:.2}")).collect::<Vec<_>>()),
+        evidence: format!(
+            "mean waypoints at the last two checkpoints: {:?}",
+            wp.iter()
+                .rev()
+                .take(2)
+                .rev()
+                .map(|w| format!("{w:.2}"))
+                .collect::<Vec<_>>()
+        ),
     });
     let dev = means(ppo, "avg_deviation_m");
-    let late_min = dev[pos.min(n.saturating_sub(1))..].iter().copied().fold(f64::INFINITY, f64::min);
+    let late_min = dev[pos.min(n.saturating_sub(1))..]
+        .iter()
+        .copied()
+        .fold(f64::INFINITY, f64::min);
     out.push(Claim {
         claim: "PPO's average deviation falls to about 0.06 m (paper 0.063–0.064 m; we accept 0.034–0.094 m)".into(),
         supported: (late_min - 0.064).abs() <= 0.03,
@@ -364,7 +409,10 @@ pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
     out.push(Claim {
         claim: "SAC passes at most 3 of 7 waypoints".into(),
         supported: swp.iter().all(|&w| w <= 3.0 + 1e-9),
-        evidence: format!("max mean waypoints passed: {:.2}", swp.iter().copied().fold(0.0, f64::max)),
+        evidence: format!(
+            "max mean waypoints passed: {:.2}",
+            swp.iter().copied().fold(0.0, f64::max)
+        ),
     });
     out
 }
@@ -382,7 +430,11 @@ pub struct ReportInputs<'a> {
 }
 
 fn spec_of(p: &Profile, role: Role) -> &Spec {
-    &p.specs.iter().find(|(r, _)| *r == role).expect("profile has every role").1
+    &p.specs
+        .iter()
+        .find(|(r, _)| *r == role)
+        .expect("profile has every role")
+        .1
 }
 
 /// Writes `report.md`, `index.html` and the figures into `inputs.out`.
@@ -399,7 +451,10 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
     let total = ppo_spec.duct.segments;
     let mut written = Vec::new();
     let mut b = Vec::new();
-    b.push(Block::Heading(1, format!("ductbench reproduction report — profile `{}`", prof.name)));
+    b.push(Block::Heading(
+        1,
+        format!("ductbench reproduction report — profile `{}`", prof.name),
+    ));
     b.push(Block::Para(format!(
         "Tayar et al., \"Autonomous UAV Flight Navigation in Confined Spaces: A Reinforcement Learning Approach\": Tables II and III \
          reproduced from fixed seeds ({} seeds: {}). Cells are our mean ± std over seeds, the paper's value in parentheses. \
@@ -407,15 +462,32 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
         prof.seeds.len(),
         prof.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
     )));
-    b.push(Block::Heading(2, format!("Table II — PPO (`{}`)", ppo_spec.name)));
+    b.push(Block::Heading(
+        2,
+        format!("Table II — PPO (`{}`)", ppo_spec.name),
+    ));
     b.push(learner_table(&ppo, Some(&paper.ppo), total, "updates"));
-    b.push(Block::Heading(2, format!("Table III — SAC with the paper's settings (`{}`)", sac_spec.name)));
+    b.push(Block::Heading(
+        2,
+        format!(
+            "Table III — SAC with the paper's settings (`{}`)",
+            sac_spec.name
+        ),
+    ));
     b.push(learner_table(&sac, Some(&paper.sac), total, "timesteps"));
-    b.push(Block::Heading(2, format!("SAC ablation: learning rate 3e-4 (`{}`)", abl_spec.name)));
-    b.push(Block::Para("The paper's §III-D leaves this run out; its 3e-2 is probably a typo for 3e-4.".into()));
+    b.push(Block::Heading(
+        2,
+        format!("SAC ablation: learning rate 3e-4 (`{}`)", abl_spec.name),
+    ));
+    b.push(Block::Para(
+        "The paper's §III-D leaves this run out; its 3e-2 is probably a typo for 3e-4.".into(),
+    ));
     b.push(learner_table(&abl, None, total, "timesteps"));
 
-    b.push(Block::Heading(2, format!("Reference: scripted pilot (`{}`)", scr_spec.name)));
+    b.push(Block::Heading(
+        2,
+        format!("Reference: scripted pilot (`{}`)", scr_spec.name),
+    ));
     let mut h = vec!["Metric".to_string()];
     let mut scripted_vals: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     for &s in &prof.seeds {
@@ -429,16 +501,32 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
         .iter()
         .map(|(m, l)| {
             let v = &scripted_vals[m];
-            vec![l.to_string(), format!("{} ± {}", fmt_val(m, mean(v), total), fmt_std(m, std(v)))]
+            vec![
+                l.to_string(),
+                format!("{} ± {}", fmt_val(m, mean(v), total), fmt_std(m, std(v))),
+            ]
         })
         .collect();
     b.push(Block::Table(h, rows));
 
-    b.push(Block::Heading(2, "Final checkpoint over seeds: mean, std, IQM and its bootstrap 95% CI".into()));
+    b.push(Block::Heading(
+        2,
+        "Final checkpoint over seeds: mean, std, IQM and its bootstrap 95% CI".into(),
+    ));
     let mut rows = Vec::new();
     for (label, d) in [("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)] {
-        for (m, ml) in [TABLE_METRICS[0], TABLE_METRICS[1], TABLE_METRICS[2], TABLE_METRICS[4]] {
-            let v = d.metrics.get(m).and_then(|x| x.last()).cloned().unwrap_or_default();
+        for (m, ml) in [
+            TABLE_METRICS[0],
+            TABLE_METRICS[1],
+            TABLE_METRICS[2],
+            TABLE_METRICS[4],
+        ] {
+            let v = d
+                .metrics
+                .get(m)
+                .and_then(|x| x.last())
+                .cloned()
+                .unwrap_or_default();
             let key = crate::hash::fnv1a64(format!("{label}/{m}").as_bytes());
             let s = summarize(&v, key);
             rows.push(vec![
@@ -452,28 +540,57 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
         }
     }
     b.push(Block::Table(
-        ["Learner", "Metric", "Mean", "Std", "IQM", "IQM 95% CI"].iter().map(|s| s.to_string()).collect(),
+        ["Learner", "Metric", "Mean", "Std", "IQM", "IQM 95% CI"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
         rows,
     ));
 
-    b.push(Block::Heading(2, "The paper's claims, checked against our data".into()));
+    b.push(Block::Heading(
+        2,
+        "The paper's claims, checked against our data".into(),
+    ));
     let cl = claims(&ppo, &sac);
     b.push(Block::Table(
         vec!["Claim".into(), "Our runs".into(), "Evidence".into()],
         cl.iter()
-            .map(|c| vec![c.claim.clone(), if c.supported { "**supported**".into() } else { "**not supported**".into() }, c.evidence.clone()])
+            .map(|c| {
+                vec![
+                    c.claim.clone(),
+                    if c.supported {
+                        "**supported**".into()
+                    } else {
+                        "**not supported**".into()
+                    },
+                    c.evidence.clone(),
+                ]
+            })
             .collect(),
     ));
 
     // Figures.
     let fig = out.join("figures");
     let mut curves = Vec::new();
-    for (m, label) in [("avg_reward", "average return"), ("avg_waypoints_passed", "waypoints passed"), ("avg_collisions", "collisions / episode")] {
+    for (m, label) in [
+        ("avg_reward", "average return"),
+        ("avg_waypoints_passed", "waypoints passed"),
+        ("avg_collisions", "collisions / episode"),
+    ] {
         let series: Vec<crate::plot::Series> = [("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)]
             .iter()
-            .map(|(l, d)| crate::plot::Series { label: l.to_string(), x: d.env_steps.clone(), ys: d.metrics[m].clone() })
+            .map(|(l, d)| crate::plot::Series {
+                label: l.to_string(),
+                x: d.env_steps.clone(),
+                ys: d.metrics[m].clone(),
+            })
             .collect();
-        let svg = crate::plot::curves_svg(&format!("{label} vs env steps (mean, min–max band over seeds)"), "env steps", label, &series);
+        let svg = crate::plot::curves_svg(
+            &format!("{label} vs env steps (mean, min–max band over seeds)"),
+            "env steps",
+            label,
+            &series,
+        );
         let name = format!("curve-{m}.svg");
         crate::io::write_atomic(&fig.join(&name), svg.as_bytes())?;
         written.push(fig.join(&name));
@@ -481,14 +598,26 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
     }
     b.push(Block::Heading(2, "Learning curves".into()));
     for (name, label) in &curves {
-        b.push(Block::Figure(format!("figures/{name}"), format!("Evaluation {label} at the checkpoints vs env steps")));
+        b.push(Block::Figure(
+            format!("figures/{name}"),
+            format!("Evaluation {label} at the checkpoints vs env steps"),
+        ));
     }
-    b.push(Block::Heading(2, "Best trajectories (paper Figs. 4 and 5)".into()));
+    b.push(Block::Heading(
+        2,
+        "Best trajectories (paper Figs. 4 and 5)".into(),
+    ));
     for (role, d, label) in [(Role::Ppo, &ppo, "PPO"), (Role::Sac, &sac, "SAC")] {
         let spec = spec_of(prof, role);
         if let Some((seed, ck)) = best_run(d, &prof.seeds) {
             let file = format!("best-{}.svg", label.to_lowercase());
-            match crate::train::best_trajectory_svg(spec, &run_dir(out, spec, seed), seed, ck, &format!("{label} best: seed {seed}, checkpoint {ck}")) {
+            match crate::train::best_trajectory_svg(
+                spec,
+                &run_dir(out, spec, seed),
+                seed,
+                ck,
+                &format!("{label} best: seed {seed}, checkpoint {ck}"),
+            ) {
                 Ok(svg) => {
                     crate::io::write_atomic(&fig.join(&file), svg.as_bytes())?;
                     written.push(fig.join(&file));
@@ -504,9 +633,15 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
     b.push(Block::Heading(2, "Provenance".into()));
     let mut prov = inputs.provenance.clone();
     for (r, s) in &prof.specs {
-        prov.push((format!("spec {} ({})", s.name, r.label()), format!("hash {}", s.hash())));
+        prov.push((
+            format!("spec {} ({})", s.name, r.label()),
+            format!("hash {}", s.hash()),
+        ));
     }
-    b.push(Block::Table(vec!["Item".into(), "Value".into()], prov.into_iter().map(|(k, v)| vec![k, v]).collect()));
+    b.push(Block::Table(
+        vec!["Item".into(), "Value".into()],
+        prov.into_iter().map(|(k, v)| vec![k, v]).collect(),
+    ));
 
     let md = to_markdown(&b);
     let html = to_html(&format!("ductbench report — {}", prof.name), &b);

@@ -79,12 +79,18 @@ impl SacConfig {
         v.int_range(&format!("{at}.num_envs"), self.num_envs as u64, 1, 65535);
         v.int_range(&format!("{at}.timesteps"), self.timesteps, 1, 1_000_000_000);
         let sorted = self.checkpoints.windows(2).all(|w| w[0] < w[1]);
-        let inside = self.checkpoints.iter().all(|&c| c >= 1 && c <= self.timesteps);
+        let inside = self
+            .checkpoints
+            .iter()
+            .all(|&c| c >= 1 && c <= self.timesteps);
         v.check(
             &format!("{at}.checkpoints"),
             !self.checkpoints.is_empty() && sorted && inside,
             format!("{:?}", self.checkpoints),
-            format!("a non-empty, strictly increasing list of timesteps in 1..={}", self.timesteps),
+            format!(
+                "a non-empty, strictly increasing list of timesteps in 1..={}",
+                self.timesteps
+            ),
         );
         v.check(
             &format!("{at}.hidden"),
@@ -92,16 +98,42 @@ impl SacConfig {
             format!("{:?}", self.hidden),
             "a non-empty list of layer sizes in 1..=4096",
         );
-        v.int_range(&format!("{at}.buffer_size"), self.buffer_size, 1, 100_000_000);
-        v.int_range(&format!("{at}.batch_size"), self.batch_size as u64, 1, 1 << 20);
-        v.int_range(&format!("{at}.gradient_steps"), self.gradient_steps as u64, 0, 1000);
+        v.int_range(
+            &format!("{at}.buffer_size"),
+            self.buffer_size,
+            1,
+            100_000_000,
+        );
+        v.int_range(
+            &format!("{at}.batch_size"),
+            self.batch_size as u64,
+            1,
+            1 << 20,
+        );
+        v.int_range(
+            &format!("{at}.gradient_steps"),
+            self.gradient_steps as u64,
+            0,
+            1000,
+        );
         v.range(&format!("{at}.gamma"), self.gamma, 0.0, 1.0, "");
         v.range(&format!("{at}.polyak"), self.polyak, 0.0, 1.0, "");
-        v.range_open_lo(&format!("{at}.learning_rate"), self.learning_rate, 0.0, 1.0, "");
+        v.range_open_lo(
+            &format!("{at}.learning_rate"),
+            self.learning_rate,
+            0.0,
+            1.0,
+            "",
+        );
         v.positive(&format!("{at}.initial_entropy"), self.initial_entropy, "");
         v.finite(&format!("{at}.target_entropy"), self.target_entropy);
         v.non_negative(&format!("{at}.grad_norm_clip"), self.grad_norm_clip, "");
         let [a, b] = self.log_std_bounds;
-        v.check(&format!("{at}.log_std_bounds"), a < b, format!("[{a}, {b}]"), "min < max");
+        v.check(
+            &format!("{at}.log_std_bounds"),
+            a < b,
+            format!("[{a}, {b}]"),
+            "min < max",
+        );
     }
 }

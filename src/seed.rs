@@ -58,8 +58,16 @@ impl StreamId {
     /// # Panics
     /// If `env >= 2^16` or `episode >= 2^40` (the address would alias another stream).
     pub fn pack(self) -> u64 {
-        assert!(self.env < (1 << 16), "env index {} out of range (< 65536)", self.env);
-        assert!(self.episode < (1 << 40), "episode index {} out of range (< 2^40)", self.episode);
+        assert!(
+            self.env < (1 << 16),
+            "env index {} out of range (< 65536)",
+            self.env
+        );
+        assert!(
+            self.episode < (1 << 40),
+            "episode index {} out of range (< 2^40)",
+            self.episode
+        );
         ((self.component as u64) << 56) | ((self.env as u64) << 40) | self.episode
     }
 }
@@ -72,7 +80,14 @@ pub struct Stream {
 
 /// The stream at `(component, env, episode)` under `master`.
 pub fn stream(master: u64, component: Component, env: u32, episode: u64) -> Stream {
-    Stream::new(master, StreamId { component, env, episode })
+    Stream::new(
+        master,
+        StreamId {
+            component,
+            env,
+            episode,
+        },
+    )
 }
 
 impl Stream {

@@ -91,7 +91,10 @@ impl Spec {
         v.check(
             "name",
             !self.name.is_empty()
-                && self.name.bytes().all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-'),
+                && self
+                    .name
+                    .bytes()
+                    .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-'),
             format!("{:?}", self.name),
             "a non-empty name of lowercase letters, digits and '-'",
         );
@@ -133,11 +136,20 @@ pub struct Validator {
 impl Validator {
     /// A validator for the file at `path` (used in messages).
     pub fn new(path: &Path) -> Self {
-        Validator { path: path.to_path_buf(), first: None }
+        Validator {
+            path: path.to_path_buf(),
+            first: None,
+        }
     }
 
     /// Records a problem at `field` unless `ok`.
-    pub fn check(&mut self, field: &str, ok: bool, value: impl Display, allowed: impl Into<String>) {
+    pub fn check(
+        &mut self,
+        field: &str,
+        ok: bool,
+        value: impl Display,
+        allowed: impl Into<String>,
+    ) {
         if !ok && self.first.is_none() {
             self.first = Some(Error::Invalid {
                 path: self.path.clone(),
@@ -150,27 +162,52 @@ impl Validator {
 
     /// `lo <= x <= hi` and finite.
     pub fn range(&mut self, field: &str, x: f64, lo: f64, hi: f64, unit: &str) {
-        self.check(field, x.is_finite() && x >= lo && x <= hi, x, format!("allowed [{lo}, {hi}] {unit}"));
+        self.check(
+            field,
+            x.is_finite() && x >= lo && x <= hi,
+            x,
+            format!("allowed [{lo}, {hi}] {unit}"),
+        );
     }
 
     /// `lo < x <= hi` and finite.
     pub fn range_open_lo(&mut self, field: &str, x: f64, lo: f64, hi: f64, unit: &str) {
-        self.check(field, x.is_finite() && x > lo && x <= hi, x, format!("allowed ({lo}, {hi}] {unit}"));
+        self.check(
+            field,
+            x.is_finite() && x > lo && x <= hi,
+            x,
+            format!("allowed ({lo}, {hi}] {unit}"),
+        );
     }
 
     /// `x > 0` and finite.
     pub fn positive(&mut self, field: &str, x: f64, unit: &str) {
-        self.check(field, x.is_finite() && x > 0.0, x, format!("must be > 0 {unit}"));
+        self.check(
+            field,
+            x.is_finite() && x > 0.0,
+            x,
+            format!("must be > 0 {unit}"),
+        );
     }
 
     /// `x >= 0` and finite.
     pub fn non_negative(&mut self, field: &str, x: f64, unit: &str) {
-        self.check(field, x.is_finite() && x >= 0.0, x, format!("must be >= 0 {unit}"));
+        self.check(
+            field,
+            x.is_finite() && x >= 0.0,
+            x,
+            format!("must be >= 0 {unit}"),
+        );
     }
 
     /// Integer in `lo..=hi`.
     pub fn int_range(&mut self, field: &str, x: u64, lo: u64, hi: u64) {
-        self.check(field, x >= lo && x <= hi, x, format!("allowed integers {lo}..={hi}"));
+        self.check(
+            field,
+            x >= lo && x <= hi,
+            x,
+            format!("allowed integers {lo}..={hi}"),
+        );
     }
 
     /// Finite.

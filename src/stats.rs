@@ -68,7 +68,14 @@ pub fn summarize(xs: &[f64], key: u64) -> Summary {
     let n = xs.len();
     let (mean, std, iqm_v) = (mean(xs), std(xs), iqm(xs));
     if n == 0 {
-        return Summary { n, mean, std, iqm: iqm_v, ci_lo: f64::NAN, ci_hi: f64::NAN };
+        return Summary {
+            n,
+            mean,
+            std,
+            iqm: iqm_v,
+            ci_lo: f64::NAN,
+            ci_hi: f64::NAN,
+        };
     }
     let mut s = stream(key, Component::Bootstrap, 0, 0);
     let mut boots = Vec::with_capacity(BOOTSTRAP_RESAMPLES);
@@ -81,7 +88,14 @@ pub fn summarize(xs: &[f64], key: u64) -> Summary {
     }
     boots.sort_by(f64::total_cmp);
     let q = |p: f64| boots[((p * (BOOTSTRAP_RESAMPLES - 1) as f64).round()) as usize];
-    Summary { n, mean, std, iqm: iqm_v, ci_lo: q(0.025), ci_hi: q(0.975) }
+    Summary {
+        n,
+        mean,
+        std,
+        iqm: iqm_v,
+        ci_lo: q(0.025),
+        ci_hi: q(0.975),
+    }
 }
 
 #[cfg(test)]
@@ -95,12 +109,18 @@ mod tests {
         // n = 4: middle two values.
         assert_eq!(iqm(&[10.0, 1.0, 3.0, 2.0]), 2.5);
         // n = 5: cut at 1.25 and 3.75 -> 0.75·x1 + x2 + 0.75·x3 over 2.5 (sorted 1..5).
-        assert!((iqm(&[5.0, 4.0, 3.0, 2.0, 1.0]) - (0.75 * 2.0 + 3.0 + 0.75 * 4.0) / 2.5).abs() < 1e-15);
+        assert!(
+            (iqm(&[5.0, 4.0, 3.0, 2.0, 1.0]) - (0.75 * 2.0 + 3.0 + 0.75 * 4.0) / 2.5).abs() < 1e-15
+        );
         assert_eq!(iqm(&[7.0]), 7.0);
         let s = summarize(&[1.0, 2.0, 3.0, 4.0, 100.0], 1);
         assert!(s.ci_lo <= s.iqm && s.iqm <= s.ci_hi, "{s:?}");
         assert!(s.ci_hi < 100.0);
-        assert_eq!(s, summarize(&[1.0, 2.0, 3.0, 4.0, 100.0], 1), "deterministic");
+        assert_eq!(
+            s,
+            summarize(&[1.0, 2.0, 3.0, 4.0, 100.0], 1),
+            "deterministic"
+        );
         let c = summarize(&[3.0, 3.0, 3.0], 9);
         assert_eq!((c.ci_lo, c.ci_hi, c.std), (3.0, 3.0, 0.0));
     }

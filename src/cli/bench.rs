@@ -48,14 +48,21 @@ pub enum BenchWhat {
 /// Runs `ductbench bench`.
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.what {
-        BenchWhat::Env { spec, envs, steps, format } => bench_env(&spec, envs, steps, format == "json"),
+        BenchWhat::Env {
+            spec,
+            envs,
+            steps,
+            format,
+        } => bench_env(&spec, envs, steps, format == "json"),
         BenchWhat::Nn { quick, format } => crate::nn::bench::run_bench(format == "json", quick),
     }
 }
 
 fn bench_env(spec: &std::path::Path, n: usize, steps: usize, json: bool) -> Result<()> {
     if n == 0 || n >= 65536 {
-        return Err(crate::error::Error::Usage(format!("--envs {n}: allowed 1..=65535")));
+        return Err(crate::error::Error::Usage(format!(
+            "--envs {n}: allowed 1..=65535"
+        )));
     }
     let spec = Spec::load(spec)?;
     let env = DuctFlight::new(&spec);
@@ -73,17 +80,30 @@ fn bench_env(spec: &std::path::Path, n: usize, steps: usize, json: bool) -> Resu
         }
         let secs = t0.elapsed().as_secs_f64();
         let sps = (n * steps) as f64 / secs;
-        rows.push((threads, sps, secs * 1e9 / (n * steps) as f64 * threads as f64));
+        rows.push((
+            threads,
+            sps,
+            secs * 1e9 / (n * steps) as f64 * threads as f64,
+        ));
     }
     if json {
         let cases: Vec<String> = rows
             .iter()
             .map(|(t, s, ns)| format!("{{\"threads\":{t},\"env_steps_per_s\":{s:.0},\"ns_per_env_step_per_thread\":{ns:.1}}}"))
             .collect();
-        println!("{{\"envs\":{n},\"steps\":{steps},\"cases\":[{}]}}", cases.join(","));
+        println!(
+            "{{\"envs\":{n},\"steps\":{steps},\"cases\":[{}]}}",
+            cases.join(",")
+        );
     } else {
-        println!("batch env, {n} envs, random actions, {steps} batch steps, spec {}", spec.name);
-        println!("{:>8} {:>16} {:>22}", "threads", "env steps/s", "ns/env step/thread");
+        println!(
+            "batch env, {n} envs, random actions, {steps} batch steps, spec {}",
+            spec.name
+        );
+        println!(
+            "{:>8} {:>16} {:>22}",
+            "threads", "env steps/s", "ns/env step/thread"
+        );
         for (t, s, ns) in &rows {
             println!("{t:>8} {:>16.0} {ns:>22.1}", s);
         }

@@ -66,7 +66,14 @@ pub fn load_policy(name: &str, spec: &Spec) -> Result<Box<dyn Policy>> {
 
 /// Flies `episodes` and writes the four outputs into `out` (eval.csv last, so its presence
 /// marks a complete folder).
-pub fn fly_to_dir(spec: &Spec, seed: u64, policy: &dyn Policy, episodes: &[u64], out: &Path, label: &str) -> Result<()> {
+pub fn fly_to_dir(
+    spec: &Spec,
+    seed: u64,
+    policy: &dyn Policy,
+    episodes: &[u64],
+    out: &Path,
+    label: &str,
+) -> Result<()> {
     let env = DuctFlight::new(spec);
     let hash = spec.hash();
     let mut rows: Vec<TrajRow> = Vec::new();
@@ -75,7 +82,14 @@ pub fn fly_to_dir(spec: &Spec, seed: u64, policy: &dyn Policy, episodes: &[u64],
 
     let ducts: Vec<DuctRecord> = episodes
         .iter()
-        .map(|&e| DuctRecord::new(&env.duct_for(&EpisodeKey::eval(seed, e)), &hash, seed, e as u32))
+        .map(|&e| {
+            DuctRecord::new(
+                &env.duct_for(&EpisodeKey::eval(seed, e)),
+                &hash,
+                seed,
+                e as u32,
+            )
+        })
         .collect();
     let mut json = serde_json::to_string_pretty(&ducts).expect("ducts serialise");
     json.push('\n');
@@ -84,12 +98,23 @@ pub fn fly_to_dir(spec: &Spec, seed: u64, policy: &dyn Policy, episodes: &[u64],
     for r in &rows {
         traj.push_str(&r.csv());
     }
-    let svg = best_episode_svg(&env, seed, episodes, &results, &rows, &format!("{} · policy {label}", spec.name));
+    let svg = best_episode_svg(
+        &env,
+        seed,
+        episodes,
+        &results,
+        &rows,
+        &format!("{} · policy {label}", spec.name),
+    );
 
     let mut eval = String::from("policy,episodes,");
     eval.push_str(&Metrics::header());
     eval.push('\n');
-    eval.push_str(&format!("{label},{},{}\n", episodes.len(), metrics.csv(&hash)));
+    eval.push_str(&format!(
+        "{label},{},{}\n",
+        episodes.len(),
+        metrics.csv(&hash)
+    ));
 
     write_atomic(&out.join("ducts.json"), json.as_bytes())?;
     write_atomic(&out.join("trajectories.csv"), traj.as_bytes())?;
@@ -107,11 +132,25 @@ pub fn best_episode_svg(
     rows: &[TrajRow],
     title: &str,
 ) -> String {
-    let best = (0..results.len()).fold(0, |b, i| if results[i].ret > results[b].ret { i } else { b });
+    let best = (0..results.len()).fold(0, |b, i| {
+        if results[i].ret > results[b].ret {
+            i
+        } else {
+            b
+        }
+    });
     let ep = episodes[best];
     let duct = env.duct_for(&EpisodeKey::eval(seed, ep));
-    let pts: Vec<_> = rows.iter().filter(|r| r.episode == ep).map(|r| r.state.p).collect();
-    let speeds: Vec<f64> = rows.iter().filter(|r| r.episode == ep).map(|r| r.state.v.norm()).collect();
+    let pts: Vec<_> = rows
+        .iter()
+        .filter(|r| r.episode == ep)
+        .map(|r| r.state.p)
+        .collect();
+    let speeds: Vec<f64> = rows
+        .iter()
+        .filter(|r| r.episode == ep)
+        .map(|r| r.state.v.norm())
+        .collect();
     let r = &results[best];
     let opts = SvgOptions {
         title: format!(
@@ -123,5 +162,12 @@ pub fn best_episode_svg(
         ),
         ..SvgOptions::default()
     };
-    duct_svg(&duct, &opts, &[Overlay { points: &pts, values: &speeds }])
+    duct_svg(
+        &duct,
+        &opts,
+        &[Overlay {
+            points: &pts,
+            values: &speeds,
+        }],
+    )
 }

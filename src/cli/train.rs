@@ -8,5 +8,7 @@ pub struct TrainArgs {}
 
 /// Runs `ductbench train`.
 pub fn run(_args: TrainArgs) -> Result<()> {
-    Err(Error::Usage("`ductbench train` is not implemented yet".into()))
+    Err(Error::Usage(
+        "`ductbench train` is not implemented yet".into(),
+    ))
 }
