@@ -1,4 +1,22 @@
 //! PPO as skrl 1.4.3 does it (SPEC §6, research/algo.md §1).
+//!
+//! [`PpoConfig`] holds every hyperparameter (a bench-spec `[ppo]` section); [`PpoLearner`]
+//! collects rollouts over a [`crate::batch::VecEnv`] and runs skrl's update; [`algo`] has the
+//! pure pieces (GAE, KL-adaptive learning rate, loss and gradient); [`crate::train`] drives a
+//! whole run with checkpoints and resume.
+//!
+//! Divergences from skrl 1.4.3, all deliberate and documented where they are made:
+//! reductions (losses, GAE, advantage statistics, KL means, log-probabilities) are f64 sums in
+//! index order where skrl uses f32 tensors; `time_limit_bootstrap` adds `γ·V(final_obs)` (the
+//! value of the state the time limit cut) where skrl adds `γ·V(s_t)`.
+
+pub mod algo;
+pub(crate) mod codec;
+pub mod learner;
+pub mod net;
+
+pub use algo::{KlAdaptiveLr, LossParts, Minibatch, ParamLayout};
+pub use learner::{PpoLearner, UpdateStats};
 
 use crate::spec::Validator;
 use serde::{Deserialize, Serialize};
@@ -54,8 +72,12 @@ pub struct PpoConfig {
     pub initial_log_std: f64,
     /// Log-std clamp [min, max] (skrl [−20, 2]).
     pub log_std_bounds: [f64; 2],
-    /// Bootstrap truncated episodes with the value of the final observation (skrl false).
+    /// Bootstrap truncated episodes: `r += γ·V(final_obs)` on time-limit steps (skrl false;
+    /// skrl uses the value of the current state instead of the final observation's).
     pub time_limit_bootstrap: bool,
+    /// skrl's `kl_threshold` early stop: leave an epoch's minibatch loop when a minibatch's KL
+    /// (before its step) exceeds this (skrl 0 = off).
+    pub kl_early_stop: f64,
     /// RunningStandardScaler on observations (true).
     pub state_preprocessor: bool,
     /// RunningStandardScaler on values (true).
@@ -89,6 +111,7 @@ impl Default for PpoConfig {
             initial_log_std: 0.0,
             log_std_bounds: [-20.0, 2.0],
             time_limit_bootstrap: false,
+            kl_early_stop: 0.0,
             state_preprocessor: true,
             value_preprocessor: true,
         }
@@ -136,6 +159,7 @@ impl PpoConfig {
         v.non_negative(&format!("{at}.grad_norm_clip"), self.grad_norm_clip, "");
         v.non_negative(&format!("{at}.value_loss_scale"), self.value_loss_scale, "");
         v.non_negative(&format!("{at}.entropy_loss_scale"), self.entropy_loss_scale, "");
+        v.non_negative(&format!("{at}.kl_early_stop"), self.kl_early_stop, "");
         let [a, b] = self.log_std_bounds;
         v.check(&format!("{at}.log_std_bounds"), a < b, format!("[{a}, {b}]"), "min < max");
         v.range(&format!("{at}.initial_log_std"), self.initial_log_std, a, b, "");

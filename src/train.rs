@@ -1,0 +1,285 @@
+//! The generic PPO training driver: a run directory with checkpoints, resume and CSVs.
+//!
+//! Files written under `out_dir` (every write atomic, via [`write_atomic`]):
+//!
+//! * `train.csv` — one row per update: `update, env_steps, mean_return, episodes, policy_loss,
+//!   value_loss, entropy_loss, kl, learning_rate, std` (see [`UpdateStats`]; `mean_return` and
+//!   `std` with [`f6`], losses, KL and learning rate with [`e9`]).
+//! * `checkpoints.csv` — one row per checkpoint: `checkpoint, env_steps`, then the evaluator's
+//!   columns in the order it returns them. `checkpoint` is the update index k.
+//! * `ckpt-<k>.policy` — the deterministic mean-action [`MeanPolicy`] (load with
+//!   [`MeanPolicy::load`]).
+//! * `ckpt-<k>.state` — everything needed to resume byte-identically: the learner (parameters,
+//!   Adam moments and step, learning rate, both scalers, episode returns), the batch env's
+//!   states and episode counters, and the three CSVs' text up to update k. Noise and shuffle
+//!   streams are addressed by update index, so no stream position needs storing.
+//! * `timing.csv` — per update: wall-clock seconds and env steps/s (the only file that
+//!   differs between identical runs).
+//! * `done` — written last; its presence marks a complete run ([`is_complete`]).
+//!
+//! Same env + config + seed ⇒ the same bytes in every file but `timing.csv`, for any thread
+//! count, and for a run resumed from any checkpoint (`resume`).
+
+use crate::batch::VecEnv;
+use crate::env::Env;
+use crate::error::{Error, Result};
+use crate::io::{e9, f6, write_atomic};
+use crate::policy::MeanPolicy;
+use crate::ppo::codec::{get_value, put_value, Reader, Writer};
+use crate::ppo::{PpoConfig, PpoLearner, UpdateStats};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Magic of `ckpt-<k>.state`.
+pub const STATE_MAGIC: &[u8; 8] = b"DBPPOST1";
+
+/// Header of `train.csv`.
+pub const TRAIN_HEADER: &str =
+    "update,env_steps,mean_return,episodes,policy_loss,value_loss,entropy_loss,kl,learning_rate,std";
+/// Header of `timing.csv`.
+pub const TIMING_HEADER: &str = "update,env_steps,rollout_s,learn_s,update_s,env_steps_per_s";
+
+/// How to run.
+#[derive(Clone, Debug)]
+pub struct TrainOptions {
+    /// The run directory (created if missing).
+    pub out_dir: PathBuf,
+    /// Threads for the batch env (results do not depend on it); ≥ 1.
+    pub threads: usize,
+    /// Continue from the last complete checkpoint in `out_dir` (a fresh start if none; a
+    /// no-op if the run is complete). Without it, a directory holding a run is refused.
+    pub resume: bool,
+    /// Show the progress bar on stderr.
+    pub progress: bool,
+    /// Test hook: return after this update as a killed process would (no `done` marker,
+    /// rows after the last checkpoint already written).
+    pub stop_after_update: Option<u32>,
+}
+
+impl TrainOptions {
+    /// Defaults: 1 thread, no resume, no progress bar, no stop.
+    pub fn new(out_dir: impl Into<PathBuf>) -> Self {
+        TrainOptions { out_dir: out_dir.into(), threads: 1, resume: false, progress: false, stop_after_update: None }
+    }
+}
+
+/// The evaluator hook: called at each checkpoint with the mean-action policy and the update
+/// index; returns `(column, value)` pairs appended to `checkpoints.csv` after
+/// `checkpoint,env_steps`. Values must be formatted deterministically (e.g. [`f6`]); the
+/// columns must be the same at every checkpoint.
+pub type Evaluator<'a> = dyn FnMut(&MeanPolicy, u32) -> Vec<(String, String)> + 'a;
+
+/// What a call to [`train_ppo`] did.
+#[derive(Clone, Debug, PartialEq)]
+pub struct TrainSummary {
+    /// The checkpoint resumed from, if any.
+    pub resumed_from: Option<u32>,
+    /// Updates run by this call.
+    pub updates_run: u32,
+    /// The last update's statistics (None if no update ran).
+    pub last: Option<UpdateStats>,
+    /// The run is complete (`done` written, or already there).
+    pub complete: bool,
+}
+
+/// `true` when `dir` holds a complete run (its `done` marker exists).
+pub fn is_complete(dir: &Path) -> bool {
+    dir.join("done").is_file()
+}
+
+/// `ckpt-<k>.<ext>` in `dir`.
+pub fn checkpoint_path(dir: &Path, k: u32, ext: &str) -> PathBuf {
+    dir.join(format!("ckpt-{k}.{ext}"))
+}
+
+/// The checkpoint indices with a `ckpt-<k>.state` file in `dir`, ascending.
+pub fn checkpoints_in(dir: &Path) -> Vec<u32> {
+    let mut ks: Vec<u32> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter_map(|e| {
+            let name = e.file_name().into_string().ok()?;
+            name.strip_prefix("ckpt-")?.strip_suffix(".state")?.parse().ok()
+        })
+        .collect();
+    ks.sort_unstable();
+    ks
+}
+
+struct Texts {
+    train: String,
+    checkpoints: String,
+    timing: String,
+}
+
+fn train_row(s: &UpdateStats) -> String {
+    format!(
+        "{},{},{},{},{},{},{},{},{},{}\n",
+        s.update,
+        s.env_steps,
+        f6(s.mean_return),
+        s.episodes,
+        e9(s.policy_loss),
+        e9(s.value_loss),
+        e9(s.entropy_loss),
+        e9(s.kl),
+        e9(s.lr),
+        f6(s.std)
+    )
+}
+
+fn save_state<E: Env>(path: &Path, k: u32, learner: &PpoLearner, venv: &VecEnv<'_, E>, t: &Texts) -> Result<()> {
+    let mut w = Writer::default();
+    w.magic(STATE_MAGIC);
+    w.u32(k);
+    learner.put(&mut w);
+    w.u64(venv.len() as u64);
+    for s in venv.states() {
+        put_value(&mut w, s)?;
+    }
+    w.u64s(venv.episodes());
+    w.str(&t.train);
+    w.str(&t.checkpoints);
+    w.str(&t.timing);
+    write_atomic(path, &w.finish())
+}
+
+fn load_state<E: Env>(path: &Path, k: u32, learner: &mut PpoLearner, venv: &mut VecEnv<'_, E>) -> Result<Texts> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Read { path: path.to_path_buf(), source })?;
+    let mut r = Reader::new(&bytes, path, STATE_MAGIC)?;
+    if r.u32()? != k {
+        return Err(r.err("checkpoint index does not match the file name"));
+    }
+    learner.get(&mut r)?;
+    if learner.updates_done != k {
+        return Err(r.err("learner update count does not match the checkpoint"));
+    }
+    let n = r.u64()? as usize;
+    if n != venv.len() {
+        return Err(r.err("env count differs"));
+    }
+    let mut states = Vec::with_capacity(n);
+    for _ in 0..n {
+        states.push(get_value::<E::State>(&mut r)?);
+    }
+    let episodes = r.u64s()?;
+    if episodes.len() != n {
+        return Err(r.err("episode counter count differs"));
+    }
+    venv.restore(states, episodes);
+    let t = Texts { train: r.string()?, checkpoints: r.string()?, timing: r.string()? };
+    r.end()?;
+    Ok(t)
+}
+
+/// Trains PPO on `env` with `cfg` under master seed `seed`, writing the run directory described
+/// in the module docs and calling `evaluator` at each of `cfg.checkpoints`. `cfg` must be
+/// valid (`PpoConfig::validate`).
+pub fn train_ppo<E: Env>(
+    env: &E,
+    cfg: &PpoConfig,
+    seed: u64,
+    opts: &TrainOptions,
+    evaluator: &mut Evaluator<'_>,
+) -> Result<TrainSummary> {
+    let dir = &opts.out_dir;
+    if is_complete(dir) && opts.resume {
+        return Ok(TrainSummary { resumed_from: None, updates_run: 0, last: None, complete: true });
+    }
+    let existing = checkpoints_in(dir);
+    if !opts.resume && (is_complete(dir) || !existing.is_empty()) {
+        return Err(Error::Usage(format!(
+            "{} already holds a run; pass --resume to continue it or choose an empty directory",
+            dir.display()
+        )));
+    }
+    std::fs::create_dir_all(dir).map_err(|source| Error::Write { path: dir.clone(), source })?;
+
+    let mut learner = PpoLearner::new(cfg, env.obs_dim(), env.act_dim(), seed);
+    let mut venv = VecEnv::new(env, cfg.num_envs as usize, seed, opts.threads);
+    let mut texts = Texts {
+        train: format!("{TRAIN_HEADER}\n"),
+        checkpoints: String::new(),
+        timing: format!("{TIMING_HEADER}\n"),
+    };
+    let mut resumed_from = None;
+    if let Some(&k) = existing.last() {
+        texts = load_state(&checkpoint_path(dir, k, "state"), k, &mut learner, &mut venv)?;
+        resumed_from = Some(k);
+        write_atomic(&dir.join("train.csv"), texts.train.as_bytes())?;
+        write_atomic(&dir.join("checkpoints.csv"), texts.checkpoints.as_bytes())?;
+        write_atomic(&dir.join("timing.csv"), texts.timing.as_bytes())?;
+    }
+
+    let start = learner.updates_done;
+    let bar = if opts.progress {
+        indicatif::ProgressBar::new(cfg.updates as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{bar:30} update {pos}/{len} {msg} elapsed {elapsed} ETA {eta}")
+            .expect("valid template"),
+    );
+    bar.set_position(start as u64);
+    bar.reset_eta();
+    let mut last = None;
+    let mut header: Option<Vec<String>> = None;
+    for u in start + 1..=cfg.updates {
+        let t0 = Instant::now();
+        let stats = learner.update(&mut venv);
+        let secs = t0.elapsed().as_secs_f64();
+        texts.train.push_str(&train_row(&stats));
+        let batch = cfg.rollout_steps as f64 * cfg.num_envs as f64;
+        texts.timing.push_str(&format!(
+            "{},{},{},{},{},{}\n",
+            u,
+            stats.env_steps,
+            f6(stats.rollout_s),
+            f6(stats.learn_s),
+            f6(secs),
+            f6(batch / secs.max(1e-9))
+        ));
+        if cfg.checkpoints.contains(&u) {
+            let policy = learner.mean_policy();
+            let cols = evaluator(&policy, u);
+            let names: Vec<String> = cols.iter().map(|(n, _)| n.clone()).collect();
+            if texts.checkpoints.is_empty() {
+                texts.checkpoints = format!("checkpoint,env_steps{}\n", names.iter().map(|n| format!(",{n}")).collect::<String>());
+            }
+            let stored = header.get_or_insert_with(|| {
+                texts.checkpoints.lines().next().unwrap_or("").split(',').skip(2).map(str::to_string).collect()
+            });
+            if *stored != names {
+                return Err(Error::CheckFailed(format!(
+                    "evaluator columns {names:?} differ from checkpoints.csv's {stored:?}"
+                )));
+            }
+            texts.checkpoints.push_str(&format!(
+                "{},{}{}\n",
+                u,
+                stats.env_steps,
+                cols.iter().map(|(_, v)| format!(",{v}")).collect::<String>()
+            ));
+            policy.save(&checkpoint_path(dir, u, "policy"))?;
+            save_state(&checkpoint_path(dir, u, "state"), u, &learner, &venv, &texts)?;
+            write_atomic(&dir.join("checkpoints.csv"), texts.checkpoints.as_bytes())?;
+        }
+        write_atomic(&dir.join("train.csv"), texts.train.as_bytes())?;
+        write_atomic(&dir.join("timing.csv"), texts.timing.as_bytes())?;
+        bar.set_position(u as u64);
+        bar.set_message(format!(
+            "env steps {} return {:.2} kl {:.4}",
+            stats.env_steps, stats.mean_return, stats.kl
+        ));
+        last = Some(stats);
+        if opts.stop_after_update == Some(u) && u < cfg.updates {
+            bar.abandon();
+            return Ok(TrainSummary { resumed_from, updates_run: u - start, last, complete: false });
+        }
+    }
+    write_atomic(&dir.join("done"), format!("complete: {} updates\n", cfg.updates).as_bytes())?;
+    bar.finish();
+    Ok(TrainSummary { resumed_from, updates_run: cfg.updates - start, last, complete: true })
+}
