@@ -17,14 +17,21 @@ pub const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 
 /// The clamped log-std in f64.
 pub fn clamp_log_std(log_std: &[f32], bounds: [f64; 2]) -> Vec<f64> {
-    log_std.iter().map(|&l| (l as f64).clamp(bounds[0], bounds[1])).collect()
+    log_std
+        .iter()
+        .map(|&l| (l as f64).clamp(bounds[0], bounds[1]))
+        .collect()
 }
 
 /// Samples `out = μ + σ·ε` (rows of A), with `σ = exp(clamped log_std)` rounded to f32.
 pub fn sample(mean: &[f32], log_std: &[f64], noise: &[f32], out: &mut [f32]) {
     let a = log_std.len();
     let sd: Vec<f32> = log_std.iter().map(|&l| libm::exp(l) as f32).collect();
-    for ((m, e), o) in mean.chunks_exact(a).zip(noise.chunks_exact(a)).zip(out.chunks_exact_mut(a)) {
+    for ((m, e), o) in mean
+        .chunks_exact(a)
+        .zip(noise.chunks_exact(a))
+        .zip(out.chunks_exact_mut(a))
+    {
         for j in 0..a {
             o[j] = m[j] + sd[j] * e[j];
         }
@@ -35,7 +42,11 @@ pub fn sample(mean: &[f32], log_std: &[f64], noise: &[f32], out: &mut [f32]) {
 pub fn log_prob(mean: &[f32], log_std: &[f64], actions: &[f32], out: &mut [f64]) {
     let a = log_std.len();
     let inv_var: Vec<f64> = log_std.iter().map(|&l| libm::exp(-2.0 * l)).collect();
-    for ((m, x), o) in mean.chunks_exact(a).zip(actions.chunks_exact(a)).zip(out.iter_mut()) {
+    for ((m, x), o) in mean
+        .chunks_exact(a)
+        .zip(actions.chunks_exact(a))
+        .zip(out.iter_mut())
+    {
         let mut s = 0.0;
         for j in 0..a {
             let d = x[j] as f64 - m[j] as f64;
@@ -62,7 +73,12 @@ pub fn log_prob_backward(
 ) {
     let a = log_std.len();
     let inv_var: Vec<f64> = log_std.iter().map(|&l| libm::exp(-2.0 * l)).collect();
-    for (((m, x), &gr), dm) in mean.chunks_exact(a).zip(actions.chunks_exact(a)).zip(g).zip(d_mean.chunks_exact_mut(a)) {
+    for (((m, x), &gr), dm) in mean
+        .chunks_exact(a)
+        .zip(actions.chunks_exact(a))
+        .zip(g)
+        .zip(d_mean.chunks_exact_mut(a))
+    {
         for j in 0..a {
             let d = x[j] as f64 - m[j] as f64;
             dm[j] = (gr * d * inv_var[j]) as f32;
@@ -132,7 +148,14 @@ impl MeanPolicy {
         w.finish()
     }
     pub(crate) fn put(&self, w: &mut Writer) {
-        w.u64s(&self.actor.sizes().iter().map(|&s| s as u64).collect::<Vec<_>>());
+        w.u64s(
+            &self
+                .actor
+                .sizes()
+                .iter()
+                .map(|&s| s as u64)
+                .collect::<Vec<_>>(),
+        );
         put_scaler(w, &self.scaler);
         w.f32s(&self.params);
         w.f64s(&self.log_std);
@@ -152,7 +175,12 @@ impl MeanPolicy {
         if log_std.len() != actor.output() {
             return Err(r.err("log-std length does not match the action size"));
         }
-        Ok(MeanPolicy { actor, params, scaler, log_std })
+        Ok(MeanPolicy {
+            actor,
+            params,
+            scaler,
+            log_std,
+        })
     }
     /// Saves atomically to `path`.
     pub fn save(&self, path: &Path) -> Result<()> {
@@ -160,7 +188,10 @@ impl MeanPolicy {
     }
     /// Loads a file written by [`save`](Self::save) (checksum and sizes verified).
     pub fn load(path: &Path) -> Result<Self> {
-        let bytes = std::fs::read(path).map_err(|source| Error::Read { path: path.to_path_buf(), source })?;
+        let bytes = std::fs::read(path).map_err(|source| Error::Read {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let mut r = Reader::new(&bytes, path, POLICY_MAGIC)?;
         let p = Self::get(&mut r)?;
         r.end()?;

@@ -36,7 +36,11 @@ pub struct RunningStandardScaler {
 impl RunningStandardScaler {
     /// A fresh scaler: mean 0, variance 1, count 1.
     pub fn new(size: usize) -> Self {
-        RunningStandardScaler { mean: vec![0.0; size], var: vec![1.0; size], count: 1.0 }
+        RunningStandardScaler {
+            mean: vec![0.0; size],
+            var: vec![1.0; size],
+            count: 1.0,
+        }
     }
 
     /// Number of features.
@@ -49,7 +53,11 @@ impl RunningStandardScaler {
     /// skrl; here it is taken as 0 (documented divergence; never happens with real batches).
     pub fn update(&mut self, x: &[f32]) {
         let d = self.size();
-        assert!(d > 0 && x.len() % d == 0, "scaler update: length {} not a multiple of {d}", x.len());
+        assert!(
+            d > 0 && x.len() % d == 0,
+            "scaler update: length {} not a multiple of {d}",
+            x.len()
+        );
         let n = x.len() / d;
         if n == 0 {
             return;

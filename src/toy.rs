@@ -39,7 +39,11 @@ pub struct PointMass {
 
 impl Default for PointMass {
     fn default() -> Self {
-        PointMass { steps: 50, dt: 0.1, accel: 2.0 }
+        PointMass {
+            steps: 50,
+            dt: 0.1,
+            accel: 2.0,
+        }
     }
 }
 
@@ -53,7 +57,11 @@ impl Env for PointMass {
     }
     fn reset(&self, key: &EpisodeKey) -> ToyState {
         let mut s = key.stream(Component::InitState, Component::EvalInit);
-        ToyState { x: s.range(-1.5, 1.5), v: s.range(-0.5, 0.5), t: 0 }
+        ToyState {
+            x: s.range(-1.5, 1.5),
+            v: s.range(-0.5, 0.5),
+            t: 0,
+        }
     }
     fn observe(&self, s: &ToyState, obs: &mut [f32]) {
         obs[0] = s.x as f32;
@@ -67,7 +75,14 @@ impl Env for PointMass {
         let out = x.abs() > 2.0;
         let reward = if out { 0.0 } else { 1.0 - x * x / 4.0 };
         let next = ToyState { x, v, t };
-        (next, Step { reward, terminated: out, truncated: !out && t >= self.steps })
+        (
+            next,
+            Step {
+                reward,
+                terminated: out,
+                truncated: !out && t >= self.steps,
+            },
+        )
     }
 }
 
@@ -86,7 +101,12 @@ pub struct Balance {
 
 impl Default for Balance {
     fn default() -> Self {
-        Balance { steps: 200, dt: 0.02, g_over_l: 9.81, gain: 15.0 }
+        Balance {
+            steps: 200,
+            dt: 0.02,
+            g_over_l: 9.81,
+            gain: 15.0,
+        }
     }
 }
 
@@ -100,7 +120,11 @@ impl Env for Balance {
     }
     fn reset(&self, key: &EpisodeKey) -> ToyState {
         let mut s = key.stream(Component::InitState, Component::EvalInit);
-        ToyState { x: s.range(-0.15, 0.15), v: s.range(-0.3, 0.3), t: 0 }
+        ToyState {
+            x: s.range(-0.15, 0.15),
+            v: s.range(-0.3, 0.3),
+            t: 0,
+        }
     }
     fn observe(&self, s: &ToyState, obs: &mut [f32]) {
         obs[0] = s.x as f32;
@@ -114,14 +138,27 @@ impl Env for Balance {
         let t = s.t + 1;
         let fell = x.abs() > 0.6;
         let next = ToyState { x, v, t };
-        (next, Step { reward: 1.0, terminated: fell, truncated: !fell && t >= self.steps })
+        (
+            next,
+            Step {
+                reward: 1.0,
+                terminated: fell,
+                truncated: !fell && t >= self.steps,
+            },
+        )
     }
 }
 
 /// Mean undiscounted return of `policy`'s mean action over evaluation episodes
 /// `0..episodes` (keys `EpisodeKey::eval(master, i)`), each run to its end (at most
 /// `max_steps` steps).
-pub fn eval_return<E: Env>(env: &E, policy: &MeanPolicy, master: u64, episodes: u64, max_steps: u64) -> f64 {
+pub fn eval_return<E: Env>(
+    env: &E,
+    policy: &MeanPolicy,
+    master: u64,
+    episodes: u64,
+    max_steps: u64,
+) -> f64 {
     let (od, ad) = (env.obs_dim(), env.act_dim());
     let mut obs = vec![0.0f32; od];
     let mut act = vec![0.0f32; ad];

@@ -11,7 +11,8 @@
 //!   [`MeanPolicy::load`]).
 //! * `ckpt-<k>.state` — everything needed to resume byte-identically: the learner (parameters,
 //!   Adam moments and step, learning rate, both scalers, episode returns), the batch env's
-//!   states and episode counters, and the three CSVs' text up to update k. Noise and shuffle
+//!   states and episode counters, and the text of `train.csv` and `checkpoints.csv` up to
+//!   update k. Noise and shuffle
 //!   streams are addressed by update index, so no stream position needs storing.
 //! * `timing.csv` — per update: wall-clock seconds and env steps/s (the only file that
 //!   differs between identical runs).
@@ -59,7 +60,13 @@ pub struct TrainOptions {
 impl TrainOptions {
     /// Defaults: 1 thread, no resume, no progress bar, no stop.
     pub fn new(out_dir: impl Into<PathBuf>) -> Self {
-        TrainOptions { out_dir: out_dir.into(), threads: 1, resume: false, progress: false, stop_after_update: None }
+        TrainOptions {
+            out_dir: out_dir.into(),
+            threads: 1,
+            resume: false,
+            progress: false,
+            stop_after_update: None,
+        }
     }
 }
 
@@ -100,7 +107,10 @@ pub fn checkpoints_in(dir: &Path) -> Vec<u32> {
         .flatten()
         .filter_map(|e| {
             let name = e.file_name().into_string().ok()?;
-            name.strip_prefix("ckpt-")?.strip_suffix(".state")?.parse().ok()
+            name.strip_prefix("ckpt-")?
+                .strip_suffix(".state")?
+                .parse()
+                .ok()
         })
         .collect();
     ks.sort_unstable();
@@ -129,7 +139,13 @@ fn train_row(s: &UpdateStats) -> String {
     )
 }
 
-fn save_state<E: Env>(path: &Path, k: u32, learner: &PpoLearner, venv: &VecEnv<'_, E>, t: &Texts) -> Result<()> {
+fn save_state<E: Env>(
+    path: &Path,
+    k: u32,
+    learner: &PpoLearner,
+    venv: &VecEnv<'_, E>,
+    t: &Texts,
+) -> Result<()> {
     let mut w = Writer::default();
     w.magic(STATE_MAGIC);
     w.u32(k);
@@ -141,12 +157,19 @@ fn save_state<E: Env>(path: &Path, k: u32, learner: &PpoLearner, venv: &VecEnv<'
     w.u64s(venv.episodes());
     w.str(&t.train);
     w.str(&t.checkpoints);
-    w.str(&t.timing);
     write_atomic(path, &w.finish())
 }
 
-fn load_state<E: Env>(path: &Path, k: u32, learner: &mut PpoLearner, venv: &mut VecEnv<'_, E>) -> Result<Texts> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Read { path: path.to_path_buf(), source })?;
+fn load_state<E: Env>(
+    path: &Path,
+    k: u32,
+    learner: &mut PpoLearner,
+    venv: &mut VecEnv<'_, E>,
+) -> Result<Texts> {
+    let bytes = std::fs::read(path).map_err(|source| Error::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     let mut r = Reader::new(&bytes, path, STATE_MAGIC)?;
     if r.u32()? != k {
         return Err(r.err("checkpoint index does not match the file name"));
@@ -168,9 +191,26 @@ fn load_state<E: Env>(path: &Path, k: u32, learner: &mut PpoLearner, venv: &mut 
         return Err(r.err("episode counter count differs"));
     }
     venv.restore(states, episodes);
-    let t = Texts { train: r.string()?, checkpoints: r.string()?, timing: r.string()? };
+    let (train, checkpoints) = (r.string()?, r.string()?);
     r.end()?;
-    Ok(t)
+    // timing.csv is not part of the state (it differs between runs): keep what is on disk up
+    // to update k.
+    let old = std::fs::read_to_string(path.with_file_name("timing.csv")).unwrap_or_default();
+    let mut timing = format!("{TIMING_HEADER}\n");
+    for line in old.lines().skip(1) {
+        match line.split(',').next().and_then(|u| u.parse::<u32>().ok()) {
+            Some(u) if u <= k => {
+                timing.push_str(line);
+                timing.push('\n');
+            }
+            _ => {}
+        }
+    }
+    Ok(Texts {
+        train,
+        checkpoints,
+        timing,
+    })
 }
 
 /// Trains PPO on `env` with `cfg` under master seed `seed`, writing the run directory described
@@ -185,7 +225,12 @@ pub fn train_ppo<E: Env>(
 ) -> Result<TrainSummary> {
     let dir = &opts.out_dir;
     if is_complete(dir) && opts.resume {
-        return Ok(TrainSummary { resumed_from: None, updates_run: 0, last: None, complete: true });
+        return Ok(TrainSummary {
+            resumed_from: None,
+            updates_run: 0,
+            last: None,
+            complete: true,
+        });
     }
     let existing = checkpoints_in(dir);
     if !opts.resume && (is_complete(dir) || !existing.is_empty()) {
@@ -194,7 +239,10 @@ pub fn train_ppo<E: Env>(
             dir.display()
         )));
     }
-    std::fs::create_dir_all(dir).map_err(|source| Error::Write { path: dir.clone(), source })?;
+    std::fs::create_dir_all(dir).map_err(|source| Error::Write {
+        path: dir.clone(),
+        source,
+    })?;
 
     let mut learner = PpoLearner::new(cfg, env.obs_dim(), env.act_dim(), seed);
     let mut venv = VecEnv::new(env, cfg.num_envs as usize, seed, opts.threads);
@@ -205,7 +253,12 @@ pub fn train_ppo<E: Env>(
     };
     let mut resumed_from = None;
     if let Some(&k) = existing.last() {
-        texts = load_state(&checkpoint_path(dir, k, "state"), k, &mut learner, &mut venv)?;
+        texts = load_state(
+            &checkpoint_path(dir, k, "state"),
+            k,
+            &mut learner,
+            &mut venv,
+        )?;
         resumed_from = Some(k);
         write_atomic(&dir.join("train.csv"), texts.train.as_bytes())?;
         write_atomic(&dir.join("checkpoints.csv"), texts.checkpoints.as_bytes())?;
@@ -219,8 +272,10 @@ pub fn train_ppo<E: Env>(
         indicatif::ProgressBar::hidden()
     };
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{bar:30} update {pos}/{len} {msg} elapsed {elapsed} ETA {eta}")
-            .expect("valid template"),
+        indicatif::ProgressStyle::with_template(
+            "{bar:30} update {pos}/{len} {msg} elapsed {elapsed} ETA {eta}",
+        )
+        .expect("valid template"),
     );
     bar.set_position(start as u64);
     bar.reset_eta();
@@ -246,10 +301,21 @@ pub fn train_ppo<E: Env>(
             let cols = evaluator(&policy, u);
             let names: Vec<String> = cols.iter().map(|(n, _)| n.clone()).collect();
             if texts.checkpoints.is_empty() {
-                texts.checkpoints = format!("checkpoint,env_steps{}\n", names.iter().map(|n| format!(",{n}")).collect::<String>());
+                texts.checkpoints = format!(
+                    "checkpoint,env_steps{}\n",
+                    names.iter().map(|n| format!(",{n}")).collect::<String>()
+                );
             }
             let stored = header.get_or_insert_with(|| {
-                texts.checkpoints.lines().next().unwrap_or("").split(',').skip(2).map(str::to_string).collect()
+                texts
+                    .checkpoints
+                    .lines()
+                    .next()
+                    .unwrap_or("")
+                    .split(',')
+                    .skip(2)
+                    .map(str::to_string)
+                    .collect()
             });
             if *stored != names {
                 return Err(Error::CheckFailed(format!(
@@ -260,10 +326,18 @@ pub fn train_ppo<E: Env>(
                 "{},{}{}\n",
                 u,
                 stats.env_steps,
-                cols.iter().map(|(_, v)| format!(",{v}")).collect::<String>()
+                cols.iter()
+                    .map(|(_, v)| format!(",{v}"))
+                    .collect::<String>()
             ));
             policy.save(&checkpoint_path(dir, u, "policy"))?;
-            save_state(&checkpoint_path(dir, u, "state"), u, &learner, &venv, &texts)?;
+            save_state(
+                &checkpoint_path(dir, u, "state"),
+                u,
+                &learner,
+                &venv,
+                &texts,
+            )?;
             write_atomic(&dir.join("checkpoints.csv"), texts.checkpoints.as_bytes())?;
         }
         write_atomic(&dir.join("train.csv"), texts.train.as_bytes())?;
@@ -276,10 +350,23 @@ pub fn train_ppo<E: Env>(
         last = Some(stats);
         if opts.stop_after_update == Some(u) && u < cfg.updates {
             bar.abandon();
-            return Ok(TrainSummary { resumed_from, updates_run: u - start, last, complete: false });
+            return Ok(TrainSummary {
+                resumed_from,
+                updates_run: u - start,
+                last,
+                complete: false,
+            });
         }
     }
-    write_atomic(&dir.join("done"), format!("complete: {} updates\n", cfg.updates).as_bytes())?;
+    write_atomic(
+        &dir.join("done"),
+        format!("complete: {} updates\n", cfg.updates).as_bytes(),
+    )?;
     bar.finish();
-    Ok(TrainSummary { resumed_from, updates_run: cfg.updates - start, last, complete: true })
+    Ok(TrainSummary {
+        resumed_from,
+        updates_run: cfg.updates - start,
+        last,
+        complete: true,
+    })
 }

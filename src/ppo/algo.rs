@@ -2,6 +2,8 @@
 //! KL-adaptive learning rate, the KL estimate and the minibatch loss with its gradient.
 //! Reductions are f64 sums in index order (skrl uses f32 tensors; the difference is rounding).
 
+#![allow(clippy::needless_range_loop)] // index loops mirror the formulas
+
 use crate::policy::{clamp_log_std, entropy_1d, log_prob, log_prob_backward};
 use crate::ppo::net::{Mlp, Workspace};
 use crate::ppo::PpoConfig;
@@ -27,13 +29,21 @@ pub fn gae(
         let mut a = 0.0f64;
         for i in (0..t_len).rev() {
             let k = i * n + e;
-            let nv = if i + 1 < t_len { values[k + n] as f64 } else { last_values[e] as f64 };
+            let nv = if i + 1 < t_len {
+                values[k + n] as f64
+            } else {
+                last_values[e] as f64
+            };
             let not_done = if dones[k] { 0.0 } else { 1.0 };
             a = rewards[k] - values[k] as f64 + gamma * not_done * (nv + lambda * a);
             adv[k] = a;
         }
     }
-    let ret = adv.iter().zip(values).map(|(&a, &v)| a + v as f64).collect();
+    let ret = adv
+        .iter()
+        .zip(values)
+        .map(|(&a, &v)| a + v as f64)
+        .collect();
     (adv, ret)
 }
 
@@ -41,9 +51,15 @@ pub fn gae(
 pub fn normalize_advantages(adv: &[f64]) -> Vec<f32> {
     let n = adv.len() as f64;
     let mean = adv.iter().sum::<f64>() / n;
-    let var = if adv.len() > 1 { adv.iter().map(|&a| (a - mean) * (a - mean)).sum::<f64>() / (n - 1.0) } else { 0.0 };
+    let var = if adv.len() > 1 {
+        adv.iter().map(|&a| (a - mean) * (a - mean)).sum::<f64>() / (n - 1.0)
+    } else {
+        0.0
+    };
     let sd = libm::sqrt(var);
-    adv.iter().map(|&a| ((a - mean) / (sd + 1e-8)) as f32).collect()
+    adv.iter()
+        .map(|&a| ((a - mean) / (sd + 1e-8)) as f32)
+        .collect()
 }
 
 /// skrl's `KLAdaptiveLR` (rl_games): `lr / lr_factor` (≥ min_lr) when `kl > thr·kl_factor`,
@@ -88,10 +104,14 @@ impl KlAdaptiveLr {
 
 /// The KL estimate skrl logs and schedules on: `mean(e^d − 1 − d)`, `d = logp_new − logp_old`.
 pub fn approx_kl(logp_new: &[f64], logp_old: &[f64]) -> f64 {
-    let s: f64 = logp_new.iter().zip(logp_old).map(|(&n, &o)| {
-        let d = n - o;
-        libm::exp(d) - 1.0 - d
-    }).sum();
+    let s: f64 = logp_new
+        .iter()
+        .zip(logp_old)
+        .map(|(&n, &o)| {
+            let d = n - o;
+            libm::exp(d) - 1.0 - d
+        })
+        .sum();
     s / logp_new.len() as f64
 }
 
@@ -181,6 +201,7 @@ pub struct LossWorkspace {
 
 /// The PPO loss of `mb` (skrl 1.4.3 U-5) and its gradient w.r.t. the flat parameters
 /// `[actor | log_std | critic]`, written into `grad` (overwritten).
+#[allow(clippy::too_many_arguments)]
 pub fn loss_and_grad(
     cfg: &PpoConfig,
     actor: &Mlp,
@@ -216,7 +237,11 @@ pub fn loss_and_grad(
         } else {
             sur += s2;
             // The clipped term's gradient is zero outside the clip range (inside, s1 == s2).
-            ws.g[r] = if (lo..=hi).contains(&rho) { -s1 / bf } else { 0.0 };
+            ws.g[r] = if (lo..=hi).contains(&rho) {
+                -s1 / bf
+            } else {
+                0.0
+            };
         }
     }
     let policy = -sur / bf;
@@ -254,16 +279,28 @@ pub fn loss_and_grad(
         let (vp, vo, ret) = (v[r] as f64, mb.values_old[r] as f64, mb.returns[r] as f64);
         let (vc, pass) = if cfg.clip_predicted_values {
             let d = vp - vo;
-            (vo + d.clamp(-cfg.value_clip, cfg.value_clip), d.abs() <= cfg.value_clip)
+            (
+                vo + d.clamp(-cfg.value_clip, cfg.value_clip),
+                d.abs() <= cfg.value_clip,
+            )
         } else {
             (vp, true)
         };
         let e = ret - vc;
         vsum += e * e;
-        ws.d_v[r] = if pass { (-2.0 * cfg.value_loss_scale * e / bf) as f32 } else { 0.0 };
+        ws.d_v[r] = if pass {
+            (-2.0 * cfg.value_loss_scale * e / bf) as f32
+        } else {
+            0.0
+        };
     }
     let value = cfg.value_loss_scale * vsum / bf;
     critic.backward(pc, &mut ws.critic, &ws.d_v, gc);
 
-    LossParts { policy, value, entropy, kl }
+    LossParts {
+        policy,
+        value,
+        entropy,
+        kl,
+    }
 }

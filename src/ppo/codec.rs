@@ -70,7 +70,10 @@ pub(crate) struct Reader<'a> {
 impl<'a> Reader<'a> {
     /// Checks the trailer digest and the magic.
     pub fn new(buf: &'a [u8], path: &'a Path, magic: &[u8; 8]) -> Result<Self> {
-        let bad = |m: &str| Error::Parse { path: path.to_path_buf(), message: m.to_string() };
+        let bad = |m: &str| Error::Parse {
+            path: path.to_path_buf(),
+            message: m.to_string(),
+        };
         if buf.len() < 16 {
             return Err(bad("file too short"));
         }
@@ -79,12 +82,22 @@ impl<'a> Reader<'a> {
             return Err(bad("checksum mismatch (truncated or corrupt file)"));
         }
         if &body[..8] != magic {
-            return Err(bad(&format!("bad magic, expected {:?}", String::from_utf8_lossy(magic))));
+            return Err(bad(&format!(
+                "bad magic, expected {:?}",
+                String::from_utf8_lossy(magic)
+            )));
         }
-        Ok(Reader { buf: body, pos: 8, path })
+        Ok(Reader {
+            buf: body,
+            pos: 8,
+            path,
+        })
     }
     pub fn err(&self, m: &str) -> Error {
-        Error::Parse { path: self.path.to_path_buf(), message: format!("at byte {}: {m}", self.pos) }
+        Error::Parse {
+            path: self.path.to_path_buf(),
+            message: format!("at byte {}: {m}", self.pos),
+        }
     }
     fn take(&mut self, n: usize) -> Result<&'a [u8]> {
         if self.buf.len() - self.pos < n {
@@ -108,22 +121,36 @@ impl<'a> Reader<'a> {
     }
     fn len(&mut self, elem: usize) -> Result<usize> {
         let n = self.u64()? as usize;
-        if n.checked_mul(elem).is_none_or(|b| b > self.buf.len() - self.pos) {
+        if n.checked_mul(elem)
+            .is_none_or(|b| b > self.buf.len() - self.pos)
+        {
             return Err(self.err("length out of range"));
         }
         Ok(n)
     }
     pub fn f32s(&mut self) -> Result<Vec<f32>> {
         let n = self.len(4)?;
-        Ok(self.take(n * 4)?.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+        Ok(self
+            .take(n * 4)?
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect())
     }
     pub fn f64s(&mut self) -> Result<Vec<f64>> {
         let n = self.len(8)?;
-        Ok(self.take(n * 8)?.chunks_exact(8).map(|c| f64::from_le_bytes(c.try_into().unwrap())).collect())
+        Ok(self
+            .take(n * 8)?
+            .chunks_exact(8)
+            .map(|c| f64::from_le_bytes(c.try_into().unwrap()))
+            .collect())
     }
     pub fn u64s(&mut self) -> Result<Vec<u64>> {
         let n = self.len(8)?;
-        Ok(self.take(n * 8)?.chunks_exact(8).map(|c| u64::from_le_bytes(c.try_into().unwrap())).collect())
+        Ok(self
+            .take(n * 8)?
+            .chunks_exact(8)
+            .map(|c| u64::from_le_bytes(c.try_into().unwrap()))
+            .collect())
     }
     pub fn bytes(&mut self) -> Result<&'a [u8]> {
         let n = self.len(1)?;
@@ -144,7 +171,8 @@ impl<'a> Reader<'a> {
 /// Encodes a serde value exactly: via `serde_json::Value` (floats held as f64 in memory), then a
 /// tagged binary tree with floats as raw bits. Non-finite floats become null (serde_json).
 pub(crate) fn put_value<T: serde::Serialize>(w: &mut Writer, x: &T) -> Result<()> {
-    let v = serde_json::to_value(x).map_err(|e| Error::CheckFailed(format!("cannot encode state: {e}")))?;
+    let v = serde_json::to_value(x)
+        .map_err(|e| Error::CheckFailed(format!("cannot encode state: {e}")))?;
     put_tree(w, &v);
     Ok(())
 }
@@ -209,7 +237,9 @@ fn get_tree(r: &mut Reader, depth: u32) -> Result<serde_json::Value> {
         3 => Value::from(r.u64()? as i64),
         4 => {
             let x = r.f64()?;
-            serde_json::Number::from_f64(x).map(Value::Number).ok_or_else(|| r.err("non-finite float"))?
+            serde_json::Number::from_f64(x)
+                .map(Value::Number)
+                .ok_or_else(|| r.err("non-finite float"))?
         }
         5 => Value::String(r.string()?),
         6 => {

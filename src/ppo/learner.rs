@@ -5,7 +5,10 @@ use crate::batch::VecEnv;
 use crate::env::Env;
 use crate::error::Result;
 use crate::policy::{clamp_log_std, get_scaler, log_prob, put_scaler, sample, MeanPolicy};
-use crate::ppo::algo::{gae, loss_and_grad, normalize_advantages, KlAdaptiveLr, LossParts, LossWorkspace, Minibatch, ParamLayout};
+use crate::ppo::algo::{
+    gae, loss_and_grad, normalize_advantages, KlAdaptiveLr, LossParts, LossWorkspace, Minibatch,
+    ParamLayout,
+};
 use crate::ppo::codec::{Reader, Writer};
 use crate::ppo::net::{clip_grad_norm, Adam, Mlp, Workspace};
 use crate::ppo::PpoConfig;
@@ -41,6 +44,33 @@ pub struct UpdateStats {
     pub rollout_s: f64,
     /// Wall-clock seconds of the learning epochs (not deterministic).
     pub learn_s: f64,
+}
+
+/// One collected rollout, time-major (`row = t·num_envs + env`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Rollout {
+    /// Envs per step.
+    pub num_envs: usize,
+    /// Raw observations, `rows × obs_dim`.
+    pub obs: Vec<f32>,
+    /// Taken actions, `rows × A`.
+    pub actions: Vec<f32>,
+    /// Rewards (with the time-limit bootstrap added when enabled).
+    pub rewards: Vec<f64>,
+    /// `terminated || truncated`.
+    pub dones: Vec<bool>,
+    /// Log-probabilities of the actions at collection.
+    pub logp: Vec<f64>,
+    /// Values `W⁻¹(V(S(s)))` at collection.
+    pub values: Vec<f32>,
+    /// Values of the observations after the last step, one per env.
+    pub last_values: Vec<f32>,
+    /// Episodes that ended during the rollout.
+    pub episodes: u64,
+    /// Sum of those episodes' undiscounted returns.
+    pub return_sum: f64,
+    /// Wall-clock seconds of the collection (not deterministic).
+    pub seconds: f64,
 }
 
 /// Magic of the learner section inside `ckpt-<k>.state`.
@@ -87,7 +117,11 @@ impl PpoLearner {
         let sizes = |out: usize| [&[obs_dim][..], &hidden, &[out]].concat();
         let actor = Mlp::new(&sizes(act_dim));
         let critic = Mlp::new(&sizes(1));
-        let layout = ParamLayout { actor: actor.num_params(), act: act_dim, critic: critic.num_params() };
+        let layout = ParamLayout {
+            actor: actor.num_params(),
+            act: act_dim,
+            critic: critic.num_params(),
+        };
         let mut params = actor.init(&mut stream(seed, Component::PolicyInit, 0, 0));
         params.extend(std::iter::repeat_n(cfg.initial_log_std as f32, act_dim));
         params.extend(critic.init(&mut stream(seed, Component::PolicyInit, 1, 0)));
@@ -100,8 +134,12 @@ impl PpoLearner {
             layout,
             params,
             lr: cfg.learning_rate,
-            obs_scaler: cfg.state_preprocessor.then(|| RunningStandardScaler::new(obs_dim)),
-            value_scaler: cfg.value_preprocessor.then(|| RunningStandardScaler::new(1)),
+            obs_scaler: cfg
+                .state_preprocessor
+                .then(|| RunningStandardScaler::new(obs_dim)),
+            value_scaler: cfg
+                .value_preprocessor
+                .then(|| RunningStandardScaler::new(1)),
             updates_done: 0,
             ep_returns: vec![0.0; cfg.num_envs as usize],
             last_mean_return: f64::NAN,
@@ -134,7 +172,8 @@ impl PpoLearner {
         }
     }
 
-    fn normalize_obs(&self, obs: &[f32]) -> Vec<f32> {
+    /// `S(obs)` without updating the statistics (identity without a state preprocessor).
+    pub fn normalize_obs(&self, obs: &[f32]) -> Vec<f32> {
         match &self.obs_scaler {
             Some(s) => {
                 let mut x = vec![0.0; obs.len()];
@@ -145,8 +184,8 @@ impl PpoLearner {
         }
     }
 
-    /// `W⁻¹(V(x))` for normalised observations `x` (skrl's stored values).
-    fn values_of(&mut self, x: &[f32]) -> Vec<f32> {
+    /// `W⁻¹(V(x))` (one value per row) for normalised observations `x` (skrl's stored values).
+    pub fn values_of(&mut self, x: &[f32]) -> Vec<f32> {
         let pc = self.layout.split(&self.params).2;
         let v = self.critic.forward(pc, x, &mut self.ws_c).to_vec();
         match &self.value_scaler {
@@ -159,14 +198,27 @@ impl PpoLearner {
         }
     }
 
-    /// One PPO iteration: `rollout_steps` vector steps of `venv`, then the update.
+    /// One PPO iteration: [`collect`](Self::collect) then [`learn`](Self::learn).
     pub fn update<E: Env>(&mut self, venv: &mut VecEnv<'_, E>) -> UpdateStats {
+        let ro = self.collect(venv);
+        self.learn(ro)
+    }
+
+    /// Collects `rollout_steps` vector steps of `venv` (skrl P-3…P-5): actions `μ + σ·ε` with
+    /// ε from the stream `(ActionSample, env, update index)`, log-probabilities, values
+    /// `W⁻¹(V(S(s)))`, rewards (plus `γ·W⁻¹(V(S(final_obs)))` on truncated steps when
+    /// `time_limit_bootstrap`), and `last_values` for the observations after the last step.
+    pub fn collect<E: Env>(&mut self, venv: &mut VecEnv<'_, E>) -> Rollout {
         let t0 = Instant::now();
         let cfg = self.cfg.clone();
         let (n, t_len) = (venv.len(), cfg.rollout_steps as usize);
         let (od, ad) = (self.obs_dim(), self.act_dim());
         assert_eq!(n, cfg.num_envs as usize, "VecEnv size must equal num_envs");
-        assert_eq!((venv.env().obs_dim(), venv.env().act_dim()), (od, ad), "env dims do not match the learner");
+        assert_eq!(
+            (venv.env().obs_dim(), venv.env().act_dim()),
+            (od, ad),
+            "env dims do not match the learner"
+        );
         let u = self.updates_done as u64;
         let rows = n * t_len;
 
@@ -194,7 +246,8 @@ impl PpoLearner {
             let pa = self.layout.split(&self.params).0;
             let mean = self.actor.forward(pa, &x, &mut self.ws_a).to_vec();
             for e in 0..n {
-                step_noise[e * ad..(e + 1) * ad].copy_from_slice(&noise[(e * t_len + t) * ad..(e * t_len + t + 1) * ad]);
+                step_noise[e * ad..(e + 1) * ad]
+                    .copy_from_slice(&noise[(e * t_len + t) * ad..(e * t_len + t + 1) * ad]);
             }
             sample(&mean, &ls, &step_noise, &mut actions);
             log_prob(&mean, &ls, &actions, &mut m_logp[t * n..(t + 1) * n]);
@@ -232,8 +285,40 @@ impl PpoLearner {
             }
         }
         let x = self.normalize_obs(venv.obs());
-        let last_v = self.values_of(&x);
-        let rollout_s = t0.elapsed().as_secs_f64();
+        let last_values = self.values_of(&x);
+        Rollout {
+            num_envs: n,
+            obs: m_obs,
+            actions: m_act,
+            rewards: m_rew,
+            dones: m_done,
+            logp: m_logp,
+            values: m_val,
+            last_values,
+            episodes: ep_count,
+            return_sum: ep_sum,
+            seconds: t0.elapsed().as_secs_f64(),
+        }
+    }
+
+    /// The update on a collected rollout (skrl U-1…U-6); consumes the rollout.
+    pub fn learn(&mut self, ro: Rollout) -> UpdateStats {
+        let cfg = self.cfg.clone();
+        let (od, ad) = (self.obs_dim(), self.act_dim());
+        let u = self.updates_done as u64;
+        let rows = ro.rewards.len();
+        let rollout_s = ro.seconds;
+        let (ep_sum, ep_count) = (ro.return_sum, ro.episodes);
+        let Rollout {
+            obs: m_obs,
+            actions: m_act,
+            rewards: m_rew,
+            dones: m_done,
+            logp: m_logp,
+            values: m_val,
+            last_values: last_v,
+            ..
+        } = ro;
         let t1 = Instant::now();
 
         // U-2: GAE and advantage normalisation.
@@ -267,8 +352,12 @@ impl PpoLearner {
         let mut steps_taken = 0u64;
         let mut g_obs = vec![0.0f32; bsz * od];
         let mut g_act = vec![0.0f32; bsz * ad];
-        let (mut g_logp, mut g_adv, mut g_ret, mut g_val) =
-            (vec![0.0f64; bsz], vec![0.0f32; bsz], vec![0.0f32; bsz], vec![0.0f32; bsz]);
+        let (mut g_logp, mut g_adv, mut g_ret, mut g_val) = (
+            vec![0.0f64; bsz],
+            vec![0.0f32; bsz],
+            vec![0.0f32; bsz],
+            vec![0.0f32; bsz],
+        );
         for epoch in 0..cfg.learning_epochs {
             if cfg.shuffle {
                 for i in (1..rows).rev() {
@@ -304,14 +393,32 @@ impl PpoLearner {
                 };
                 if cfg.kl_early_stop > 0.0 {
                     // skrl checks the KL before the step and leaves this epoch's loop.
-                    let parts = loss_and_grad(&cfg, &self.actor, &self.critic, &self.layout, &self.params, &mb, &mut grad, &mut lw);
+                    let parts = loss_and_grad(
+                        &cfg,
+                        &self.actor,
+                        &self.critic,
+                        &self.layout,
+                        &self.params,
+                        &mb,
+                        &mut grad,
+                        &mut lw,
+                    );
                     kls.push(parts.kl);
                     if parts.kl > cfg.kl_early_stop {
                         break;
                     }
                     self.apply(&mut grad, &parts, &mut sums, &mut steps_taken);
                 } else {
-                    let parts = loss_and_grad(&cfg, &self.actor, &self.critic, &self.layout, &self.params, &mb, &mut grad, &mut lw);
+                    let parts = loss_and_grad(
+                        &cfg,
+                        &self.actor,
+                        &self.critic,
+                        &self.layout,
+                        &self.params,
+                        &mb,
+                        &mut grad,
+                        &mut lw,
+                    );
                     kls.push(parts.kl);
                     self.apply(&mut grad, &parts, &mut sums, &mut steps_taken);
                 }
@@ -322,7 +429,11 @@ impl PpoLearner {
             }
         }
         self.updates_done += 1;
-        let mean_return = if ep_count > 0 { ep_sum / ep_count as f64 } else { self.last_mean_return };
+        let mean_return = if ep_count > 0 {
+            ep_sum / ep_count as f64
+        } else {
+            self.last_mean_return
+        };
         self.last_mean_return = mean_return;
         let d = steps_taken.max(1) as f64;
         let ls = self.log_std();
@@ -342,7 +453,13 @@ impl PpoLearner {
         }
     }
 
-    fn apply(&mut self, grad: &mut [f32], parts: &LossParts, sums: &mut LossParts, steps: &mut u64) {
+    fn apply(
+        &mut self,
+        grad: &mut [f32],
+        parts: &LossParts,
+        sums: &mut LossParts,
+        steps: &mut u64,
+    ) {
         if self.cfg.grad_norm_clip > 0.0 {
             clip_grad_norm(grad, self.cfg.grad_norm_clip);
         }
@@ -358,7 +475,14 @@ impl PpoLearner {
         w.magic(LEARNER_MAGIC);
         w.str(&serde_json::to_string(&self.cfg).expect("config serialises"));
         w.u64(self.seed);
-        w.u64s(&self.actor.sizes().iter().map(|&s| s as u64).collect::<Vec<_>>());
+        w.u64s(
+            &self
+                .actor
+                .sizes()
+                .iter()
+                .map(|&s| s as u64)
+                .collect::<Vec<_>>(),
+        );
         w.u64(self.layout.act as u64);
         w.f32s(&self.params);
         w.f32s(&self.adam.m);

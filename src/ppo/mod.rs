@@ -16,7 +16,7 @@ pub mod learner;
 pub mod net;
 
 pub use algo::{KlAdaptiveLr, LossParts, Minibatch, ParamLayout};
-pub use learner::{PpoLearner, UpdateStats};
+pub use learner::{PpoLearner, Rollout, UpdateStats};
 
 use crate::spec::Validator;
 use serde::{Deserialize, Serialize};
@@ -122,9 +122,19 @@ impl PpoConfig {
     /// Checks ranges and consistency; `at` is the section's dotted path.
     pub fn validate(&self, v: &mut Validator, at: &str) {
         v.int_range(&format!("{at}.num_envs"), self.num_envs as u64, 1, 65535);
-        v.int_range(&format!("{at}.rollout_steps"), self.rollout_steps as u64, 1, 100_000);
+        v.int_range(
+            &format!("{at}.rollout_steps"),
+            self.rollout_steps as u64,
+            1,
+            100_000,
+        );
         v.int_range(&format!("{at}.updates"), self.updates as u64, 1, 1_000_000);
-        v.int_range(&format!("{at}.learning_epochs"), self.learning_epochs as u64, 1, 1000);
+        v.int_range(
+            &format!("{at}.learning_epochs"),
+            self.learning_epochs as u64,
+            1,
+            1000,
+        );
         let batch = self.num_envs as u64 * self.rollout_steps as u64;
         v.check(
             &format!("{at}.mini_batches"),
@@ -133,12 +143,18 @@ impl PpoConfig {
             format!("must be >= 1 and divide num_envs × rollout_steps = {batch}"),
         );
         let sorted = self.checkpoints.windows(2).all(|w| w[0] < w[1]);
-        let inside = self.checkpoints.iter().all(|&c| c >= 1 && c <= self.updates);
+        let inside = self
+            .checkpoints
+            .iter()
+            .all(|&c| c >= 1 && c <= self.updates);
         v.check(
             &format!("{at}.checkpoints"),
             !self.checkpoints.is_empty() && sorted && inside,
             format!("{:?}", self.checkpoints),
-            format!("a non-empty, strictly increasing list of updates in 1..={}", self.updates),
+            format!(
+                "a non-empty, strictly increasing list of updates in 1..={}",
+                self.updates
+            ),
         );
         v.check(
             &format!("{at}.hidden"),
@@ -148,20 +164,46 @@ impl PpoConfig {
         );
         v.range(&format!("{at}.gamma"), self.gamma, 0.0, 1.0, "");
         v.range(&format!("{at}.lambda"), self.lambda, 0.0, 1.0, "");
-        v.range_open_lo(&format!("{at}.learning_rate"), self.learning_rate, 0.0, 1.0, "");
+        v.range_open_lo(
+            &format!("{at}.learning_rate"),
+            self.learning_rate,
+            0.0,
+            1.0,
+            "",
+        );
         v.non_negative(&format!("{at}.kl_threshold"), self.kl_threshold, "");
         let [lo, hi] = self.lr_bounds;
-        v.check(&format!("{at}.lr_bounds"), lo > 0.0 && lo <= hi && hi <= 1.0, format!("[{lo}, {hi}]"), "0 < min <= max <= 1");
+        v.check(
+            &format!("{at}.lr_bounds"),
+            lo > 0.0 && lo <= hi && hi <= 1.0,
+            format!("[{lo}, {hi}]"),
+            "0 < min <= max <= 1",
+        );
         v.range_open_lo(&format!("{at}.kl_factor"), self.kl_factor, 0.0, 100.0, "");
         v.range_open_lo(&format!("{at}.lr_factor"), self.lr_factor, 1.0, 100.0, "");
         v.range_open_lo(&format!("{at}.ratio_clip"), self.ratio_clip, 0.0, 10.0, "");
         v.non_negative(&format!("{at}.value_clip"), self.value_clip, "");
         v.non_negative(&format!("{at}.grad_norm_clip"), self.grad_norm_clip, "");
         v.non_negative(&format!("{at}.value_loss_scale"), self.value_loss_scale, "");
-        v.non_negative(&format!("{at}.entropy_loss_scale"), self.entropy_loss_scale, "");
+        v.non_negative(
+            &format!("{at}.entropy_loss_scale"),
+            self.entropy_loss_scale,
+            "",
+        );
         v.non_negative(&format!("{at}.kl_early_stop"), self.kl_early_stop, "");
         let [a, b] = self.log_std_bounds;
-        v.check(&format!("{at}.log_std_bounds"), a < b, format!("[{a}, {b}]"), "min < max");
-        v.range(&format!("{at}.initial_log_std"), self.initial_log_std, a, b, "");
+        v.check(
+            &format!("{at}.log_std_bounds"),
+            a < b,
+            format!("[{a}, {b}]"),
+            "min < max",
+        );
+        v.range(
+            &format!("{at}.initial_log_std"),
+            self.initial_log_std,
+            a,
+            b,
+            "",
+        );
     }
 }

@@ -32,8 +32,13 @@ pub struct Workspace {
 impl Mlp {
     /// `sizes = [input, hidden…, output]` (at least two entries, all ≥ 1).
     pub fn new(sizes: &[usize]) -> Self {
-        assert!(sizes.len() >= 2 && sizes.iter().all(|&s| s > 0), "bad MLP sizes {sizes:?}");
-        Mlp { sizes: sizes.to_vec() }
+        assert!(
+            sizes.len() >= 2 && sizes.iter().all(|&s| s > 0),
+            "bad MLP sizes {sizes:?}"
+        );
+        Mlp {
+            sizes: sizes.to_vec(),
+        }
     }
     /// Layer sizes `[input, hidden…, output]`.
     pub fn sizes(&self) -> &[usize] {
@@ -195,7 +200,14 @@ pub struct Adam {
 impl Adam {
     /// Zeroed state for `n` parameters.
     pub fn new(n: usize) -> Self {
-        Adam { m: vec![0.0; n], v: vec![0.0; n], t: 0, beta1: 0.9, beta2: 0.999, eps: 1e-8 }
+        Adam {
+            m: vec![0.0; n],
+            v: vec![0.0; n],
+            t: 0,
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        }
     }
     /// One step with learning rate `lr`.
     pub fn step(&mut self, params: &mut [f32], grad: &[f32], lr: f64) {
@@ -204,7 +216,12 @@ impl Adam {
         let bc2 = 1.0 - libm::pow(self.beta2, self.t as f64);
         let step_size = (lr / bc1) as f32;
         let bc2_sqrt = libm::sqrt(bc2) as f32;
-        let (w1, b2, w2, eps) = ((1.0 - self.beta1) as f32, self.beta2 as f32, (1.0 - self.beta2) as f32, self.eps as f32);
+        let (w1, b2, w2, eps) = (
+            (1.0 - self.beta1) as f32,
+            self.beta2 as f32,
+            (1.0 - self.beta2) as f32,
+            self.eps as f32,
+        );
         for i in 0..params.len() {
             let g = grad[i];
             let m = self.m[i] + w1 * (g - self.m[i]);
