@@ -1,0 +1,309 @@
+//! `ductbench bench nn`: forward+backward GFLOP/s of the actor and the critic, beside the
+//! machine's FMA peak and the same matrix products through faer 0.24.4 (a fast,
+//! runtime-dispatching, not-guaranteed-deterministic library) as a reference.
+//!
+//! FLOPs per case = 2 · batch · (Σ in·out [forward] + Σ in·out [weight gradients] +
+//! Σ over layers after the first of in·out [input gradients]) — perf.md §5.3; biases, ELU and
+//! packing are done but not counted. The faer reference runs exactly those products on the
+//! whole batch (`Par::Seq`; for 2 threads the rows, or the weight-gradient output columns,
+//! are split over two scoped threads), without bias or ELU.
+
+use super::mlp::{Mlp, Workspace};
+use crate::error::Result;
+use crate::seed::{stream, Component};
+use std::time::Instant;
+
+/// One measured case.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Case {
+    /// `actor` (20→256→128→4) or `critic` (20→256→128→1).
+    pub net: String,
+    /// Rows per forward+backward.
+    pub batch: usize,
+    /// Threads.
+    pub threads: usize,
+    /// Deterministic engine, GFLOP/s (median of the repetitions).
+    pub gflops: f64,
+    /// faer's matmul on the same products, GFLOP/s.
+    pub reference_gflops: f64,
+}
+
+/// The whole report.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Report {
+    /// All cases.
+    pub cases: Vec<Case>,
+    /// Register-only FMA loop on one thread, GFLOP/s, with the widest vectors the CPU has
+    /// (AVX-512 where present: measurement only, it produces no result numbers).
+    pub peak_gflops: f64,
+    /// The same loop with 8-lane (AVX2) vectors: the ceiling of this x86-64-v3 build.
+    pub peak_avx2_gflops: f64,
+}
+
+/// Networks of the benchmark: `(name, sizes)`.
+pub const NETS: [(&str, [usize; 4]); 2] = [("actor", [20, 256, 128, 4]), ("critic", [20, 256, 128, 1])];
+
+/// FLOPs of one forward+backward of `sizes` at `batch` (see module docs).
+pub fn fwd_bwd_flops(sizes: &[usize], batch: usize) -> f64 {
+    let macs: usize = sizes
+        .windows(2)
+        .enumerate()
+        .map(|(l, w)| w[0] * w[1] * if l == 0 { 2 } else { 3 })
+        .sum();
+    2.0 * batch as f64 * macs as f64
+}
+
+#[inline(never)]
+fn fma_loop_8(iters: u64, seed: f32) -> f32 {
+    let mut acc = [[0f32; 8]; 12];
+    for (i, a) in acc.iter_mut().enumerate() {
+        for (j, x) in a.iter_mut().enumerate() {
+            *x = seed * (i * 8 + j) as f32;
+        }
+    }
+    let b = [std::hint::black_box(0.999f32); 8];
+    let c = [std::hint::black_box(0.001f32); 8];
+    for _ in 0..iters {
+        for a in acc.iter_mut() {
+            for l in 0..8 {
+                a[l] = a[l].mul_add(b[l], c[l]);
+            }
+        }
+    }
+    acc.iter().flatten().sum()
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+unsafe fn fma_loop_16(iters: u64, seed: f32) -> f32 {
+    use std::arch::x86_64::*;
+    let b = _mm512_set1_ps(std::hint::black_box(0.999));
+    let c = _mm512_set1_ps(std::hint::black_box(0.001));
+    let mut a = [_mm512_set1_ps(seed); 12];
+    for (i, x) in a.iter_mut().enumerate() {
+        *x = _mm512_set1_ps(seed * i as f32);
+    }
+    for _ in 0..iters {
+        for x in a.iter_mut() {
+            *x = _mm512_fmadd_ps(*x, b, c);
+        }
+    }
+    let mut s = 0.0;
+    for x in a {
+        s += _mm512_reduce_add_ps(x);
+    }
+    s
+}
+
+fn best_of(reps: usize, mut f: impl FnMut() -> f64) -> f64 {
+    (0..reps).map(|_| f()).fold(0.0, f64::max)
+}
+
+/// Measured single-thread FMA peaks `(widest, avx2)` in GFLOP/s (best of a few short runs).
+pub fn measure_peak(quick: bool) -> (f64, f64) {
+    let iters: u64 = if quick { 2_000_000 } else { 20_000_000 };
+    let avx2 = best_of(3, || {
+        let t = Instant::now();
+        std::hint::black_box(fma_loop_8(iters, 1.0));
+        (iters * 12 * 8 * 2) as f64 / t.elapsed().as_secs_f64() / 1e9
+    });
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx512f") {
+        let wide = best_of(3, || {
+            let t = Instant::now();
+            // SAFETY: avx512f was detected just above.
+            std::hint::black_box(unsafe { fma_loop_16(iters, 1.0) });
+            (iters * 12 * 16 * 2) as f64 / t.elapsed().as_secs_f64() / 1e9
+        });
+        return (wide, avx2);
+    }
+    (avx2, avx2)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Times `f` (seconds per call): `reps` timed calls after one warm-up; median.
+fn time_it(reps: usize, mut f: impl FnMut()) -> f64 {
+    f();
+    median(
+        (0..reps)
+            .map(|_| {
+                let t = Instant::now();
+                f();
+                t.elapsed().as_secs_f64()
+            })
+            .collect(),
+    )
+}
+
+/// faer forward+backward products (row-major data): forward `Y_l = X_l·W_lᵀ`, weight
+/// gradients `dW_l = dY_lᵀ·X_l`, input gradients `dX_l = dY_l·W_l` (l ≥ 1).
+struct FaerCase {
+    sizes: Vec<usize>,
+    w: Vec<Vec<f32>>,
+    acts: Vec<Vec<f32>>,
+    grads: Vec<Vec<f32>>,
+    dw: Vec<Vec<f32>>,
+}
+
+fn faer_mm(dst: &mut [f32], m: usize, n: usize, a: faer::MatRef<'_, f32>, b: faer::MatRef<'_, f32>) {
+    let c = faer::MatMut::from_row_major_slice_mut(dst, m, n);
+    faer::linalg::matmul::matmul(c, faer::Accum::Replace, a, b, 1.0f32, faer::Par::Seq);
+}
+
+impl FaerCase {
+    fn new(sizes: &[usize], batch: usize) -> Self {
+        let mut s = stream(1, Component::Test, 0, 99);
+        let mut v = |n: usize| (0..n).map(|_| s.range_f32(-1.0, 1.0)).collect::<Vec<f32>>();
+        FaerCase {
+            sizes: sizes.to_vec(),
+            w: sizes.windows(2).map(|w| v(w[0] * w[1])).collect(),
+            acts: sizes.iter().map(|&n| v(n * batch)).collect(),
+            grads: sizes.iter().map(|&n| v(n * batch)).collect(),
+            dw: sizes.windows(2).map(|w| vec![0.0; w[0] * w[1]]).collect(),
+        }
+    }
+
+    fn run(&mut self, batch: usize, threads: usize) {
+        use faer::MatRef;
+        let l_count = self.sizes.len() - 1;
+        let rows_split = |rows: usize, t: usize| super::par::split(rows, threads, t, 16);
+        for l in 0..l_count {
+            let (k, n) = (self.sizes[l], self.sizes[l + 1]);
+            let (lo, hi) = self.acts.split_at_mut(l + 1);
+            let x = &lo[l];
+            let w = &self.w[l];
+            let y = &mut hi[0];
+            par_rows(y, n, batch, threads, &rows_split, |dst, r0, r1| {
+                let a = MatRef::from_row_major_slice(&x[r0 * k..r1 * k], r1 - r0, k);
+                let b = MatRef::from_row_major_slice(w, n, k).transpose();
+                faer_mm(dst, r1 - r0, n, a, b);
+            });
+        }
+        for l in (0..l_count).rev() {
+            let (k, n) = (self.sizes[l], self.sizes[l + 1]);
+            let x = &self.acts[l];
+            let (glo, ghi) = self.grads.split_at_mut(l + 1);
+            let dy = &ghi[0];
+            // dW [n × k] = dYᵀ·X: split output columns (k) across threads via a transposed
+            // product dWᵀ [k × n] = Xᵀ·dY written into a per-thread row block.
+            let dwt = &mut self.dw[l];
+            par_rows(dwt, n, k, threads, &rows_split, |dst, c0, c1| {
+                let a = MatRef::from_row_major_slice(x, batch, k).transpose().subrows(c0, c1 - c0);
+                let b = MatRef::from_row_major_slice(dy, batch, n);
+                faer_mm(dst, c1 - c0, n, a, b);
+            });
+            if l > 0 {
+                let w = &self.w[l];
+                let dx = &mut glo[l];
+                par_rows(dx, k, batch, threads, &rows_split, |dst, r0, r1| {
+                    let a = MatRef::from_row_major_slice(&dy[r0 * n..r1 * n], r1 - r0, n);
+                    let b = MatRef::from_row_major_slice(w, n, k);
+                    faer_mm(dst, r1 - r0, k, a, b);
+                });
+            }
+        }
+    }
+}
+
+/// Splits the rows of a row-major `[rows × width]` buffer over `threads` scoped threads.
+fn par_rows(
+    buf: &mut [f32],
+    width: usize,
+    rows: usize,
+    threads: usize,
+    split: &(dyn Fn(usize, usize) -> (usize, usize) + Sync),
+    f: impl Fn(&mut [f32], usize, usize) + Sync,
+) {
+    if threads <= 1 {
+        f(&mut buf[..rows * width], 0, rows);
+        return;
+    }
+    std::thread::scope(|s| {
+        let mut rest = &mut buf[..rows * width];
+        let mut handles = Vec::new();
+        for t in 0..threads {
+            let (r0, r1) = split(rows, t);
+            let (mine, tail) = rest.split_at_mut((r1 - r0) * width);
+            rest = tail;
+            let f = &f;
+            if t + 1 == threads {
+                f(mine, r0, r1);
+            } else {
+                handles.push(s.spawn(move || f(mine, r0, r1)));
+            }
+        }
+    });
+}
+
+/// Measures every case (`quick`: batches 512 and 4096 only, fewer repetitions).
+pub fn measure(quick: bool) -> Report {
+    let (peak, peak2) = measure_peak(quick);
+    let batches: &[usize] = if quick { &[512, 4096] } else { &[512, 4096, 65536] };
+    let mut cases = Vec::new();
+    for (name, sizes) in NETS {
+        let mlp = Mlp::new(&sizes, &mut stream(1, Component::PolicyInit, 0, 0));
+        for &batch in batches {
+            let reps: usize = if quick { 3 } else if batch >= 65536 { 5 } else { 15 };
+            let mut s = stream(1, Component::Test, 1, batch as u64);
+            let x: Vec<f32> = (0..batch * sizes[0]).map(|_| s.range_f32(-1.0, 1.0)).collect();
+            let dout: Vec<f32> = (0..batch * sizes[3]).map(|_| s.range_f32(-1.0, 1.0)).collect();
+            let mut ws = Workspace::new();
+            let mut grads = mlp.zero_grads();
+            let mut fc = FaerCase::new(&sizes, batch);
+            let flops = fwd_bwd_flops(&sizes, batch);
+            for threads in [1, 2] {
+                // Interleave ours and faer's repetitions so load changes hit both alike.
+                let mut ours = Vec::new();
+                let mut theirs = Vec::new();
+                for _ in 0..3 {
+                    ours.push(time_it(reps.div_ceil(3), || {
+                        mlp.forward(&mut ws, &x, batch, threads);
+                        mlp.backward(&mut ws, &dout, &mut grads, None, threads);
+                    }));
+                    theirs.push(time_it(reps.div_ceil(3), || fc.run(batch, threads)));
+                }
+                cases.push(Case {
+                    net: name.to_string(),
+                    batch,
+                    threads,
+                    gflops: flops / median(ours) / 1e9,
+                    reference_gflops: flops / median(theirs) / 1e9,
+                });
+            }
+        }
+    }
+    Report { cases, peak_gflops: peak, peak_avx2_gflops: peak2 }
+}
+
+/// Runs the benchmark and prints a table, or with `json` one JSON object
+/// `{"cases": [{net, batch, threads, gflops, reference_gflops}…], "peak_gflops", …}`.
+pub fn run_bench(json: bool, quick: bool) -> Result<()> {
+    let r = measure(quick);
+    if json {
+        println!("{}", serde_json::to_string(&r).expect("report serialises"));
+        return Ok(());
+    }
+    println!("nn forward+backward, GFLOP/s (FLOPs = 2·MACs of the products; median)");
+    println!("{:<7} {:>6} {:>7} {:>9} {:>9} {:>7} {:>7}", "net", "batch", "threads", "ductbench", "faer", "ratio", "%peak");
+    for c in &r.cases {
+        println!(
+            "{:<7} {:>6} {:>7} {:>9.1} {:>9.1} {:>7.2} {:>6.0}%",
+            c.net,
+            c.batch,
+            c.threads,
+            c.gflops,
+            c.reference_gflops,
+            c.gflops / c.reference_gflops,
+            100.0 * c.gflops / r.peak_gflops
+        );
+    }
+    println!(
+        "single-thread FMA peak: {:.1} GFLOP/s (widest vectors), {:.1} GFLOP/s (8-lane AVX2, this build's ceiling)",
+        r.peak_gflops, r.peak_avx2_gflops
+    );
+    Ok(())
+}

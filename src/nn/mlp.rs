@@ -1,0 +1,428 @@
+//! The multilayer perceptron: ELU (α = 1) hidden layers, linear output, f32 parameters in one
+//! flat vector.
+
+use super::kernels::{self, gemm, Init, Scratch, View, ViewMut, KC, MR, NR};
+use super::par::{split, team};
+use crate::seed::Stream;
+use std::sync::Mutex;
+
+/// Default rows per cache chunk of [`Workspace`] (a multiple of [`KC`]).
+pub const DEFAULT_CHUNK_ROWS: usize = 512;
+
+/// A fully connected network `sizes[0] → sizes[1] → … → sizes[L]` with ELU (α = 1) after
+/// every hidden layer and a linear output layer (the paper's 20 → 256 → 128 → out).
+///
+/// **Parameter layout** (the same for [`Mlp::params`] and every gradient vector): for each
+/// layer `l` in order, the weight `W_l` as `[out × in]` row-major (PyTorch's `nn.Linear.weight`
+/// layout), then the bias `b_l` (`out` values). [`Mlp::layer_offsets`] gives the offsets.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Mlp {
+    sizes: Vec<usize>,
+    params: Vec<f32>,
+}
+
+#[derive(Clone, Copy)]
+struct Ptr(*mut f32);
+// SAFETY: used only to hand disjoint regions to the team's threads.
+unsafe impl Send for Ptr {}
+unsafe impl Sync for Ptr {}
+impl Ptr {
+    #[inline]
+    fn get(self) -> *mut f32 {
+        self.0
+    }
+}
+
+fn count_params(sizes: &[usize]) -> usize {
+    sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum()
+}
+
+impl Mlp {
+    /// A network with all parameters zero.
+    ///
+    /// # Panics
+    /// If `sizes` has fewer than two entries or any entry is 0.
+    pub fn zeros(sizes: &[usize]) -> Mlp {
+        assert!(sizes.len() >= 2, "an Mlp needs at least an input and an output size");
+        assert!(sizes.iter().all(|&s| s > 0), "layer sizes must be positive: {sizes:?}");
+        Mlp { sizes: sizes.to_vec(), params: vec![0.0; count_params(sizes)] }
+    }
+
+    /// PyTorch-default initialisation (`nn.Linear.reset_parameters`): every weight and bias of
+    /// a layer with `fan_in` inputs is `U(−1/√fan_in, 1/√fan_in)` (Kaiming-uniform with
+    /// a = √5), drawn with [`Stream::range_f32`] in parameter-layout order (layer 0 weights
+    /// row-major, layer 0 bias, layer 1 weights, …).
+    ///
+    /// # Panics
+    /// As [`Mlp::zeros`].
+    pub fn new(sizes: &[usize], rng: &mut Stream) -> Mlp {
+        let mut m = Mlp::zeros(sizes);
+        let mut off = 0;
+        for w in sizes.windows(2) {
+            let bound = (1.0 / (w[0] as f64).sqrt()) as f32;
+            for p in &mut m.params[off..off + w[0] * w[1] + w[1]] {
+                *p = rng.range_f32(-bound, bound);
+            }
+            off += w[0] * w[1] + w[1];
+        }
+        m
+    }
+
+    /// A network from sizes and a parameter vector in the layout above; `None` if the length
+    /// does not match or a size is invalid.
+    pub fn from_params(sizes: &[usize], params: Vec<f32>) -> Option<Mlp> {
+        if sizes.len() < 2 || sizes.contains(&0) || params.len() != count_params(sizes) {
+            return None;
+        }
+        Some(Mlp { sizes: sizes.to_vec(), params })
+    }
+
+    /// Layer sizes `[in, hidden…, out]`.
+    pub fn sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+    /// Input width.
+    pub fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+    /// Output width.
+    pub fn output_dim(&self) -> usize {
+        *self.sizes.last().unwrap()
+    }
+    /// Number of linear layers (`sizes.len() − 1`).
+    pub fn num_layers(&self) -> usize {
+        self.sizes.len() - 1
+    }
+    /// Total number of parameters.
+    pub fn num_params(&self) -> usize {
+        self.params.len()
+    }
+    /// All parameters, flat (layout in the type docs).
+    pub fn params(&self) -> &[f32] {
+        &self.params
+    }
+    /// All parameters, flat and writable (for the optimiser, polyak averaging, loading).
+    pub fn params_mut(&mut self) -> &mut [f32] {
+        &mut self.params
+    }
+    /// A zeroed gradient vector of the parameter layout.
+    pub fn zero_grads(&self) -> Vec<f32> {
+        vec![0.0; self.params.len()]
+    }
+    /// `(weight offset, bias offset)` of layer `l` in the flat layout.
+    ///
+    /// # Panics
+    /// If `l >= num_layers()`.
+    pub fn layer_offsets(&self, l: usize) -> (usize, usize) {
+        assert!(l < self.num_layers());
+        let off = count_params(&self.sizes[..=l]);
+        (off, off + self.sizes[l] * self.sizes[l + 1])
+    }
+    /// Weight of layer `l`, `[out × in]` row-major.
+    pub fn weight(&self, l: usize) -> &[f32] {
+        let (w, b) = self.layer_offsets(l);
+        &self.params[w..b]
+    }
+    /// Bias of layer `l`.
+    pub fn bias(&self, l: usize) -> &[f32] {
+        let (_, b) = self.layer_offsets(l);
+        &self.params[b..b + self.sizes[l + 1]]
+    }
+
+    fn max_hidden(&self) -> usize {
+        self.sizes[1..self.sizes.len() - 1].iter().copied().max().unwrap_or(0)
+    }
+
+    /// Runs layers over rows `[r0, r1)` in chunks. `src(l, c0)` / `dst(l, c0)`: pointers to
+    /// the input / output of layer `l` for the chunk starting at row `c0`.
+    unsafe fn forward_rows(
+        &self,
+        r0: usize,
+        r1: usize,
+        chunk: usize,
+        s: &mut Scratch,
+        io: &dyn Fn(usize, usize) -> (*const f32, *mut f32),
+    ) {
+        let l_count = self.num_layers();
+        let mut c0 = r0;
+        while c0 < r1 {
+            let rows = chunk.min(r1 - c0);
+            for l in 0..l_count {
+                let (k, n) = (self.sizes[l], self.sizes[l + 1]);
+                let (wo, bo) = self.layer_offsets(l);
+                let w = self.params.as_ptr().add(wo);
+                let (src, dst) = io(l, c0);
+                gemm(
+                    rows,
+                    n,
+                    k,
+                    View { ptr: src, rs: k, cs: 1 },
+                    View { ptr: w, rs: 1, cs: k },
+                    ViewMut { ptr: dst, rs: n, cs: 1 },
+                    Init::Bias(self.params.as_ptr().add(bo)),
+                    s,
+                );
+                if l + 1 < l_count {
+                    kernels::elu_inplace(std::slice::from_raw_parts_mut(dst, rows * n));
+                }
+            }
+            c0 += rows;
+        }
+    }
+
+    /// Forward pass of `batch` rows `x` (`[batch × in]` row-major) keeping the activations in
+    /// `ws` for [`Mlp::backward`]; returns the output `[batch × out]`. Byte-identical for any
+    /// `threads ≥ 1` and any chunk size.
+    ///
+    /// # Panics
+    /// If `x.len() != batch * input_dim()`.
+    pub fn forward<'w>(&self, ws: &'w mut Workspace, x: &[f32], batch: usize, threads: usize) -> &'w [f32] {
+        assert_eq!(x.len(), batch * self.input_dim(), "input must be [batch × in]");
+        ws.prepare(self, batch, threads);
+        ws.acts[0].copy_from_slice(x);
+        let ptrs: Vec<Ptr> = ws.acts.iter_mut().map(|a| Ptr(a.as_mut_ptr())).collect();
+        let chunk = ws.chunk_rows;
+        let scratch = &ws.scratch;
+        let sizes = &self.sizes;
+        team(threads, |tid, _| {
+            let (r0, r1) = split(batch, threads, tid, MR);
+            let mut s = scratch[tid].lock().unwrap();
+            let io = |l: usize, c0: usize| {
+                (ptrs[l].get().wrapping_add(c0 * sizes[l]) as *const f32, ptrs[l + 1].get().wrapping_add(c0 * sizes[l + 1]))
+            };
+            // SAFETY: each thread writes only its own rows of the activation buffers.
+            unsafe { self.forward_rows(r0, r1, chunk, &mut s, &io) };
+        });
+        ws.has_forward = true;
+        &ws.acts[self.num_layers()]
+    }
+
+    /// Forward-only inference into `out` (`[batch × out]`), no workspace needed; the same
+    /// bytes as [`Mlp::forward`].
+    ///
+    /// # Panics
+    /// If the slice lengths do not match `batch`.
+    pub fn infer(&self, x: &[f32], batch: usize, out: &mut [f32], threads: usize) {
+        assert_eq!(x.len(), batch * self.input_dim(), "input must be [batch × in]");
+        assert_eq!(out.len(), batch * self.output_dim(), "output must be [batch × out]");
+        let chunk = DEFAULT_CHUNK_ROWS.min(batch.max(1));
+        let hidden = self.max_hidden();
+        let xp = Ptr(x.as_ptr() as *mut f32);
+        let op = Ptr(out.as_mut_ptr());
+        let l_count = self.num_layers();
+        let sizes = &self.sizes;
+        team(threads, |tid, _| {
+            let (r0, r1) = split(batch, threads, tid, MR);
+            if r0 == r1 {
+                return;
+            }
+            let mut tmp = [vec![0.0f32; chunk * hidden], vec![0.0f32; chunk * hidden]];
+            let t = [Ptr(tmp[0].as_mut_ptr()), Ptr(tmp[1].as_mut_ptr())];
+            let mut s = Scratch::default();
+            let io = |l: usize, c0: usize| {
+                let src = if l == 0 { xp.get().wrapping_add(c0 * sizes[0]) } else { t[(l - 1) % 2].get() };
+                let dst = if l + 1 == l_count { op.get().wrapping_add(c0 * sizes[l_count]) } else { t[l % 2].get() };
+                (src as *const f32, dst)
+            };
+            // SAFETY: each thread writes only its own rows of `out` and its own temporaries.
+            unsafe { self.forward_rows(r0, r1, chunk, &mut s, &io) };
+        });
+    }
+
+    /// Backward pass after [`Mlp::forward`] on the same `ws`: given `dout = ∂L/∂output`
+    /// (`[batch × out]`), **adds** `∂L/∂θ` to `grads` (parameter layout; zero it first with
+    /// `grads.fill(0.0)` or [`Mlp::zero_grads`]), and if `dinput` is given **overwrites** it
+    /// with `∂L/∂input` (`[batch × in]`).
+    ///
+    /// The weight gradient reduces over the batch in fixed blocks of [`KC`] rows, added in
+    /// order; threads split output features, never the batch, so the bytes do not depend on
+    /// `threads` or the workspace's chunk size.
+    ///
+    /// # Panics
+    /// If `ws` holds no forward pass of this network's shape, or slice lengths are wrong.
+    pub fn backward(&self, ws: &mut Workspace, dout: &[f32], grads: &mut [f32], dinput: Option<&mut [f32]>, threads: usize) {
+        assert!(ws.has_forward && ws.sizes == self.sizes, "backward needs a forward pass of this network in the workspace");
+        let batch = ws.batch;
+        assert_eq!(dout.len(), batch * self.output_dim(), "dout must be [batch × out]");
+        assert_eq!(grads.len(), self.num_params(), "grads must have num_params() entries");
+        if let Some(d) = &dinput {
+            assert_eq!(d.len(), batch * self.input_dim(), "dinput must be [batch × in]");
+        }
+        ws.prepare_backward(self, threads);
+        let want_dx = dinput.is_some();
+        let dx = Ptr(dinput.map_or(std::ptr::null_mut(), |d| d.as_mut_ptr()));
+        let acts: Vec<Ptr> = ws.acts.iter_mut().map(|a| Ptr(a.as_mut_ptr())).collect();
+        let gb = [Ptr(ws.gbuf[0].as_mut_ptr()), Ptr(ws.gbuf[1].as_mut_ptr())];
+        let gp = Ptr(grads.as_mut_ptr());
+        let dp = Ptr(dout.as_ptr() as *mut f32);
+        let chunk = ws.chunk_rows;
+        let scratch = &ws.scratch;
+        let sizes = &self.sizes;
+        let l_count = self.num_layers();
+        let wp = Ptr(self.params.as_ptr() as *mut f32);
+        team(threads, |tid, bar| {
+            let mut s = scratch[tid].lock().unwrap();
+            let mut c0 = 0;
+            while c0 < batch {
+                let rows = chunk.min(batch - c0);
+                for l in (0..l_count).rev() {
+                    let (k_in, n_out) = (sizes[l], sizes[l + 1]);
+                    let (wo, bo) = self.layer_offsets(l);
+                    // dZ of layer l for this chunk, `rows × n_out`.
+                    let dz = if l + 1 == l_count { dp.get().wrapping_add(c0 * n_out) } else { gb[l % 2].get() };
+                    let a_in = acts[l].get().wrapping_add(c0 * k_in);
+                    // SAFETY: phase B writes only this thread's output features of dW/db;
+                    // phase C only this thread's rows of the next dZ (or dinput). All reads
+                    // of a dZ buffer finish before the barrier that precedes its next write.
+                    unsafe {
+                        // Phase B: dW += dZᵀ·A, db += colsum(dZ), split over output features.
+                        let dw = gp.get().add(wo);
+                        let cost1 = n_out.div_ceil(MR) * MR * k_in.div_ceil(NR) * NR;
+                        let cost2 = k_in.div_ceil(MR) * MR * n_out.div_ceil(NR) * NR;
+                        let (j0, j1) = if cost1 <= cost2 {
+                            split(n_out, threads, tid, MR)
+                        } else {
+                            split(n_out, threads, tid, NR)
+                        };
+                        if j1 > j0 {
+                            let nj = j1 - j0;
+                            if cost1 <= cost2 {
+                                // M = out features, N = in features.
+                                gemm(
+                                    nj,
+                                    k_in,
+                                    rows,
+                                    View { ptr: dz.add(j0), rs: 1, cs: n_out },
+                                    View { ptr: a_in, rs: k_in, cs: 1 },
+                                    ViewMut { ptr: dw.add(j0 * k_in), rs: k_in, cs: 1 },
+                                    Init::Accumulate,
+                                    &mut s,
+                                );
+                            } else {
+                                // M = in features, N = out features (dWᵀ).
+                                gemm(
+                                    k_in,
+                                    nj,
+                                    rows,
+                                    View { ptr: a_in, rs: 1, cs: k_in },
+                                    View { ptr: dz.add(j0), rs: n_out, cs: 1 },
+                                    ViewMut { ptr: dw.add(j0 * k_in), rs: 1, cs: k_in },
+                                    Init::Accumulate,
+                                    &mut s,
+                                );
+                            }
+                            kernels::colsum_acc(rows, nj, View { ptr: dz.add(j0), rs: n_out, cs: 1 }, gp.get().add(bo + j0));
+                        }
+                        // Phase C: dA = dZ·W over this thread's rows, then ELU'.
+                        if l > 0 || want_dx {
+                            let (i0, i1) = split(rows, threads, tid, MR);
+                            if i1 > i0 {
+                                let dst = if l > 0 { gb[(l - 1) % 2].get() } else { dx.get().add(c0 * k_in) };
+                                gemm(
+                                    i1 - i0,
+                                    k_in,
+                                    n_out,
+                                    View { ptr: dz.add(i0 * n_out), rs: n_out, cs: 1 },
+                                    View { ptr: wp.get().add(wo), rs: k_in, cs: 1 },
+                                    ViewMut { ptr: dst.add(i0 * k_in), rs: k_in, cs: 1 },
+                                    Init::Zero,
+                                    &mut s,
+                                );
+                                if l > 0 {
+                                    let g = std::slice::from_raw_parts_mut(dst.add(i0 * k_in), (i1 - i0) * k_in);
+                                    let a = std::slice::from_raw_parts(a_in.add(i0 * k_in), (i1 - i0) * k_in);
+                                    kernels::elu_backward_inplace(g, a);
+                                }
+                            }
+                        }
+                    }
+                    bar.wait();
+                }
+                c0 += rows;
+            }
+        });
+    }
+}
+
+/// Reusable buffers for [`Mlp::forward`] / [`Mlp::backward`]: the activations of the last
+/// forward pass (`batch × width` per layer), chunk-sized gradient buffers and per-thread
+/// packing buffers. Grows as needed; one workspace per network (or reuse it sequentially).
+pub struct Workspace {
+    chunk_rows: usize,
+    batch: usize,
+    sizes: Vec<usize>,
+    has_forward: bool,
+    acts: Vec<Vec<f32>>,
+    gbuf: [Vec<f32>; 2],
+    scratch: Vec<Mutex<Scratch>>,
+}
+
+impl Default for Workspace {
+    fn default() -> Self {
+        Workspace::new()
+    }
+}
+
+impl Workspace {
+    /// A workspace with the default chunk of [`DEFAULT_CHUNK_ROWS`] rows.
+    pub fn new() -> Workspace {
+        Workspace::with_chunk_rows(DEFAULT_CHUNK_ROWS)
+    }
+
+    /// A workspace processing batches in chunks of `chunk_rows` rows (cache blocking). The
+    /// results are the same bytes for every allowed value.
+    ///
+    /// # Panics
+    /// If `chunk_rows` is 0 or not a multiple of [`KC`] (256).
+    pub fn with_chunk_rows(chunk_rows: usize) -> Workspace {
+        assert!(chunk_rows > 0 && chunk_rows % KC == 0, "chunk_rows must be a positive multiple of {KC}");
+        Workspace {
+            chunk_rows,
+            batch: 0,
+            sizes: Vec::new(),
+            has_forward: false,
+            acts: Vec::new(),
+            gbuf: [Vec::new(), Vec::new()],
+            scratch: Vec::new(),
+        }
+    }
+
+    /// Rows per chunk.
+    pub fn chunk_rows(&self) -> usize {
+        self.chunk_rows
+    }
+
+    /// Activations of the last forward pass: index 0 is the input, `l + 1` the output of layer
+    /// `l` (after ELU for hidden layers), each `[batch × width]`.
+    pub fn activations(&self) -> &[Vec<f32>] {
+        &self.acts
+    }
+
+    fn ensure_threads(&mut self, threads: usize) {
+        while self.scratch.len() < threads.max(1) {
+            self.scratch.push(Mutex::new(Scratch::default()));
+        }
+    }
+
+    fn prepare(&mut self, mlp: &Mlp, batch: usize, threads: usize) {
+        self.ensure_threads(threads);
+        self.batch = batch;
+        self.sizes.clear();
+        self.sizes.extend_from_slice(&mlp.sizes);
+        self.acts.resize_with(mlp.sizes.len(), Vec::new);
+        for (a, &w) in self.acts.iter_mut().zip(&mlp.sizes) {
+            a.resize(batch * w, 0.0);
+        }
+        self.has_forward = false;
+    }
+
+    fn prepare_backward(&mut self, mlp: &Mlp, threads: usize) {
+        self.ensure_threads(threads);
+        let need = self.chunk_rows.min(self.batch.max(1)) * mlp.max_hidden();
+        for g in &mut self.gbuf {
+            if g.len() < need {
+                g.resize(need, 0.0);
+            }
+        }
+    }
+}
