@@ -31,7 +31,11 @@ fn ref_forward(sizes: &[usize], p: &[f64], x: &[f64], batch: usize) -> Vec<Vec<f
                 for i in 0..k {
                     s += a[r * k + i] * w[j * k + i];
                 }
-                y[r * n + j] = if l + 2 < sizes.len() && s <= 0.0 { libm::expm1(s) } else { s };
+                y[r * n + j] = if l + 2 < sizes.len() && s <= 0.0 {
+                    libm::expm1(s)
+                } else {
+                    s
+                };
             }
         }
         acts.push(y);
@@ -45,12 +49,19 @@ fn to64(v: &[f32]) -> Vec<f64> {
 
 /// Composite loss on the output, in f64: mean over rows of ½‖y − t‖² plus 0.1·Σ y³ / batch.
 fn loss64(y: &[f64], t: &[f64], batch: usize) -> f64 {
-    y.iter().zip(t).map(|(&y, &t)| 0.5 * (y - t) * (y - t) + 0.1 * y * y * y).sum::<f64>() / batch as f64
+    y.iter()
+        .zip(t)
+        .map(|(&y, &t)| 0.5 * (y - t) * (y - t) + 0.1 * y * y * y)
+        .sum::<f64>()
+        / batch as f64
 }
 
 /// Its gradient with respect to y, in f32 from the f32 output.
 fn dloss(y: &[f32], t: &[f32], batch: usize) -> Vec<f32> {
-    y.iter().zip(t).map(|(&y, &t)| ((y - t) + 0.3 * y * y) / batch as f32).collect()
+    y.iter()
+        .zip(t)
+        .map(|(&y, &t)| ((y - t) + 0.3 * y * y) / batch as f32)
+        .collect()
 }
 
 /// Checks parameter and input gradients of `sizes` against central differences of the f64
@@ -70,7 +81,8 @@ fn gradcheck(sizes: &[usize], batch: usize, seed: u64) {
     let p64 = to64(mlp.params());
     let x64 = to64(&x);
     let t64 = to64(&t);
-    let f = |p: &[f64], x: &[f64]| loss64(ref_forward(sizes, p, x, batch).last().unwrap(), &t64, batch);
+    let f =
+        |p: &[f64], x: &[f64]| loss64(ref_forward(sizes, p, x, batch).last().unwrap(), &t64, batch);
     let h = 1e-5;
     let scale = g.iter().map(|v| v.abs()).fold(0.0f32, f32::max) as f64;
     let check = |what: &str, i: usize, analytic: f32, numeric: f64| {
@@ -82,7 +94,11 @@ fn gradcheck(sizes: &[usize], batch: usize, seed: u64) {
     };
     // Every parameter for small nets, a deterministic sample of 400 for large ones.
     let n = p64.len();
-    let idx: Vec<usize> = if n <= 400 { (0..n).collect() } else { (0..400).map(|i| (i * 7919) % n).collect() };
+    let idx: Vec<usize> = if n <= 400 {
+        (0..n).collect()
+    } else {
+        (0..400).map(|i| (i * 7919) % n).collect()
+    };
     for &i in &idx {
         let mut pp = p64.clone();
         pp[i] += h;
@@ -124,12 +140,27 @@ fn gradcheck_critic_with_action_input() {
 #[test]
 fn elu_matches_libm_and_its_derivative() {
     let mut worst = 0.0f64;
-    let mut xs: Vec<f32> = (0..200_001).map(|i| -25.0 + 25.0 * i as f32 / 200_000.0).collect();
-    xs.extend([-0.0, 0.0, 1e-30, -1e-30, -1e-7, 3.5, f32::MIN_POSITIVE, -f32::MIN_POSITIVE]);
+    let mut xs: Vec<f32> = (0..200_001)
+        .map(|i| -25.0 + 25.0 * i as f32 / 200_000.0)
+        .collect();
+    xs.extend([
+        -0.0,
+        0.0,
+        1e-30,
+        -1e-30,
+        -1e-7,
+        3.5,
+        f32::MIN_POSITIVE,
+        -f32::MIN_POSITIVE,
+    ]);
     let mut ys = xs.clone();
     elu_inplace(&mut ys);
     for (&x, &y) in xs.iter().zip(&ys) {
-        let want = if x > 0.0 { x as f64 } else { libm::expm1(x as f64) };
+        let want = if x > 0.0 {
+            x as f64
+        } else {
+            libm::expm1(x as f64)
+        };
         let ulp = (want.abs() as f32).max(f32::MIN_POSITIVE);
         let ulp = (f32::from_bits(ulp.to_bits() + 1) - ulp) as f64;
         let err = (y as f64 - want).abs() / ulp;
@@ -155,12 +186,22 @@ fn elu_matches_libm_and_its_derivative() {
         elu_backward_inplace(&mut g, &a);
         let e = |z: f64| if z > 0.0 { z } else { libm::expm1(z) };
         let num = (e(x as f64 + 1e-6) - e(x as f64 - 1e-6)) / 2e-6;
-        assert!((g[0] as f64 - num).abs() < 1e-5, "elu'({x}) = {} vs {num}", g[0]);
+        assert!(
+            (g[0] as f64 - num).abs() < 1e-5,
+            "elu'({x}) = {} vs {num}",
+            g[0]
+        );
     }
 }
 
 /// Runs forward + backward (with input gradients) and returns (out, grads, dinput) bytes.
-fn run_fb(mlp: &Mlp, x: &[f32], batch: usize, threads: usize, chunk: usize) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+fn run_fb(
+    mlp: &Mlp,
+    x: &[f32],
+    batch: usize,
+    threads: usize,
+    chunk: usize,
+) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
     let mut ws = Workspace::with_chunk_rows(chunk);
     let y = mlp.forward(&mut ws, x, batch, threads).to_vec();
     let dy: Vec<f32> = y.iter().map(|v| v * 0.5 - 0.1).collect();
@@ -179,18 +220,47 @@ fn threads_and_chunks_give_identical_bytes() {
     for sizes in [&PAPER_ACTOR[..], &[24, 256, 128, 1], &[3, 40, 2]] {
         let mlp = Mlp::new(sizes, &mut stream(5, Component::PolicyInit, 0, 0));
         let batch = 1300; // several chunks and blocks, last ones partial
-        let x = rand_vec(&mut stream(5, Component::Test, 0, 0), batch * sizes[0], -3.0, 3.0);
+        let x = rand_vec(
+            &mut stream(5, Component::Test, 0, 0),
+            batch * sizes[0],
+            -3.0,
+            3.0,
+        );
         let (y1, g1, d1) = run_fb(&mlp, &x, batch, 1, 512);
-        for (threads, chunk) in [(2, 512), (3, 512), (1, 256), (2, 256), (1, 1024), (2, 2048), (4, 768)] {
+        for (threads, chunk) in [
+            (2, 512),
+            (3, 512),
+            (1, 256),
+            (2, 256),
+            (1, 1024),
+            (2, 2048),
+            (4, 768),
+        ] {
             let (y, g, d) = run_fb(&mlp, &x, batch, threads, chunk);
-            assert_eq!(bits(&y), bits(&y1), "{sizes:?} output: {threads} threads, chunk {chunk}");
-            assert_eq!(bits(&g), bits(&g1), "{sizes:?} grads: {threads} threads, chunk {chunk}");
-            assert_eq!(bits(&d), bits(&d1), "{sizes:?} dinput: {threads} threads, chunk {chunk}");
+            assert_eq!(
+                bits(&y),
+                bits(&y1),
+                "{sizes:?} output: {threads} threads, chunk {chunk}"
+            );
+            assert_eq!(
+                bits(&g),
+                bits(&g1),
+                "{sizes:?} grads: {threads} threads, chunk {chunk}"
+            );
+            assert_eq!(
+                bits(&d),
+                bits(&d1),
+                "{sizes:?} dinput: {threads} threads, chunk {chunk}"
+            );
         }
         for threads in [1, 2, 3] {
             let mut out = vec![0.0; batch * sizes[sizes.len() - 1]];
             mlp.infer(&x, batch, &mut out, threads);
-            assert_eq!(bits(&out), bits(&y1), "{sizes:?} infer with {threads} threads");
+            assert_eq!(
+                bits(&out),
+                bits(&y1),
+                "{sizes:?} infer with {threads} threads"
+            );
         }
     }
 }
@@ -264,7 +334,10 @@ fn adam_two_steps_by_hand() {
     let mut p = [1.0f32, -2.0];
     let mut adam = Adam::new(2, 0.1);
     adam.step(&mut p, &[1.0, 0.5]);
-    assert!((p[0] - 0.9).abs() < 2e-7 && (p[1] + 2.1).abs() < 3e-7, "{p:?}");
+    assert!(
+        (p[0] - 0.9).abs() < 2e-7 && (p[1] + 2.1).abs() < 3e-7,
+        "{p:?}"
+    );
     adam.step(&mut p, &[-0.5, 0.5]);
     assert!((p[0] - 0.873_366_4).abs() < 3e-7, "{}", p[0]);
     assert!((p[1] + 2.2).abs() < 3e-7, "{}", p[1]);
@@ -296,7 +369,10 @@ fn clip_and_polyak() {
 #[test]
 fn init_bounds_and_pinned_values() {
     let mlp = Mlp::new(&PAPER_ACTOR, &mut stream(42, Component::PolicyInit, 0, 0));
-    assert_eq!(mlp.num_params(), 20 * 256 + 256 + 256 * 128 + 128 + 128 * 4 + 4);
+    assert_eq!(
+        mlp.num_params(),
+        20 * 256 + 256 + 256 * 128 + 128 + 128 * 4 + 4
+    );
     for l in 0..3 {
         let bound = 1.0 / (PAPER_ACTOR[l] as f32).sqrt();
         for v in mlp.weight(l).iter().chain(mlp.bias(l)) {
@@ -308,12 +384,20 @@ fn init_bounds_and_pinned_values() {
         // U(−b, b) has variance b²/3.
         let want = (bound as f64).powi(2) / 3.0;
         assert!(mean.abs() < 0.05 * bound as f64, "layer {l} mean {mean}");
-        assert!((var / want - 1.0).abs() < 0.1, "layer {l} variance {var} vs {want}");
+        assert!(
+            (var / want - 1.0).abs() < 0.1,
+            "layer {l} variance {var} vs {want}"
+        );
     }
     // Value stability: the first values of the stream are pinned (re-derive only when the
     // init formula or the seed streams change on purpose).
     let first: Vec<u32> = mlp.params()[..4].iter().map(|v| v.to_bits()).collect();
-    assert_eq!(first, vec![1015145760, 3181694404, 3191367558, 1028812496], "first params {:?}", &mlp.params()[..4]);
+    assert_eq!(
+        first,
+        vec![1015145760, 3181694404, 3191367558, 1028812496],
+        "first params {:?}",
+        &mlp.params()[..4]
+    );
     let again = Mlp::new(&PAPER_ACTOR, &mut stream(42, Component::PolicyInit, 0, 0));
     assert_eq!(mlp, again);
     let other = Mlp::new(&PAPER_ACTOR, &mut stream(42, Component::PolicyInit, 1, 0));
@@ -327,7 +411,10 @@ fn layout_offsets() {
     assert_eq!(mlp.layer_offsets(1), (16, 24));
     assert_eq!(mlp.num_params(), 26);
     assert_eq!(mlp.sizes(), &[3, 4, 2]);
-    assert_eq!((mlp.input_dim(), mlp.output_dim(), mlp.num_layers()), (3, 2, 2));
+    assert_eq!(
+        (mlp.input_dim(), mlp.output_dim(), mlp.num_layers()),
+        (3, 2, 2)
+    );
 }
 
 #[test]
@@ -337,14 +424,25 @@ fn accuracy_against_naive_f64() {
     let sizes = [700, 33, 5];
     let batch = 1000;
     let mlp = Mlp::new(&sizes, &mut stream(8, Component::Test, 0, 0));
-    let x = rand_vec(&mut stream(8, Component::Test, 1, 0), batch * 700, -1.0, 1.0);
+    let x = rand_vec(
+        &mut stream(8, Component::Test, 1, 0),
+        batch * 700,
+        -1.0,
+        1.0,
+    );
     let mut ws = Workspace::new();
     let y = mlp.forward(&mut ws, &x, batch, 2).to_vec();
     let r = ref_forward(&sizes, &to64(mlp.params()), &to64(&x), batch);
     for (l, (got, want)) in ws.activations().iter().zip(&r).enumerate().skip(1) {
         let scale = want.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let err = got.iter().zip(want).fold(0.0f64, |m, (&g, &w)| m.max((g as f64 - w).abs()));
-        assert!(err <= 2e-6 * scale.max(1.0), "layer {l}: max error {err} (scale {scale})");
+        let err = got
+            .iter()
+            .zip(want)
+            .fold(0.0f64, |m, (&g, &w)| m.max((g as f64 - w).abs()));
+        assert!(
+            err <= 2e-6 * scale.max(1.0),
+            "layer {l}: max error {err} (scale {scale})"
+        );
     }
     // Weight gradient of the last layer vs f64: dW = dYᵀ·A over 1000 rows.
     let dy: Vec<f32> = y.iter().map(|v| v - 0.25).collect();
@@ -354,9 +452,14 @@ fn accuracy_against_naive_f64() {
     let a = &r[1];
     for j in 0..5 {
         for i in 0..33 {
-            let want: f64 = (0..batch).map(|b| (y[b * 5 + j] as f64 - 0.25) * a[b * 33 + i]).sum();
+            let want: f64 = (0..batch)
+                .map(|b| (y[b * 5 + j] as f64 - 0.25) * a[b * 33 + i])
+                .sum();
             let got = g[wo + j * 33 + i] as f64;
-            assert!((got - want).abs() <= 1e-5 * (1.0 + want.abs()), "dW[{j},{i}] {got} vs {want}");
+            assert!(
+                (got - want).abs() <= 1e-5 * (1.0 + want.abs()),
+                "dW[{j},{i}] {got} vs {want}"
+            );
         }
     }
 }
@@ -435,7 +538,9 @@ fn bad_files_are_errors_not_panics() {
     cases.push(("trailing bytes", reseal(v)));
     for (what, bytes) in cases {
         match io::decode(&bytes, p) {
-            Err(Error::Parse { message, .. }) => assert!(message.contains("nn parameter file"), "{what}: {message}"),
+            Err(Error::Parse { message, .. }) => {
+                assert!(message.contains("nn parameter file"), "{what}: {message}")
+            }
             other => panic!("{what}: expected a parse error, got {other:?}"),
         }
     }

@@ -33,12 +33,36 @@ impl Adam {
 
     /// Adam with explicit `beta1`, `beta2`, `eps`.
     pub fn with_hyper(num_params: usize, lr: f64, beta1: f64, beta2: f64, eps: f64) -> Adam {
-        Adam { lr, beta1, beta2, eps, t: 0, m: vec![0.0; num_params], v: vec![0.0; num_params] }
+        Adam {
+            lr,
+            beta1,
+            beta2,
+            eps,
+            t: 0,
+            m: vec![0.0; num_params],
+            v: vec![0.0; num_params],
+        }
     }
 
     /// Rebuilds an optimiser from saved state; `None` if `m` and `v` differ in length.
-    pub fn from_state(lr: f64, beta1: f64, beta2: f64, eps: f64, t: u64, m: Vec<f32>, v: Vec<f32>) -> Option<Adam> {
-        (m.len() == v.len()).then_some(Adam { lr, beta1, beta2, eps, t, m, v })
+    pub fn from_state(
+        lr: f64,
+        beta1: f64,
+        beta2: f64,
+        eps: f64,
+        t: u64,
+        m: Vec<f32>,
+        v: Vec<f32>,
+    ) -> Option<Adam> {
+        (m.len() == v.len()).then_some(Adam {
+            lr,
+            beta1,
+            beta2,
+            eps,
+            t,
+            m,
+            v,
+        })
     }
 
     /// Current learning rate.
@@ -92,7 +116,12 @@ impl Adam {
         let bc2 = 1.0 - libm::pow(self.beta2, t);
         let neg_step = -((self.lr / bc1) as f32);
         let s2 = libm::sqrt(bc2) as f32;
-        for (((p, &g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
+        for (((p, &g), m), v) in params
+            .iter_mut()
+            .zip(grads)
+            .zip(&mut self.m)
+            .zip(&mut self.v)
+        {
             *m = b1 * *m + omb1 * g;
             *v = b2 * *v + (omb2 * g) * g;
             let denom = v.sqrt() / s2 + eps;

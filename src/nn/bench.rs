@@ -22,7 +22,7 @@ pub struct Case {
     pub batch: usize,
     /// Threads.
     pub threads: usize,
-    /// Deterministic engine, GFLOP/s (median of the repetitions).
+    /// Deterministic engine, GFLOP/s (best of the repetitions).
     pub gflops: f64,
     /// faer's matmul on the same products, GFLOP/s.
     pub reference_gflops: f64,
@@ -41,7 +41,8 @@ pub struct Report {
 }
 
 /// Networks of the benchmark: `(name, sizes)`.
-pub const NETS: [(&str, [usize; 4]); 2] = [("actor", [20, 256, 128, 4]), ("critic", [20, 256, 128, 1])];
+pub const NETS: [(&str, [usize; 4]); 2] =
+    [("actor", [20, 256, 128, 4]), ("critic", [20, 256, 128, 1])];
 
 /// FLOPs of one forward+backward of `sizes` at `batch` (see module docs).
 pub fn fwd_bwd_flops(sizes: &[usize], batch: usize) -> f64 {
@@ -120,23 +121,21 @@ pub fn measure_peak(quick: bool) -> (f64, f64) {
     (avx2, avx2)
 }
 
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(f64::total_cmp);
-    v[v.len() / 2]
+fn min(v: Vec<f64>) -> f64 {
+    v.into_iter().fold(f64::INFINITY, f64::min)
 }
 
-/// Times `f` (seconds per call): `reps` timed calls after one warm-up; median.
+/// Times `f` (seconds per call): `reps` timed calls after one warm-up; the fastest (the
+/// machine is shared: slower calls measure other load, not the kernels).
 fn time_it(reps: usize, mut f: impl FnMut()) -> f64 {
     f();
-    median(
-        (0..reps)
-            .map(|_| {
-                let t = Instant::now();
-                f();
-                t.elapsed().as_secs_f64()
-            })
-            .collect(),
-    )
+    min((0..reps)
+        .map(|_| {
+            let t = Instant::now();
+            f();
+            t.elapsed().as_secs_f64()
+        })
+        .collect())
 }
 
 /// faer forward+backward products (row-major data): forward `Y_l = X_l·W_lᵀ`, weight
@@ -149,7 +148,13 @@ struct FaerCase {
     dw: Vec<Vec<f32>>,
 }
 
-fn faer_mm(dst: &mut [f32], m: usize, n: usize, a: faer::MatRef<'_, f32>, b: faer::MatRef<'_, f32>) {
+fn faer_mm(
+    dst: &mut [f32],
+    m: usize,
+    n: usize,
+    a: faer::MatRef<'_, f32>,
+    b: faer::MatRef<'_, f32>,
+) {
     let c = faer::MatMut::from_row_major_slice_mut(dst, m, n);
     faer::linalg::matmul::matmul(c, faer::Accum::Replace, a, b, 1.0f32, faer::Par::Seq);
 }
@@ -192,7 +197,9 @@ impl FaerCase {
             // product dWᵀ [k × n] = Xᵀ·dY written into a per-thread row block.
             let dwt = &mut self.dw[l];
             par_rows(dwt, n, k, threads, &rows_split, |dst, c0, c1| {
-                let a = MatRef::from_row_major_slice(x, batch, k).transpose().subrows(c0, c1 - c0);
+                let a = MatRef::from_row_major_slice(x, batch, k)
+                    .transpose()
+                    .subrows(c0, c1 - c0);
                 let b = MatRef::from_row_major_slice(dy, batch, n);
                 faer_mm(dst, c1 - c0, n, a, b);
             });
@@ -242,15 +249,29 @@ fn par_rows(
 /// Measures every case (`quick`: batches 512 and 4096 only, fewer repetitions).
 pub fn measure(quick: bool) -> Report {
     let (peak, peak2) = measure_peak(quick);
-    let batches: &[usize] = if quick { &[512, 4096] } else { &[512, 4096, 65536] };
+    let batches: &[usize] = if quick {
+        &[512, 4096]
+    } else {
+        &[512, 4096, 65536]
+    };
     let mut cases = Vec::new();
     for (name, sizes) in NETS {
         let mlp = Mlp::new(&sizes, &mut stream(1, Component::PolicyInit, 0, 0));
         for &batch in batches {
-            let reps: usize = if quick { 3 } else if batch >= 65536 { 5 } else { 15 };
+            let reps: usize = if quick {
+                3
+            } else if batch >= 65536 {
+                5
+            } else {
+                15
+            };
             let mut s = stream(1, Component::Test, 1, batch as u64);
-            let x: Vec<f32> = (0..batch * sizes[0]).map(|_| s.range_f32(-1.0, 1.0)).collect();
-            let dout: Vec<f32> = (0..batch * sizes[3]).map(|_| s.range_f32(-1.0, 1.0)).collect();
+            let x: Vec<f32> = (0..batch * sizes[0])
+                .map(|_| s.range_f32(-1.0, 1.0))
+                .collect();
+            let dout: Vec<f32> = (0..batch * sizes[3])
+                .map(|_| s.range_f32(-1.0, 1.0))
+                .collect();
             let mut ws = Workspace::new();
             let mut grads = mlp.zero_grads();
             let mut fc = FaerCase::new(&sizes, batch);
@@ -270,13 +291,17 @@ pub fn measure(quick: bool) -> Report {
                     net: name.to_string(),
                     batch,
                     threads,
-                    gflops: flops / median(ours) / 1e9,
-                    reference_gflops: flops / median(theirs) / 1e9,
+                    gflops: flops / min(ours) / 1e9,
+                    reference_gflops: flops / min(theirs) / 1e9,
                 });
             }
         }
     }
-    Report { cases, peak_gflops: peak, peak_avx2_gflops: peak2 }
+    Report {
+        cases,
+        peak_gflops: peak,
+        peak_avx2_gflops: peak2,
+    }
 }
 
 /// Runs the benchmark and prints a table, or with `json` one JSON object
@@ -287,8 +312,13 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
         println!("{}", serde_json::to_string(&r).expect("report serialises"));
         return Ok(());
     }
-    println!("nn forward+backward, GFLOP/s (FLOPs = 2·MACs of the products; median)");
-    println!("{:<7} {:>6} {:>7} {:>9} {:>9} {:>7} {:>7}", "net", "batch", "threads", "ductbench", "faer", "ratio", "%peak");
+    println!(
+        "nn forward+backward, GFLOP/s (FLOPs = 2·MACs of the products; best of the repetitions)"
+    );
+    println!(
+        "{:<7} {:>6} {:>7} {:>9} {:>9} {:>7} {:>7}",
+        "net", "batch", "threads", "ductbench", "faer", "ratio", "%peak"
+    );
     for c in &r.cases {
         println!(
             "{:<7} {:>6} {:>7} {:>9.1} {:>9.1} {:>7.2} {:>6.0}%",

@@ -72,7 +72,10 @@ struct Reader<'a> {
 
 impl Reader<'_> {
     fn err(&self, msg: impl Into<String>) -> Error {
-        Error::Parse { path: self.path.to_path_buf(), message: format!("nn parameter file: {}", msg.into()) }
+        Error::Parse {
+            path: self.path.to_path_buf(),
+            message: format!("nn parameter file: {}", msg.into()),
+        }
     }
     fn take(&mut self, n: usize, what: &str) -> Result<&[u8]> {
         if self.b.len() - self.pos < n {
@@ -92,8 +95,14 @@ impl Reader<'_> {
         Ok(f64::from_le_bytes(self.take(8, what)?.try_into().unwrap()))
     }
     fn f32s(&mut self, n: usize, what: &str) -> Result<Vec<f32>> {
-        let bytes = self.take(n.checked_mul(4).ok_or_else(|| self.err("size overflow"))?, what)?;
-        Ok(bytes.chunks_exact(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect())
+        let bytes = self.take(
+            n.checked_mul(4).ok_or_else(|| self.err("size overflow"))?,
+            what,
+        )?;
+        Ok(bytes
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+            .collect())
     }
 }
 
@@ -101,7 +110,11 @@ impl Reader<'_> {
 /// malformed input (bad magic, version, sizes, count, truncation, trailing bytes, checksum)
 /// is an [`Error::Parse`].
 pub fn decode(bytes: &[u8], path: &Path) -> Result<(Mlp, Option<Adam>)> {
-    let mut r = Reader { b: bytes, pos: 0, path };
+    let mut r = Reader {
+        b: bytes,
+        pos: 0,
+        path,
+    };
     if r.take(8, "magic")? != MAGIC {
         return Err(r.err("bad magic (not a DBNNPARM file)"));
     }
@@ -116,7 +129,9 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<(Mlp, Option<Adam>)> {
     r.b = &bytes[..body];
     let version = r.u32("version")?;
     if version != VERSION {
-        return Err(r.err(format!("unsupported version {version} (expected {VERSION})")));
+        return Err(r.err(format!(
+            "unsupported version {version} (expected {VERSION})"
+        )));
     }
     let flags = r.u32("flags")?;
     if flags > 1 {
@@ -128,7 +143,9 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<(Mlp, Option<Adam>)> {
     }
     let ns = r.u32("size count")? as usize;
     if !(2..=MAX_SIZES).contains(&ns) {
-        return Err(r.err(format!("layer-size count {ns} out of range 2..={MAX_SIZES}")));
+        return Err(r.err(format!(
+            "layer-size count {ns} out of range 2..={MAX_SIZES}"
+        )));
     }
     let mut sizes = Vec::with_capacity(ns);
     for _ in 0..ns {
@@ -141,7 +158,9 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<(Mlp, Option<Adam>)> {
     let expect: usize = sizes.windows(2).map(|w| w[0] * w[1] + w[1]).sum();
     let count = r.u64("parameter count")?;
     if count != expect as u64 {
-        return Err(r.err(format!("parameter count {count} does not match sizes {sizes:?} ({expect})")));
+        return Err(r.err(format!(
+            "parameter count {count} does not match sizes {sizes:?} ({expect})"
+        )));
     }
     let params = r.f32s(expect, "parameters")?;
     let mlp = Mlp::from_params(&sizes, params).ok_or_else(|| r.err("inconsistent network"))?;
@@ -153,7 +172,10 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<(Mlp, Option<Adam>)> {
         let t = r.u64("step")?;
         let m = r.f32s(expect, "Adam m")?;
         let v = r.f32s(expect, "Adam v")?;
-        Some(Adam::from_state(lr, b1, b2, eps, t, m, v).ok_or_else(|| r.err("inconsistent Adam state"))?)
+        Some(
+            Adam::from_state(lr, b1, b2, eps, t, m, v)
+                .ok_or_else(|| r.err("inconsistent Adam state"))?,
+        )
     } else {
         None
     };
@@ -171,6 +193,9 @@ pub fn save(path: &Path, mlp: &Mlp, adam: Option<&Adam>) -> Result<()> {
 /// Reads a file written by [`save`]: [`Error::Read`] if it cannot be read, [`Error::Parse`]
 /// if it is malformed.
 pub fn load(path: &Path) -> Result<(Mlp, Option<Adam>)> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Read { path: path.to_path_buf(), source })?;
+    let bytes = std::fs::read(path).map_err(|source| Error::Read {
+        path: path.to_path_buf(),
+        source,
+    })?;
     decode(&bytes, path)
 }

@@ -13,8 +13,14 @@
 
 /// Rows of the register micro-tile.
 pub const MR: usize = 6;
-/// Columns of the register micro-tile (two AVX2 vectors).
+/// Columns of the register micro-tile: two AVX2 vectors (12 accumulator registers), or two
+/// AVX-512 vectors in a build that enables `avx512f` at compile time (e.g. `-C
+/// target-cpu=x86-64-v4`). A compile-time choice of tiling only: no bit depends on it.
+#[cfg(not(target_feature = "avx512f"))]
 pub const NR: usize = 16;
+/// Columns of the register micro-tile (AVX-512 build: two 16-lane vectors).
+#[cfg(target_feature = "avx512f")]
+pub const NR: usize = 32;
 /// Reduction block: one FMA chain per block of `KC` products, blocks added in order.
 pub const KC: usize = 256;
 /// Rows of A packed at a time (A block `MC × KC` stays in L2).
@@ -47,13 +53,19 @@ unsafe impl Sync for ViewMut {}
 impl View {
     #[inline]
     pub(crate) unsafe fn at(self, i: usize, j: usize) -> View {
-        View { ptr: self.ptr.add(i * self.rs + j * self.cs), ..self }
+        View {
+            ptr: self.ptr.add(i * self.rs + j * self.cs),
+            ..self
+        }
     }
 }
 impl ViewMut {
     #[inline]
     pub(crate) unsafe fn at(self, i: usize, j: usize) -> ViewMut {
-        ViewMut { ptr: self.ptr.add(i * self.rs + j * self.cs), ..self }
+        ViewMut {
+            ptr: self.ptr.add(i * self.rs + j * self.cs),
+            ..self
+        }
     }
 }
 
@@ -102,8 +114,11 @@ unsafe fn pack_a(mc: usize, kc: usize, a: View, dst: &mut [f32]) {
         } else {
             for k in 0..kc {
                 for i in 0..MR {
-                    out[k * MR + i] =
-                        if i < rows { *ap.ptr.add(i * ap.rs + k * ap.cs) } else { 0.0 };
+                    out[k * MR + i] = if i < rows {
+                        *ap.ptr.add(i * ap.rs + k * ap.cs)
+                    } else {
+                        0.0
+                    };
                 }
             }
         }
@@ -135,8 +150,11 @@ unsafe fn pack_b(kc: usize, nc: usize, b: View, dst: &mut [f32]) {
         } else {
             for k in 0..kc {
                 for j in 0..NR {
-                    out[k * NR + j] =
-                        if j < cols { *bp.ptr.add(k * bp.rs + j * bp.cs) } else { 0.0 };
+                    out[k * NR + j] = if j < cols {
+                        *bp.ptr.add(k * bp.rs + j * bp.cs)
+                    } else {
+                        0.0
+                    };
                 }
             }
         }
@@ -162,7 +180,15 @@ unsafe fn ukernel(kc: usize, a: *const f32, b: *const f32) -> [[f32; NR]; MR] {
 /// Adds a micro-tile to `c` (`mr × nr` valid entries), starting from `c0` per [`Init`] on the
 /// first K block.
 #[inline(always)]
-unsafe fn store(acc: &[[f32; NR]; MR], mr: usize, nr: usize, c: ViewMut, init: Init, col0: usize, first: bool) {
+unsafe fn store(
+    acc: &[[f32; NR]; MR],
+    mr: usize,
+    nr: usize,
+    c: ViewMut,
+    init: Init,
+    col0: usize,
+    first: bool,
+) {
     if mr == MR && nr == NR && c.cs == 1 {
         for (i, row) in acc.iter().enumerate() {
             let p = c.ptr.add(i * c.rs);
@@ -206,7 +232,16 @@ unsafe fn store(acc: &[[f32; NR]; MR], mr: usize, nr: usize, c: ViewMut, init: I
 /// # Safety
 /// The views must cover the given shapes; `c` must not alias `a` or `b`; no other thread may
 /// touch the `m × n` region of `c` during the call.
-pub(crate) unsafe fn gemm(m: usize, n: usize, k: usize, a: View, b: View, c: ViewMut, init: Init, s: &mut Scratch) {
+pub(crate) unsafe fn gemm(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: View,
+    b: View,
+    c: ViewMut,
+    init: Init,
+    s: &mut Scratch,
+) {
     if m == 0 || n == 0 {
         return;
     }

@@ -43,9 +43,18 @@ impl Mlp {
     /// # Panics
     /// If `sizes` has fewer than two entries or any entry is 0.
     pub fn zeros(sizes: &[usize]) -> Mlp {
-        assert!(sizes.len() >= 2, "an Mlp needs at least an input and an output size");
-        assert!(sizes.iter().all(|&s| s > 0), "layer sizes must be positive: {sizes:?}");
-        Mlp { sizes: sizes.to_vec(), params: vec![0.0; count_params(sizes)] }
+        assert!(
+            sizes.len() >= 2,
+            "an Mlp needs at least an input and an output size"
+        );
+        assert!(
+            sizes.iter().all(|&s| s > 0),
+            "layer sizes must be positive: {sizes:?}"
+        );
+        Mlp {
+            sizes: sizes.to_vec(),
+            params: vec![0.0; count_params(sizes)],
+        }
     }
 
     /// PyTorch-default initialisation (`nn.Linear.reset_parameters`): every weight and bias of
@@ -74,7 +83,10 @@ impl Mlp {
         if sizes.len() < 2 || sizes.contains(&0) || params.len() != count_params(sizes) {
             return None;
         }
-        Some(Mlp { sizes: sizes.to_vec(), params })
+        Some(Mlp {
+            sizes: sizes.to_vec(),
+            params,
+        })
     }
 
     /// Layer sizes `[in, hidden…, out]`.
@@ -130,7 +142,11 @@ impl Mlp {
     }
 
     fn max_hidden(&self) -> usize {
-        self.sizes[1..self.sizes.len() - 1].iter().copied().max().unwrap_or(0)
+        self.sizes[1..self.sizes.len() - 1]
+            .iter()
+            .copied()
+            .max()
+            .unwrap_or(0)
     }
 
     /// Runs layers over rows `[r0, r1)` in chunks. `src(l, c0)` / `dst(l, c0)`: pointers to
@@ -156,9 +172,21 @@ impl Mlp {
                     rows,
                     n,
                     k,
-                    View { ptr: src, rs: k, cs: 1 },
-                    View { ptr: w, rs: 1, cs: k },
-                    ViewMut { ptr: dst, rs: n, cs: 1 },
+                    View {
+                        ptr: src,
+                        rs: k,
+                        cs: 1,
+                    },
+                    View {
+                        ptr: w,
+                        rs: 1,
+                        cs: k,
+                    },
+                    ViewMut {
+                        ptr: dst,
+                        rs: n,
+                        cs: 1,
+                    },
                     Init::Bias(self.params.as_ptr().add(bo)),
                     s,
                 );
@@ -171,13 +199,25 @@ impl Mlp {
     }
 
     /// Forward pass of `batch` rows `x` (`[batch × in]` row-major) keeping the activations in
-    /// `ws` for [`Mlp::backward`]; returns the output `[batch × out]`. Byte-identical for any
-    /// `threads ≥ 1` and any chunk size.
+    /// `ws` for [`Mlp::backward`]; returns the output `[batch × out]`. `threads` counts the
+    /// calling thread (0 is taken as 1); the bytes are identical for any `threads` and any
+    /// chunk size.
     ///
     /// # Panics
     /// If `x.len() != batch * input_dim()`.
-    pub fn forward<'w>(&self, ws: &'w mut Workspace, x: &[f32], batch: usize, threads: usize) -> &'w [f32] {
-        assert_eq!(x.len(), batch * self.input_dim(), "input must be [batch × in]");
+    pub fn forward<'w>(
+        &self,
+        ws: &'w mut Workspace,
+        x: &[f32],
+        batch: usize,
+        threads: usize,
+    ) -> &'w [f32] {
+        assert_eq!(
+            x.len(),
+            batch * self.input_dim(),
+            "input must be [batch × in]"
+        );
+        let threads = threads.max(1);
         ws.prepare(self, batch, threads);
         ws.acts[0].copy_from_slice(x);
         let ptrs: Vec<Ptr> = ws.acts.iter_mut().map(|a| Ptr(a.as_mut_ptr())).collect();
@@ -188,7 +228,10 @@ impl Mlp {
             let (r0, r1) = split(batch, threads, tid, MR);
             let mut s = scratch[tid].lock().unwrap();
             let io = |l: usize, c0: usize| {
-                (ptrs[l].get().wrapping_add(c0 * sizes[l]) as *const f32, ptrs[l + 1].get().wrapping_add(c0 * sizes[l + 1]))
+                (
+                    ptrs[l].get().wrapping_add(c0 * sizes[l]) as *const f32,
+                    ptrs[l + 1].get().wrapping_add(c0 * sizes[l + 1]),
+                )
             };
             // SAFETY: each thread writes only its own rows of the activation buffers.
             unsafe { self.forward_rows(r0, r1, chunk, &mut s, &io) };
@@ -203,8 +246,17 @@ impl Mlp {
     /// # Panics
     /// If the slice lengths do not match `batch`.
     pub fn infer(&self, x: &[f32], batch: usize, out: &mut [f32], threads: usize) {
-        assert_eq!(x.len(), batch * self.input_dim(), "input must be [batch × in]");
-        assert_eq!(out.len(), batch * self.output_dim(), "output must be [batch × out]");
+        assert_eq!(
+            x.len(),
+            batch * self.input_dim(),
+            "input must be [batch × in]"
+        );
+        assert_eq!(
+            out.len(),
+            batch * self.output_dim(),
+            "output must be [batch × out]"
+        );
+        let threads = threads.max(1);
         let chunk = DEFAULT_CHUNK_ROWS.min(batch.max(1));
         let hidden = self.max_hidden();
         let xp = Ptr(x.as_ptr() as *mut f32);
@@ -220,8 +272,16 @@ impl Mlp {
             let t = [Ptr(tmp[0].as_mut_ptr()), Ptr(tmp[1].as_mut_ptr())];
             let mut s = Scratch::default();
             let io = |l: usize, c0: usize| {
-                let src = if l == 0 { xp.get().wrapping_add(c0 * sizes[0]) } else { t[(l - 1) % 2].get() };
-                let dst = if l + 1 == l_count { op.get().wrapping_add(c0 * sizes[l_count]) } else { t[l % 2].get() };
+                let src = if l == 0 {
+                    xp.get().wrapping_add(c0 * sizes[0])
+                } else {
+                    t[(l - 1) % 2].get()
+                };
+                let dst = if l + 1 == l_count {
+                    op.get().wrapping_add(c0 * sizes[l_count])
+                } else {
+                    t[l % 2].get()
+                };
                 (src as *const f32, dst)
             };
             // SAFETY: each thread writes only its own rows of `out` and its own temporaries.
@@ -240,14 +300,37 @@ impl Mlp {
     ///
     /// # Panics
     /// If `ws` holds no forward pass of this network's shape, or slice lengths are wrong.
-    pub fn backward(&self, ws: &mut Workspace, dout: &[f32], grads: &mut [f32], dinput: Option<&mut [f32]>, threads: usize) {
-        assert!(ws.has_forward && ws.sizes == self.sizes, "backward needs a forward pass of this network in the workspace");
+    pub fn backward(
+        &self,
+        ws: &mut Workspace,
+        dout: &[f32],
+        grads: &mut [f32],
+        dinput: Option<&mut [f32]>,
+        threads: usize,
+    ) {
+        assert!(
+            ws.has_forward && ws.sizes == self.sizes,
+            "backward needs a forward pass of this network in the workspace"
+        );
         let batch = ws.batch;
-        assert_eq!(dout.len(), batch * self.output_dim(), "dout must be [batch × out]");
-        assert_eq!(grads.len(), self.num_params(), "grads must have num_params() entries");
+        assert_eq!(
+            dout.len(),
+            batch * self.output_dim(),
+            "dout must be [batch × out]"
+        );
+        assert_eq!(
+            grads.len(),
+            self.num_params(),
+            "grads must have num_params() entries"
+        );
         if let Some(d) = &dinput {
-            assert_eq!(d.len(), batch * self.input_dim(), "dinput must be [batch × in]");
+            assert_eq!(
+                d.len(),
+                batch * self.input_dim(),
+                "dinput must be [batch × in]"
+            );
         }
+        let threads = threads.max(1);
         ws.prepare_backward(self, threads);
         let want_dx = dinput.is_some();
         let dx = Ptr(dinput.map_or(std::ptr::null_mut(), |d| d.as_mut_ptr()));
@@ -269,7 +352,11 @@ impl Mlp {
                     let (k_in, n_out) = (sizes[l], sizes[l + 1]);
                     let (wo, bo) = self.layer_offsets(l);
                     // dZ of layer l for this chunk, `rows × n_out`.
-                    let dz = if l + 1 == l_count { dp.get().wrapping_add(c0 * n_out) } else { gb[l % 2].get() };
+                    let dz = if l + 1 == l_count {
+                        dp.get().wrapping_add(c0 * n_out)
+                    } else {
+                        gb[l % 2].get()
+                    };
                     let a_in = acts[l].get().wrapping_add(c0 * k_in);
                     // SAFETY: phase B writes only this thread's output features of dW/db;
                     // phase C only this thread's rows of the next dZ (or dinput). All reads
@@ -292,9 +379,21 @@ impl Mlp {
                                     nj,
                                     k_in,
                                     rows,
-                                    View { ptr: dz.add(j0), rs: 1, cs: n_out },
-                                    View { ptr: a_in, rs: k_in, cs: 1 },
-                                    ViewMut { ptr: dw.add(j0 * k_in), rs: k_in, cs: 1 },
+                                    View {
+                                        ptr: dz.add(j0),
+                                        rs: 1,
+                                        cs: n_out,
+                                    },
+                                    View {
+                                        ptr: a_in,
+                                        rs: k_in,
+                                        cs: 1,
+                                    },
+                                    ViewMut {
+                                        ptr: dw.add(j0 * k_in),
+                                        rs: k_in,
+                                        cs: 1,
+                                    },
                                     Init::Accumulate,
                                     &mut s,
                                 );
@@ -304,33 +403,76 @@ impl Mlp {
                                     k_in,
                                     nj,
                                     rows,
-                                    View { ptr: a_in, rs: 1, cs: k_in },
-                                    View { ptr: dz.add(j0), rs: n_out, cs: 1 },
-                                    ViewMut { ptr: dw.add(j0 * k_in), rs: 1, cs: k_in },
+                                    View {
+                                        ptr: a_in,
+                                        rs: 1,
+                                        cs: k_in,
+                                    },
+                                    View {
+                                        ptr: dz.add(j0),
+                                        rs: n_out,
+                                        cs: 1,
+                                    },
+                                    ViewMut {
+                                        ptr: dw.add(j0 * k_in),
+                                        rs: 1,
+                                        cs: k_in,
+                                    },
                                     Init::Accumulate,
                                     &mut s,
                                 );
                             }
-                            kernels::colsum_acc(rows, nj, View { ptr: dz.add(j0), rs: n_out, cs: 1 }, gp.get().add(bo + j0));
+                            kernels::colsum_acc(
+                                rows,
+                                nj,
+                                View {
+                                    ptr: dz.add(j0),
+                                    rs: n_out,
+                                    cs: 1,
+                                },
+                                gp.get().add(bo + j0),
+                            );
                         }
                         // Phase C: dA = dZ·W over this thread's rows, then ELU'.
                         if l > 0 || want_dx {
                             let (i0, i1) = split(rows, threads, tid, MR);
                             if i1 > i0 {
-                                let dst = if l > 0 { gb[(l - 1) % 2].get() } else { dx.get().add(c0 * k_in) };
+                                let dst = if l > 0 {
+                                    gb[(l - 1) % 2].get()
+                                } else {
+                                    dx.get().add(c0 * k_in)
+                                };
                                 gemm(
                                     i1 - i0,
                                     k_in,
                                     n_out,
-                                    View { ptr: dz.add(i0 * n_out), rs: n_out, cs: 1 },
-                                    View { ptr: wp.get().add(wo), rs: k_in, cs: 1 },
-                                    ViewMut { ptr: dst.add(i0 * k_in), rs: k_in, cs: 1 },
+                                    View {
+                                        ptr: dz.add(i0 * n_out),
+                                        rs: n_out,
+                                        cs: 1,
+                                    },
+                                    View {
+                                        ptr: wp.get().add(wo),
+                                        rs: k_in,
+                                        cs: 1,
+                                    },
+                                    ViewMut {
+                                        ptr: dst.add(i0 * k_in),
+                                        rs: k_in,
+                                        cs: 1,
+                                    },
                                     Init::Zero,
                                     &mut s,
                                 );
                                 if l > 0 {
-                                    let g = std::slice::from_raw_parts_mut(dst.add(i0 * k_in), (i1 - i0) * k_in);
-                                    let a = std::slice::from_raw_parts(a_in.add(i0 * k_in), (i1 - i0) * k_in);
+                                    let g = std::slice::from_raw_parts_mut(
+                                        dst.add(i0 * k_in),
+                                        (i1 - i0) * k_in,
+                                    );
+                                    let a = std::slice::from_raw_parts(
+                                        a_in.add(i0 * k_in),
+                                        (i1 - i0) * k_in,
+                                    );
                                     kernels::elu_backward_inplace(g, a);
                                 }
                             }
@@ -375,7 +517,10 @@ impl Workspace {
     /// # Panics
     /// If `chunk_rows` is 0 or not a multiple of [`KC`] (256).
     pub fn with_chunk_rows(chunk_rows: usize) -> Workspace {
-        assert!(chunk_rows > 0 && chunk_rows % KC == 0, "chunk_rows must be a positive multiple of {KC}");
+        assert!(
+            chunk_rows > 0 && chunk_rows % KC == 0,
+            "chunk_rows must be a positive multiple of {KC}"
+        );
         Workspace {
             chunk_rows,
             batch: 0,
