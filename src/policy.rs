@@ -95,7 +95,7 @@ pub const POLICY_MAGIC: &[u8; 8] = b"DBPOLCY1";
 /// File format (`ckpt-<k>.policy`, little-endian): magic `DBPOLCY1`; `u64` count + `u64` layer
 /// sizes `[obs, hidden…, act]`; `u8` scaler flag, then (if set) `u64 n + f64[n]` mean,
 /// `u64 n + f64[n]` var, `f64` count; `u64 n + f32[n]` actor parameters (layout of
-/// `ppo::net::Mlp`); `u64 n + f64[n]` clamped log-std (informational); FNV-1a 64 of all
+/// [`crate::nn::Mlp`]); `u64 n + f64[n]` clamped log-std (informational); FNV-1a 64 of all
 /// preceding bytes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MeanPolicy {

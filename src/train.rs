@@ -45,7 +45,7 @@ pub const TIMING_HEADER: &str = "update,env_steps,rollout_s,learn_s,update_s,env
 pub struct TrainOptions {
     /// The run directory (created if missing).
     pub out_dir: PathBuf,
-    /// Threads for the batch env (results do not depend on it); ≥ 1.
+    /// Threads for the batch env and the network passes (results do not depend on it); ≥ 1.
     pub threads: usize,
     /// Continue from the last complete checkpoint in `out_dir` (a fresh start if none; a
     /// no-op if the run is complete). Without it, a directory holding a run is refused.
@@ -245,6 +245,7 @@ pub fn train_ppo<E: Env>(
     })?;
 
     let mut learner = PpoLearner::new(cfg, env.obs_dim(), env.act_dim(), seed);
+    learner.set_threads(opts.threads);
     let mut venv = VecEnv::new(env, cfg.num_envs as usize, seed, opts.threads);
     let mut texts = Texts {
         train: format!("{TRAIN_HEADER}\n"),

@@ -4,13 +4,14 @@
 use crate::batch::VecEnv;
 use crate::env::Env;
 use crate::error::Result;
+use crate::nn::{clip_grad_norm, Adam};
 use crate::policy::{clamp_log_std, get_scaler, log_prob, put_scaler, sample, MeanPolicy};
 use crate::ppo::algo::{
     gae, loss_and_grad, normalize_advantages, KlAdaptiveLr, LossParts, LossWorkspace, Minibatch,
     ParamLayout,
 };
 use crate::ppo::codec::{Reader, Writer};
-use crate::ppo::net::{clip_grad_norm, Adam, Mlp, Workspace};
+use crate::ppo::net::{Mlp, Workspace};
 use crate::ppo::PpoConfig;
 use crate::scaler::RunningStandardScaler;
 use crate::seed::{stream, Component};
@@ -128,7 +129,7 @@ impl PpoLearner {
         PpoLearner {
             cfg: cfg.clone(),
             seed,
-            adam: Adam::new(params.len()),
+            adam: Adam::new(params.len(), cfg.learning_rate),
             actor,
             critic,
             layout,
@@ -146,6 +147,12 @@ impl PpoLearner {
             ws_a: Workspace::default(),
             ws_c: Workspace::default(),
         }
+    }
+
+    /// Threads of the network passes (results do not depend on it).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.actor.set_threads(threads);
+        self.critic.set_threads(threads);
     }
 
     /// Observation length.
@@ -461,9 +468,10 @@ impl PpoLearner {
         steps: &mut u64,
     ) {
         if self.cfg.grad_norm_clip > 0.0 {
-            clip_grad_norm(grad, self.cfg.grad_norm_clip);
+            clip_grad_norm(grad, self.cfg.grad_norm_clip as f32);
         }
-        self.adam.step(&mut self.params, grad, self.lr);
+        self.adam.set_lr(self.lr);
+        self.adam.step(&mut self.params, grad);
         sums.policy += parts.policy;
         sums.value += parts.value;
         sums.entropy += parts.entropy;
@@ -485,9 +493,9 @@ impl PpoLearner {
         );
         w.u64(self.layout.act as u64);
         w.f32s(&self.params);
-        w.f32s(&self.adam.m);
-        w.f32s(&self.adam.v);
-        w.u64(self.adam.t);
+        w.f32s(self.adam.m());
+        w.f32s(self.adam.v());
+        w.u64(self.adam.t());
         w.f64(self.lr);
         put_scaler(w, &self.obs_scaler);
         put_scaler(w, &self.value_scaler);
@@ -523,10 +531,10 @@ impl PpoLearner {
             return Err(r.err("parameter count differs"));
         }
         self.params = p;
-        self.adam.m = m;
-        self.adam.v = v;
-        self.adam.t = r.u64()?;
+        let t = r.u64()?;
         self.lr = r.f64()?;
+        let (b1, b2, eps) = self.adam.hyper();
+        self.adam = Adam::from_state(self.lr, b1, b2, eps, t, m, v).expect("lengths checked");
         let od = self.obs_dim();
         self.obs_scaler = get_scaler(r, od)?;
         self.value_scaler = get_scaler(r, 1)?;
