@@ -282,3 +282,9 @@ pub fn evaluate(
     let res = fly(env, policy, master, &eps, None);
     (Metrics::from_results(&res, env.spec().duct.segments), res)
 }
+
+impl Policy for crate::policy::MeanPolicy {
+    fn act(&self, _env: &DuctFlight, _states: &[FlightState], obs: &[f32], out: &mut [f32]) {
+        crate::policy::MeanPolicy::act(self, obs, out);
+    }
+}

@@ -32,12 +32,15 @@ pub mod math;
 pub mod nn;
 pub mod pilot;
 pub mod plot;
+pub mod policy;
 pub mod ppo;
 pub mod profile;
 pub mod report;
 pub mod sac;
+pub mod scaler;
 pub mod seed;
 pub mod spec;
 pub mod stats;
 pub mod svg;
-
+pub mod toy;
+pub mod train;

@@ -611,7 +611,7 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
         let spec = spec_of(prof, role);
         if let Some((seed, ck)) = best_run(d, &prof.seeds) {
             let file = format!("best-{}.svg", label.to_lowercase());
-            match crate::train::best_trajectory_svg(
+            match best_trajectory_svg(
                 spec,
                 &run_dir(out, spec, seed),
                 seed,
@@ -673,4 +673,15 @@ pub fn algo_label(s: &Spec) -> &'static str {
         Algo::Sac => "sac",
         Algo::Scripted => "scripted",
     }
+}
+
+/// SVG of the best evaluation episode of checkpoint `ck` of the run in `dir` (its saved
+/// `ckpt-<ck>.policy` flown again on the evaluation ducts of `seed`).
+pub fn best_trajectory_svg(spec: &Spec, dir: &Path, seed: u64, ck: u64, title: &str) -> Result<String> {
+    let policy = crate::cli::fly::load_policy_file(&dir.join(format!("ckpt-{ck}.policy")))?;
+    let env = crate::flight::DuctFlight::new(spec);
+    let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
+    let mut rows = Vec::new();
+    let res = crate::eval::fly(&env, policy.as_ref(), seed, &eps, Some(&mut rows));
+    Ok(crate::cli::fly::best_episode_svg(&env, seed, &eps, &res, &rows, title))
 }

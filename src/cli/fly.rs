@@ -61,7 +61,25 @@ pub fn load_policy(name: &str, spec: &Spec) -> Result<Box<dyn Policy>> {
     if name == "scripted" {
         return Ok(Box::new(Pilot::new(&env)));
     }
-    crate::train::load_policy_file(Path::new(name))
+    load_policy_file(Path::new(name))
+}
+
+/// Loads a saved mean-action policy (`ckpt-<k>.policy`) and checks it fits the duct env.
+pub fn load_policy_file(path: &Path) -> Result<Box<dyn Policy>> {
+    let p = crate::policy::MeanPolicy::load(path)?;
+    if p.obs_dim() != crate::flight::OBS_DIM || p.act_dim() != crate::flight::ACT_DIM {
+        return Err(Error::Parse {
+            path: path.to_path_buf(),
+            message: format!(
+                "policy maps {} observations to {} actions; the duct env needs {} → {}",
+                p.obs_dim(),
+                p.act_dim(),
+                crate::flight::OBS_DIM,
+                crate::flight::ACT_DIM
+            ),
+        });
+    }
+    Ok(Box::new(p))
 }
 
 /// Flies `episodes` and writes the four outputs into `out` (eval.csv last, so its presence

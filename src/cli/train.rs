@@ -1,14 +1,71 @@
-//! `ductbench train` (in progress).
+//! `ductbench train`: train PPO or SAC on a spec, evaluating at its checkpoints.
 
 use crate::error::{Error, Result};
+use crate::eval::{evaluate, Metrics};
+use crate::flight::DuctFlight;
+use crate::policy::MeanPolicy;
+use crate::spec::{Algo, Spec};
+use crate::train::{train_ppo, TrainOptions};
+use std::path::{Path, PathBuf};
 
 /// Arguments of `ductbench train`.
 #[derive(Debug, clap::Args)]
-pub struct TrainArgs {}
+pub struct TrainArgs {
+    /// Bench-spec file with `algo = "ppo"` or `"sac"`.
+    #[arg(long)]
+    pub spec: PathBuf,
+    /// Master seed.
+    #[arg(long)]
+    pub seed: u64,
+    /// Run folder: checkpoints.csv, train.csv, timing.csv, ckpt-<k>.policy/.state, done.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Threads (results are byte-identical for any count).
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Continue from the last checkpoint in --out (required if --out already holds a run).
+    #[arg(long)]
+    pub resume: bool,
+    /// No progress bar.
+    #[arg(long)]
+    pub quiet: bool,
+}
 
 /// Runs `ductbench train`.
-pub fn run(_args: TrainArgs) -> Result<()> {
-    Err(Error::Usage(
-        "`ductbench train` is not implemented yet".into(),
-    ))
+pub fn run(a: TrainArgs) -> Result<()> {
+    if a.threads == 0 || a.threads > 256 {
+        return Err(Error::Usage(format!("--threads {}: allowed 1..=256", a.threads)));
+    }
+    let spec = Spec::load(&a.spec)?;
+    train_spec(&spec, a.seed, &a.out, a.threads, a.resume, !a.quiet)
+}
+
+/// The metrics of `policy` on the evaluation ducts as `checkpoints.csv` columns.
+pub fn eval_columns(env: &DuctFlight, policy: &MeanPolicy, seed: u64) -> Vec<(String, String)> {
+    let (m, _) = evaluate(env, policy, seed);
+    let hash = env.spec().hash();
+    Metrics::header().split(',').map(str::to_string).zip(m.csv(&hash).split(',').map(str::to_string)).collect()
+}
+
+/// Trains `spec` with `seed` into `out` (the learner the spec names).
+pub fn train_spec(spec: &Spec, seed: u64, out: &Path, threads: usize, resume: bool, progress: bool) -> Result<()> {
+    let env = DuctFlight::new(spec);
+    let mut opts = TrainOptions::new(out);
+    opts.threads = threads;
+    opts.resume = resume;
+    opts.progress = progress;
+    match spec.algo {
+        Algo::Ppo => {
+            let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, seed);
+            train_ppo(&env, &spec.ppo, seed, &opts, &mut ev)?;
+            Ok(())
+        }
+        Algo::Sac => Err(Error::Usage("SAC training is not implemented yet".into())),
+        Algo::Scripted => Err(Error::Invalid {
+            path: "<spec>".into(),
+            field: "algo".into(),
+            value: "\"scripted\"".into(),
+            allowed: "\"ppo\" or \"sac\" (fly the scripted pilot with `ductbench fly --policy scripted`)".into(),
+        }),
+    }
 }
