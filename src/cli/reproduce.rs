@@ -1,26 +1,263 @@
-//! `ductbench reproduce`, `verify`, `bless` (in progress).
+//! `ductbench reproduce`, `verify`, `bless`: whole profiles, goldens and the report.
 
 use crate::error::{Error, Result};
+use crate::profile::{golden_files, load, run_dir, Profile};
+use crate::spec::{Algo, Spec};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
 
 /// Arguments of `ductbench reproduce`.
 #[derive(Debug, clap::Args)]
-pub struct ReproduceArgs {}
+pub struct ReproduceArgs {
+    /// Profile from bench-spec/profiles.toml: `ci` (seconds), `quick` (minutes), `paper` (hours).
+    #[arg(long)]
+    pub profile: String,
+    /// Seed file overriding the profile's (one u64 per line).
+    #[arg(long)]
+    pub seeds: Option<PathBuf>,
+    /// Runs trained at once (each gets threads/jobs threads; results do not depend on it).
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Total threads.
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Output folder: <spec>/seed-<s>/ run folders, report.md, index.html, figures/.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
 /// Arguments of `ductbench verify`.
 #[derive(Debug, clap::Args)]
-pub struct VerifyArgs {}
+pub struct VerifyArgs {
+    /// Profile to re-derive (default `ci`).
+    #[arg(long, default_value = "ci")]
+    pub profile: String,
+    /// Golden folder to compare with (default `golden/`).
+    #[arg(long, default_value = "golden")]
+    pub golden: PathBuf,
+    /// Runs at once.
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+}
+
 /// Arguments of `ductbench bless`.
 #[derive(Debug, clap::Args)]
-pub struct BlessArgs {}
+pub struct BlessArgs {
+    /// Profile whose goldens are rewritten (default `ci`).
+    #[arg(long, default_value = "ci")]
+    pub profile: String,
+    /// Golden folder to write (default `golden/`).
+    #[arg(long, default_value = "golden")]
+    pub golden: PathBuf,
+    /// Runs at once.
+    #[arg(long, default_value_t = 2)]
+    pub jobs: usize,
+}
+
+/// Is the run of `spec` in `dir` complete?
+pub fn run_complete(spec: &Spec, dir: &Path) -> bool {
+    match spec.algo {
+        Algo::Scripted => dir.join("eval.csv").is_file(),
+        _ => crate::train::is_complete(dir),
+    }
+}
+
+/// Runs (or resumes) one spec × seed into `dir`; returns wall-clock seconds.
+pub fn run_one(spec: &Spec, seed: u64, dir: &Path, threads: usize, progress: bool) -> Result<f64> {
+    let t0 = Instant::now();
+    match spec.algo {
+        Algo::Scripted => {
+            let policy = crate::cli::fly::load_policy("scripted", spec)?;
+            let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
+            crate::cli::fly::fly_to_dir(spec, seed, policy.as_ref(), &eps, dir, "scripted")?;
+        }
+        _ => crate::cli::train::train_spec(spec, seed, dir, threads, true, progress)?,
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    crate::io::write_atomic(&dir.join("wallclock_s.txt"), format!("{secs:.3}\n").as_bytes())?;
+    Ok(secs)
+}
+
+/// Runs every incomplete spec × seed of `profile` under `out`, `jobs` at a time.
+/// Returns (spec, seed, seconds, skipped) per run in profile order.
+pub fn run_profile(profile: &Profile, out: &Path, jobs: usize, threads: usize) -> Result<Vec<(String, u64, f64, bool)>> {
+    let mut work = Vec::new();
+    for (_, spec) in &profile.specs {
+        for &seed in &profile.seeds {
+            work.push((spec.clone(), seed));
+        }
+    }
+    let jobs = jobs.clamp(1, work.len().max(1));
+    let per_job = (threads / jobs).max(1);
+    let next = AtomicUsize::new(0);
+    let results: Mutex<Vec<Option<(f64, bool)>>> = Mutex::new(vec![None; work.len()]);
+    let first_err: Mutex<Option<Error>> = Mutex::new(None);
+    let total = work.len();
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| loop {
+                let i = next.fetch_add(1, Ordering::SeqCst);
+                if i >= total || first_err.lock().unwrap().is_some() {
+                    break;
+                }
+                let (spec, seed) = &work[i];
+                let dir = run_dir(out, spec, *seed);
+                if run_complete(spec, &dir) {
+                    let secs = crate::io::read_to_string(&dir.join("wallclock_s.txt"))
+                        .ok()
+                        .and_then(|t| t.trim().parse().ok())
+                        .unwrap_or(f64::NAN);
+                    results.lock().unwrap()[i] = Some((secs, true));
+                    eprintln!("[{}/{total}] {} seed {seed}: complete, skipped", i + 1, spec.name);
+                    continue;
+                }
+                eprintln!("[{}/{total}] {} seed {seed}: running", i + 1, spec.name);
+                match run_one(spec, *seed, &dir, per_job, jobs == 1) {
+                    Ok(secs) => {
+                        eprintln!("[{}/{total}] {} seed {seed}: done in {secs:.1} s", i + 1, spec.name);
+                        results.lock().unwrap()[i] = Some((secs, false));
+                    }
+                    Err(e) => {
+                        first_err.lock().unwrap().get_or_insert(e);
+                    }
+                }
+            });
+        }
+    });
+    if let Some(e) = first_err.into_inner().unwrap() {
+        return Err(e);
+    }
+    let r = results.into_inner().unwrap();
+    Ok(work.iter().zip(r).map(|((s, seed), r)| {
+        let (secs, skipped) = r.unwrap_or((f64::NAN, false));
+        (s.name.clone(), *seed, secs, skipped)
+    }).collect())
+}
+
+fn git_commit() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "--short=12", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
 
 /// Runs `ductbench reproduce`.
-pub fn run_reproduce(_a: ReproduceArgs) -> Result<()> {
-    Err(Error::Usage("not implemented yet".into()))
+pub fn run_reproduce(a: ReproduceArgs) -> Result<()> {
+    check_counts(a.jobs, a.threads)?;
+    let root = Path::new(".");
+    let profile = load(root, &a.profile, a.seeds.as_deref())?;
+    let t0 = Instant::now();
+    let runs = run_profile(&profile, &a.out, a.jobs, a.threads)?;
+    let wall = t0.elapsed().as_secs_f64();
+    let mut prov = vec![
+        ("crate".to_string(), format!("ductbench {}", env!("CARGO_PKG_VERSION"))),
+        ("git commit".to_string(), git_commit()),
+        ("profile".to_string(), profile.name.clone()),
+        ("seeds".to_string(), profile.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")),
+        ("threads / jobs".to_string(), format!("{} / {}", a.threads, a.jobs)),
+        ("machine".to_string(), format!("{} logical CPUs, {}", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1), std::env::consts::ARCH)),
+        ("wall-clock of this invocation".to_string(), format!("{wall:.1} s")),
+    ];
+    for (name, seed, secs, skipped) in &runs {
+        prov.push((format!("run {name} seed {seed}"), format!("{secs:.1} s{}", if *skipped { " (earlier invocation)" } else { "" })));
+    }
+    let written = crate::report::write_report(&crate::report::ReportInputs { root, out: &a.out, profile: &profile, provenance: prov })?;
+    eprintln!("report: {} ({} files, {wall:.1} s)", a.out.join("report.md").display(), written.len());
+    Ok(())
 }
+
+fn check_counts(jobs: usize, threads: usize) -> Result<()> {
+    if jobs == 0 || jobs > 64 {
+        return Err(Error::Usage(format!("--jobs {jobs}: allowed 1..=64")));
+    }
+    if threads == 0 || threads > 256 {
+        return Err(Error::Usage(format!("--threads {threads}: allowed 1..=256")));
+    }
+    Ok(())
+}
+
+/// A fresh temporary folder (removed by the caller).
+fn temp_dir(tag: &str) -> PathBuf {
+    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    std::env::temp_dir().join(format!("ductbench-{tag}-{}-{nanos}", std::process::id()))
+}
+
+/// Re-derives every golden file of `profile` into a temporary folder; returns it.
+fn derive(profile: &Profile, jobs: usize) -> Result<PathBuf> {
+    let tmp = temp_dir(&profile.name);
+    match run_profile(profile, &tmp, jobs, jobs.max(2)) {
+        Ok(_) => Ok(tmp),
+        Err(e) => {
+            let _ = std::fs::remove_dir_all(&tmp);
+            Err(e)
+        }
+    }
+}
+
 /// Runs `ductbench verify`.
-pub fn run_verify(_a: VerifyArgs) -> Result<()> {
-    Err(Error::Usage("not implemented yet".into()))
+pub fn run_verify(a: VerifyArgs) -> Result<()> {
+    check_counts(a.jobs, 2)?;
+    let profile = load(Path::new("."), &a.profile, None)?;
+    if !a.golden.is_dir() {
+        return Err(Error::Read { path: a.golden.clone(), source: std::io::Error::new(std::io::ErrorKind::NotFound, "golden folder not found") });
+    }
+    let tmp = derive(&profile, a.jobs)?;
+    let mut failures = Vec::new();
+    let mut checked = 0;
+    for (_, spec) in &profile.specs {
+        for &seed in &profile.seeds {
+            for f in golden_files(spec) {
+                let g = run_dir(&a.golden, spec, seed).join(f);
+                let d = run_dir(&tmp, spec, seed).join(f);
+                checked += 1;
+                if let Err(e) = crate::golden::check_file(&g, &d) {
+                    failures.push(e.to_string());
+                }
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    if failures.is_empty() {
+        println!("verify --profile {}: {checked} golden files identical", profile.name);
+        Ok(())
+    } else {
+        Err(Error::CheckFailed(format!(
+            "verify --profile {}: {} of {checked} golden files differ:\n  {}\nIf the change is intended, run `ductbench bless --profile {}` and say why in the commit.",
+            profile.name,
+            failures.len(),
+            failures.join("\n  "),
+            profile.name
+        )))
+    }
 }
+
 /// Runs `ductbench bless`.
-pub fn run_bless(_a: BlessArgs) -> Result<()> {
-    Err(Error::Usage("not implemented yet".into()))
+pub fn run_bless(a: BlessArgs) -> Result<()> {
+    check_counts(a.jobs, 2)?;
+    let profile = load(Path::new("."), &a.profile, None)?;
+    let tmp = derive(&profile, a.jobs)?;
+    let mut n = 0;
+    for (_, spec) in &profile.specs {
+        for &seed in &profile.seeds {
+            for f in golden_files(spec) {
+                let src = run_dir(&tmp, spec, seed).join(f);
+                let dst = run_dir(&a.golden, spec, seed).join(f);
+                let bytes = std::fs::read(&src).map_err(|source| Error::Read { path: src.clone(), source })?;
+                let old = std::fs::read(&dst).ok();
+                if old.as_deref() != Some(&bytes[..]) {
+                    println!("{}: {}", dst.display(), if old.is_some() { "changed" } else { "new" });
+                }
+                crate::io::write_atomic(&dst, &bytes)?;
+                n += 1;
+            }
+        }
+    }
+    let _ = std::fs::remove_dir_all(&tmp);
+    println!("bless --profile {}: {n} golden files written under {}", profile.name, a.golden.display());
+    Ok(())
 }
