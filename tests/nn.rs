@@ -373,8 +373,8 @@ fn init_bounds_and_pinned_values() {
         mlp.num_params(),
         20 * 256 + 256 + 256 * 128 + 128 + 128 * 4 + 4
     );
-    for l in 0..3 {
-        let bound = 1.0 / (PAPER_ACTOR[l] as f32).sqrt();
+    for (l, &fan_in) in PAPER_ACTOR[..3].iter().enumerate() {
+        let bound = 1.0 / (fan_in as f32).sqrt();
         for v in mlp.weight(l).iter().chain(mlp.bias(l)) {
             assert!(v.abs() <= bound, "layer {l}: {v} outside ±{bound}");
         }

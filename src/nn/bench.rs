@@ -33,11 +33,11 @@ pub struct Case {
 pub struct Report {
     /// All cases.
     pub cases: Vec<Case>,
-    /// Register-only FMA loop on one thread, GFLOP/s, with the widest vectors the CPU has
-    /// (AVX-512 where present: measurement only, it produces no result numbers).
+    /// Register-only FMA loop on one thread, GFLOP/s, with this build's vectors
+    /// ([`measure_peak`]).
     pub peak_gflops: f64,
-    /// The same loop with 8-lane (AVX2) vectors: the ceiling of this x86-64-v3 build.
-    pub peak_avx2_gflops: f64,
+    /// Lanes of those vectors (8 = AVX2, 16 = AVX-512).
+    pub peak_lanes: usize,
 }
 
 /// Networks of the benchmark: `(name, sizes)`.
@@ -54,19 +54,27 @@ pub fn fwd_bwd_flops(sizes: &[usize], batch: usize) -> f64 {
     2.0 * batch as f64 * macs as f64
 }
 
+/// Lanes of the widest vectors this build may use (16 with AVX-512 enabled at compile time).
+pub const PEAK_LANES: usize = if cfg!(target_feature = "avx512f") {
+    16
+} else {
+    8
+};
+
 #[inline(never)]
-fn fma_loop_8(iters: u64, seed: f32) -> f32 {
-    let mut acc = [[0f32; 8]; 12];
+#[allow(clippy::needless_range_loop)]
+fn fma_loop<const L: usize>(iters: u64, seed: f32) -> f32 {
+    let mut acc = [[0f32; L]; 12];
     for (i, a) in acc.iter_mut().enumerate() {
         for (j, x) in a.iter_mut().enumerate() {
-            *x = seed * (i * 8 + j) as f32;
+            *x = seed * (i * L + j) as f32;
         }
     }
-    let b = [std::hint::black_box(0.999f32); 8];
-    let c = [std::hint::black_box(0.001f32); 8];
+    let b = [std::hint::black_box(0.999f32); L];
+    let c = [std::hint::black_box(0.001f32); L];
     for _ in 0..iters {
         for a in acc.iter_mut() {
-            for l in 0..8 {
+            for l in 0..L {
                 a[l] = a[l].mul_add(b[l], c[l]);
             }
         }
@@ -74,51 +82,24 @@ fn fma_loop_8(iters: u64, seed: f32) -> f32 {
     acc.iter().flatten().sum()
 }
 
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx512f")]
-unsafe fn fma_loop_16(iters: u64, seed: f32) -> f32 {
-    use std::arch::x86_64::*;
-    let b = _mm512_set1_ps(std::hint::black_box(0.999));
-    let c = _mm512_set1_ps(std::hint::black_box(0.001));
-    let mut a = [_mm512_set1_ps(seed); 12];
-    for (i, x) in a.iter_mut().enumerate() {
-        *x = _mm512_set1_ps(seed * i as f32);
-    }
-    for _ in 0..iters {
-        for x in a.iter_mut() {
-            *x = _mm512_fmadd_ps(*x, b, c);
-        }
-    }
-    let mut s = 0.0;
-    for x in a {
-        s += _mm512_reduce_add_ps(x);
-    }
-    s
-}
-
-fn best_of(reps: usize, mut f: impl FnMut() -> f64) -> f64 {
-    (0..reps).map(|_| f()).fold(0.0, f64::max)
-}
-
-/// Measured single-thread FMA peaks `(widest, avx2)` in GFLOP/s (best of a few short runs).
-pub fn measure_peak(quick: bool) -> (f64, f64) {
+/// Measured single-thread FMA peak in GFLOP/s: 12 independent register-only `mul_add`
+/// chains of [`PEAK_LANES`] lanes (best of three short runs). This is the ceiling of this
+/// build: AVX2 in the default x86-64-v3 build (AVX-512 needs Rust ≥ 1.89 for intrinsics or a
+/// `-C target-cpu=x86-64-v4` build; the crate's MSRV is 1.85 and it never dispatches at run
+/// time).
+pub fn measure_peak(quick: bool) -> f64 {
     let iters: u64 = if quick { 2_000_000 } else { 20_000_000 };
-    let avx2 = best_of(3, || {
-        let t = Instant::now();
-        std::hint::black_box(fma_loop_8(iters, 1.0));
-        (iters * 12 * 8 * 2) as f64 / t.elapsed().as_secs_f64() / 1e9
-    });
-    #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx512f") {
-        let wide = best_of(3, || {
+    (0..3)
+        .map(|_| {
             let t = Instant::now();
-            // SAFETY: avx512f was detected just above.
-            std::hint::black_box(unsafe { fma_loop_16(iters, 1.0) });
-            (iters * 12 * 16 * 2) as f64 / t.elapsed().as_secs_f64() / 1e9
-        });
-        return (wide, avx2);
-    }
-    (avx2, avx2)
+            if PEAK_LANES == 16 {
+                std::hint::black_box(fma_loop::<16>(iters, 1.0));
+            } else {
+                std::hint::black_box(fma_loop::<8>(iters, 1.0));
+            }
+            (iters * 12 * PEAK_LANES as u64 * 2) as f64 / t.elapsed().as_secs_f64() / 1e9
+        })
+        .fold(0.0, f64::max)
 }
 
 fn min(v: Vec<f64>) -> f64 {
@@ -248,7 +229,7 @@ fn par_rows(
 
 /// Measures every case (`quick`: batches 512 and 4096 only, fewer repetitions).
 pub fn measure(quick: bool) -> Report {
-    let (peak, peak2) = measure_peak(quick);
+    let peak = measure_peak(quick);
     let batches: &[usize] = if quick {
         &[512, 4096]
     } else {
@@ -300,7 +281,7 @@ pub fn measure(quick: bool) -> Report {
     Report {
         cases,
         peak_gflops: peak,
-        peak_avx2_gflops: peak2,
+        peak_lanes: PEAK_LANES,
     }
 }
 
@@ -332,8 +313,8 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
         );
     }
     println!(
-        "single-thread FMA peak: {:.1} GFLOP/s (widest vectors), {:.1} GFLOP/s (8-lane AVX2, this build's ceiling)",
-        r.peak_gflops, r.peak_avx2_gflops
+        "single-thread FMA peak of this build: {:.1} GFLOP/s ({}-lane register-only mul_add loop)",
+        r.peak_gflops, r.peak_lanes
     );
     Ok(())
 }

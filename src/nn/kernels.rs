@@ -11,16 +11,14 @@
 //! one element, so the lane width the compiler picks (8 on AVX2, 16 on AVX-512) cannot change a
 //! bit. Padding is only ever added in the M and N directions (never in K).
 
+#![allow(clippy::needless_range_loop)] // index loops over fixed-size arrays are the kernel
+
 /// Rows of the register micro-tile.
 pub const MR: usize = 6;
-/// Columns of the register micro-tile: two AVX2 vectors (12 accumulator registers), or two
-/// AVX-512 vectors in a build that enables `avx512f` at compile time (e.g. `-C
-/// target-cpu=x86-64-v4`). A compile-time choice of tiling only: no bit depends on it.
-#[cfg(not(target_feature = "avx512f"))]
+/// Columns of the register micro-tile: two AVX2 vectors (12 accumulator registers). Tiling
+/// never changes a bit: a `-C target-cpu=x86-64-v4` build with 32 columns gave the same pinned
+/// digest, but LLVM did not keep that tile in registers, so 16 is used everywhere.
 pub const NR: usize = 16;
-/// Columns of the register micro-tile (AVX-512 build: two 16-lane vectors).
-#[cfg(target_feature = "avx512f")]
-pub const NR: usize = 32;
 /// Reduction block: one FMA chain per block of `KC` products, blocks added in order.
 pub const KC: usize = 256;
 /// Rows of A packed at a time (A block `MC × KC` stays in L2).
@@ -232,6 +230,7 @@ unsafe fn store(
 /// # Safety
 /// The views must cover the given shapes; `c` must not alias `a` or `b`; no other thread may
 /// touch the `m × n` region of `c` during the call.
+#[allow(clippy::too_many_arguments)]
 pub(crate) unsafe fn gemm(
     m: usize,
     n: usize,
