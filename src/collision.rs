@@ -30,7 +30,7 @@ use crate::duct::{Duct, Location, WALL_THICKNESS_M};
 use crate::env::CollisionMode;
 use crate::math::{Quat, Vec3};
 use parry3d::math::{Pose, Rotation, Vector};
-use parry3d::query::details::intersection_test_support_map_support_map;
+use parry3d::query::details::{distance_support_map_support_map, intersection_test_support_map_support_map};
 use parry3d::shape::{ConvexPolyhedron, Cylinder};
 
 /// The drone's collision shape: a cylinder along body z (CF2X URDF).
@@ -111,6 +111,12 @@ fn to_f32(v: Vec3) -> Vector {
     Vector::new(v.x as f32, v.y as f32, v.z as f32)
 }
 
+/// A GJK distance at or below this counts as touching, m. parry3d 0.31.1's boolean
+/// `intersection_test` reports flat cylinder faces up to ~1e-4 m from a wall as intersecting
+/// (GJK stalls and answers "intersection"), so a positive answer is confirmed with the GJK
+/// distance, which is accurate to ~1e-7 m there.
+pub const EXACT_TOUCH_M: f64 = 1e-6;
+
 /// Rotation taking parry's cylinder axis (local y) to body z: +90° about x.
 const Y_TO_Z: Quat = Quat {
     w: core::f64::consts::FRAC_1_SQRT_2,
@@ -161,7 +167,11 @@ impl Duct {
             // Pose of the wall frame (origin at the segment start) in the cylinder frame.
             let t = to_f32(qi.rotate(s.start - p));
             let pos12 = Pose::from_parts(t, rot);
-            if walls.walls[i].iter().any(|w| intersection_test_support_map_support_map(&pos12, &cyl, w)) {
+            let hit = |w: &ConvexPolyhedron| {
+                intersection_test_support_map_support_map(&pos12, &cyl, w)
+                    && distance_support_map_support_map(&pos12, &cyl, w) as f64 <= EXACT_TOUCH_M
+            };
+            if walls.walls[i].iter().any(hit) {
                 return true;
             }
         }

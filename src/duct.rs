@@ -178,11 +178,14 @@ pub enum Location {
         /// Segment index.
         segment: usize,
     },
-    /// Behind the entrance plane, within the entrance opening's square (left through the entrance).
+    /// Behind the entrance plane, within the entrance opening's square and at most
+    /// `E = END_EXTENSION_FACTOR × side_m` behind it (left through the entrance).
     BeforeEntrance,
-    /// Beyond the exit plane, within the exit opening's square (left through the exit).
+    /// Beyond the exit plane, within the exit opening's square and at most `E` beyond it (left
+    /// through the exit).
     PastExit,
-    /// Outside the free space, i.e. in or beyond a wall.
+    /// Outside the free space and not just beyond an open end: in or beyond a wall (or farther
+    /// than `E` beyond an end).
     Outside,
 }
 
@@ -505,7 +508,9 @@ impl Duct {
     }
 
     /// Where `p` is: inside a segment's prism, left through the entrance or the exit, or
-    /// outside (in a wall). Points on a shared face belong to the lower segment.
+    /// outside (in a wall). Points on a shared face belong to the lower segment. A point that
+    /// moves continuously out of an open end (steps < `E`) is seen as `BeforeEntrance` or
+    /// `PastExit` first; generation keeps these end regions off the other segments' walls.
     #[inline]
     pub fn locate(&self, p: Vec3) -> Location {
         for (i, g) in self.geom.iter().enumerate() {
@@ -519,12 +524,14 @@ impl Duct {
         }
         let first = &self.geom[0];
         let r = p - first.s;
-        if self.half - r.dot(first.u).abs().max(r.dot(first.w).abs()) >= 0.0 && r.dot(first.d) < 0.0 {
+        let f = r.dot(first.d);
+        if self.half - r.dot(first.u).abs().max(r.dot(first.w).abs()) >= 0.0 && f < 0.0 && f >= -first.ext_in {
             return Location::BeforeEntrance;
         }
         let last = self.geom.last().expect("at least one segment");
         let r = p - last.s;
-        if self.half - r.dot(last.u).abs().max(r.dot(last.w).abs()) >= 0.0 && r.dot(last.m_out) > last.c_out {
+        let f = r.dot(last.m_out) - last.c_out;
+        if self.half - r.dot(last.u).abs().max(r.dot(last.w).abs()) >= 0.0 && f > 0.0 && f <= last.ext_out {
             return Location::PastExit;
         }
         Location::Outside
@@ -757,6 +764,11 @@ pub struct DuctRecord {
     pub waypoints: Vec<[f64; 3]>,
 }
 
+/// `[x, y, z]` with `-0.0` written as `0.0` (`x + 0.0`), so the JSON shows no negative zeros.
+fn arr(v: Vec3) -> [f64; 3] {
+    [v.x + 0.0, v.y + 0.0, v.z + 0.0]
+}
+
 impl DuctRecord {
     /// The record of `duct` generated under `spec_hash`, `seed`, `index`.
     pub fn new(duct: &Duct, spec_hash: &str, seed: u64, index: u32) -> DuctRecord {
@@ -773,16 +785,16 @@ impl DuctRecord {
                 .segments
                 .iter()
                 .map(|s| SegmentRecord {
-                    start: s.start.to_array(),
-                    end: s.end.to_array(),
-                    dir: s.dir.to_array(),
-                    u: s.u.to_array(),
-                    w: s.w.to_array(),
+                    start: arr(s.start),
+                    end: arr(s.end),
+                    dir: arr(s.dir),
+                    u: arr(s.u),
+                    w: arr(s.w),
                     length_m: s.length_m,
-                    turn_deg: s.turn_rad * (180.0 / core::f64::consts::PI),
+                    turn_deg: s.turn_rad * (180.0 / core::f64::consts::PI) + 0.0,
                 })
                 .collect(),
-            waypoints: duct.waypoints.iter().map(|p| p.to_array()).collect(),
+            waypoints: duct.waypoints.iter().map(|&p| arr(p)).collect(),
         }
     }
 
