@@ -30,7 +30,9 @@ use crate::duct::{Duct, Location, WALL_THICKNESS_M};
 use crate::env::CollisionMode;
 use crate::math::{Quat, Vec3};
 use parry3d::math::{Pose, Rotation, Vector};
-use parry3d::query::details::{distance_support_map_support_map, intersection_test_support_map_support_map};
+use parry3d::query::details::{
+    distance_support_map_support_map, intersection_test_support_map_support_map,
+};
 use parry3d::shape::{ConvexPolyhedron, Cylinder};
 
 /// The drone's collision shape: a cylinder along body z (CF2X URDF).
@@ -44,7 +46,10 @@ pub struct DroneShape {
 
 impl DroneShape {
     /// The CF2X URDF collision cylinder: r = 0.06 m, length = 0.025 m.
-    pub const CF2X: DroneShape = DroneShape { radius_m: 0.06, length_m: 0.025 };
+    pub const CF2X: DroneShape = DroneShape {
+        radius_m: 0.06,
+        length_m: 0.025,
+    };
 
     /// Radius of the sphere around the centre that bounds the cylinder,
     /// `√(r² + (length/2)²)`, m (0.0612883… for the CF2X).
@@ -81,13 +86,20 @@ impl Walls {
                         for &b in &[-g, g] {
                             let (x, y) = if swap { (b, sign * a) } else { (sign * a, b) };
                             for exit in [false, true] {
-                                pts.push(to_f32(mitre_point(duct, i, x, y, exit) - duct.segments()[i].start));
+                                pts.push(to_f32(
+                                    mitre_point(duct, i, x, y, exit) - duct.segments()[i].start,
+                                ));
                             }
                         }
                     }
                     ConvexPolyhedron::from_convex_hull(&pts).expect("wall slab hull")
                 };
-                [mk(false, 1.0), mk(false, -1.0), mk(true, 1.0), mk(true, -1.0)]
+                [
+                    mk(false, 1.0),
+                    mk(false, -1.0),
+                    mk(true, 1.0),
+                    mk(true, -1.0),
+                ]
             })
             .collect();
         Walls { walls }

@@ -101,9 +101,26 @@ impl DuctSpec {
             format!("[{lo}, {hi}]"),
             "allowed [min, max] with 0 < min <= max <= 100 m",
         );
-        v.range_open_lo(&format!("{at}.max_turn_deg"), self.max_turn_deg, 0.0, 90.0, "degrees");
-        v.range(&format!("{at}.separation_factor"), self.separation_factor, 0.0, 10.0, "× side_m");
-        v.int_range(&format!("{at}.max_redraws"), self.max_redraws as u64, 1, 1_000_000);
+        v.range_open_lo(
+            &format!("{at}.max_turn_deg"),
+            self.max_turn_deg,
+            0.0,
+            90.0,
+            "degrees",
+        );
+        v.range(
+            &format!("{at}.separation_factor"),
+            self.separation_factor,
+            0.0,
+            10.0,
+            "× side_m",
+        );
+        v.int_range(
+            &format!("{at}.max_redraws"),
+            self.max_redraws as u64,
+            1,
+            1_000_000,
+        );
     }
 }
 
@@ -252,7 +269,7 @@ impl Duct {
     /// Deterministic: the same spec and stream state give the same duct, bit for bit.
     pub fn generate(spec: &DuctSpec, rng: &mut Stream) -> Result<Duct, GenerateError> {
         let n = Vec3::from_array(spec.plane_normal);
-        if !(n.norm2() > 1e-18) || !n.is_finite() {
+        if !n.is_finite() || n.norm2() <= 1e-18 {
             return Err(GenerateError::BadFrame(format!(
                 "duct.plane_normal = {:?} is not a usable direction",
                 spec.plane_normal
@@ -261,7 +278,7 @@ impl Duct {
         let n = n.normalize();
         let d0 = Vec3::from_array(spec.initial_direction);
         let d0 = d0 - n * d0.dot(n);
-        if !(d0.norm2() > 1e-18) || !d0.is_finite() {
+        if !d0.is_finite() || d0.norm2() <= 1e-18 {
             return Err(GenerateError::BadFrame(format!(
                 "duct.initial_direction = {:?} must be a direction not parallel to plane_normal",
                 spec.initial_direction
@@ -289,7 +306,12 @@ impl Duct {
     }
 
     /// Validates drawn segments and precomputes query data; `Err` holds the rejection reason.
-    fn build(side_m: f64, segments: Vec<Segment>, redraws: u32, sep_factor: f64) -> Result<Duct, String> {
+    fn build(
+        side_m: f64,
+        segments: Vec<Segment>,
+        redraws: u32,
+        sep_factor: f64,
+    ) -> Result<Duct, String> {
         let nseg = segments.len();
         let half = 0.5 * side_m;
         let ext = END_EXTENSION_FACTOR * side_m;
@@ -300,16 +322,34 @@ impl Duct {
                 let (a, b) = (&segments[i], &segments[j]);
                 let dist = segment_distance(a.start, a.end, b.start, b.end);
                 if dist < min_sep {
-                    return Err(format!("segments {i} and {j} are {dist:.4} m apart (< {min_sep} m)"));
+                    return Err(format!(
+                        "segments {i} and {j} are {dist:.4} m apart (< {min_sep} m)"
+                    ));
                 }
             }
         }
         let mut geom = Vec::with_capacity(nseg);
         for (i, s) in segments.iter().enumerate() {
-            let m_in = if i == 0 { s.dir } else { (segments[i - 1].dir + s.dir).normalize() };
-            let m_out = if i + 1 == nseg { s.dir } else { (s.dir + segments[i + 1].dir).normalize() };
-            let (ext_in, cap_in) = if i == 0 { (ext, ext) } else { (0.0, f64::INFINITY) };
-            let (ext_out, cap_out) = if i + 1 == nseg { (ext, ext) } else { (0.0, f64::INFINITY) };
+            let m_in = if i == 0 {
+                s.dir
+            } else {
+                (segments[i - 1].dir + s.dir).normalize()
+            };
+            let m_out = if i + 1 == nseg {
+                s.dir
+            } else {
+                (s.dir + segments[i + 1].dir).normalize()
+            };
+            let (ext_in, cap_in) = if i == 0 {
+                (ext, ext)
+            } else {
+                (0.0, f64::INFINITY)
+            };
+            let (ext_out, cap_out) = if i + 1 == nseg {
+                (ext, ext)
+            } else {
+                (0.0, f64::INFINITY)
+            };
             geom.push(Geom {
                 s: s.start,
                 d: s.dir,
@@ -343,7 +383,7 @@ impl Duct {
             let v = duct.prism_vertices(i, outer, 0.0);
             for k in 0..4 {
                 let gap = (v[k + 4] - v[k]).dot(duct.segments[i].dir);
-                if !(gap > 0.0) {
+                if gap.is_nan() || gap <= 0.0 {
                     return Err(format!("segment {i} is too short for its mitred joints"));
                 }
             }
@@ -357,7 +397,9 @@ impl Duct {
                 let free = duct.poly(i, half, ext);
                 let solid = duct.poly(j, outer, 0.0);
                 if !sat_separated(&free, &solid) {
-                    return Err(format!("segment {i}'s free space touches segment {j}'s walls"));
+                    return Err(format!(
+                        "segment {i}'s free space touches segment {j}'s walls"
+                    ));
                 }
             }
         }
@@ -448,7 +490,13 @@ impl Duct {
         Poly {
             v: self.prism_vertices(i, half_m, ext_m),
             n: [g.u, g.w, g.m_in, g.m_out],
-            e: [g.d, g.m_in.cross(g.u), g.m_in.cross(g.w), g.m_out.cross(g.u), g.m_out.cross(g.w)],
+            e: [
+                g.d,
+                g.m_in.cross(g.u),
+                g.m_in.cross(g.w),
+                g.m_out.cross(g.u),
+                g.m_out.cross(g.w),
+            ],
         }
     }
 
@@ -460,7 +508,7 @@ impl Duct {
         let mut bt = 0.0;
         for (i, g) in self.geom.iter().enumerate() {
             let r = p - g.s;
-            let t = r.dot(g.d).max(0.0).min(g.len);
+            let t = fmin(fmax(r.dot(g.d), 0.0), g.len);
             let q = r - g.d * t;
             let d2 = q.norm2();
             if d2 < best {
@@ -470,7 +518,12 @@ impl Duct {
             }
         }
         let g = &self.geom[bi];
-        ClosestPoint { point: g.s + g.d * bt, distance: best.sqrt(), arc_m: g.arc0 + bt, segment: bi }
+        ClosestPoint {
+            point: g.s + g.d * bt,
+            distance: best.sqrt(),
+            arc_m: g.arc0 + bt,
+            segment: bi,
+        }
     }
 
     /// Signed distance of `p` to the walls, m: positive inside the free space (a lower bound
@@ -487,10 +540,13 @@ impl Duct {
             let b = r.dot(g.w).abs();
             let f_in = r.dot(g.m_in);
             let f_out = r.dot(g.m_out) - g.c_out;
-            let lat = (self.half - a.max(b)).min(f_in + g.cap_in).min(g.cap_out - f_out);
-            let in_slab = (f_in + g.ext_in >= 0.0) & (f_out - g.ext_out <= 0.0);
+            let lat = fmin(
+                fmin(self.half - fmax(a, b), f_in + g.cap_in),
+                g.cap_out - f_out,
+            );
+            let in_slab = (f_in + g.ext_in >= 0.0) & (f_out <= g.ext_out);
             let v = if in_slab { lat } else { f64::NEG_INFINITY };
-            best = best.max(v);
+            best = fmax(best, v);
         }
         if best == f64::NEG_INFINITY {
             // In no slab at all (far from the duct): outside.
@@ -525,13 +581,19 @@ impl Duct {
         let first = &self.geom[0];
         let r = p - first.s;
         let f = r.dot(first.d);
-        if self.half - r.dot(first.u).abs().max(r.dot(first.w).abs()) >= 0.0 && f < 0.0 && f >= -first.ext_in {
+        if self.half - r.dot(first.u).abs().max(r.dot(first.w).abs()) >= 0.0
+            && f < 0.0
+            && f >= -first.ext_in
+        {
             return Location::BeforeEntrance;
         }
         let last = self.geom.last().expect("at least one segment");
         let r = p - last.s;
         let f = r.dot(last.m_out) - last.c_out;
-        if self.half - r.dot(last.u).abs().max(r.dot(last.w).abs()) >= 0.0 && f > 0.0 && f <= last.ext_out {
+        if self.half - r.dot(last.u).abs().max(r.dot(last.w).abs()) >= 0.0
+            && f > 0.0
+            && f <= last.ext_out
+        {
             return Location::PastExit;
         }
         Location::Outside
@@ -589,6 +651,26 @@ impl Duct {
     }
 }
 
+/// `max` as one compare-and-select (`maxsd`); NaN handling is not needed on these paths.
+#[inline(always)]
+fn fmax(a: f64, b: f64) -> f64 {
+    if a > b {
+        a
+    } else {
+        b
+    }
+}
+
+/// `min` as one compare-and-select (`minsd`).
+#[inline(always)]
+fn fmin(a: f64, b: f64) -> f64 {
+    if a < b {
+        a
+    } else {
+        b
+    }
+}
+
 /// Fixed float format of OBJ/SVG coordinates: 6 decimals.
 fn f(x: f64) -> String {
     crate::io::f6(x)
@@ -637,7 +719,16 @@ fn draw(spec: &DuctSpec, rng: &mut Stream, n: Vec3, d0: Vec3) -> Vec<Segment> {
         }
         let len = rng.range(lo, hi);
         let end = start + d * len;
-        out.push(Segment { start, end, dir: d, u, w, length_m: len, turn_rad: turn, arc_start_m: arc });
+        out.push(Segment {
+            start,
+            end,
+            dir: d,
+            u,
+            w,
+            length_m: len,
+            turn_rad: turn,
+            arc_start_m: arc,
+        });
         start = end;
         arc += len;
     }
@@ -648,7 +739,11 @@ fn draw(spec: &DuctSpec, rng: &mut Stream, n: Vec3, d0: Vec3) -> Vec<Segment> {
 pub(crate) fn point_segment_distance(p: Vec3, a: Vec3, b: Vec3) -> f64 {
     let ab = b - a;
     let l2 = ab.norm2();
-    let t = if l2 > 0.0 { ((p - a).dot(ab) / l2).clamp(0.0, 1.0) } else { 0.0 };
+    let t = if l2 > 0.0 {
+        ((p - a).dot(ab) / l2).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
     (p - (a + ab * t)).norm()
 }
 
@@ -676,7 +771,11 @@ pub fn segment_distance(p1: Vec3, q1: Vec3, p2: Vec3, q2: Vec3) -> f64 {
         } else {
             let b = d1.dot(d2);
             let denom = a * e - b * b;
-            let mut s0 = if denom > 0.0 { ((b * f - c * e) / denom).clamp(0.0, 1.0) } else { 0.0 };
+            let mut s0 = if denom > 0.0 {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let mut t0 = (b * s0 + f) / e;
             if t0 < 0.0 {
                 t0 = 0.0;
@@ -696,8 +795,12 @@ pub fn segment_distance(p1: Vec3, q1: Vec3, p2: Vec3, q2: Vec3) -> f64 {
 /// True when some tested axis separates them with a positive gap (then they are disjoint).
 fn sat_separated(a: &Poly, b: &Poly) -> bool {
     let gap = |axis: Vec3| -> f64 {
-        let (mut amin, mut amax, mut bmin, mut bmax) =
-            (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let (mut amin, mut amax, mut bmin, mut bmax) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
         for p in &a.v {
             let x = p.dot(axis);
             amin = amin.min(x);
@@ -717,7 +820,8 @@ fn sat_separated(a: &Poly, b: &Poly) -> bool {
     if a.n.iter().chain(b.n.iter()).any(|&n| test(n)) {
         return true;
     }
-    a.e.iter().any(|&ea| b.e.iter().any(|&eb| test(ea.cross(eb))))
+    a.e.iter()
+        .any(|&ea| b.e.iter().any(|&eb| test(ea.cross(eb))))
 }
 
 /// One segment in a [`DuctRecord`] (world frame, z up, metres).

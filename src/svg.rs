@@ -29,7 +29,11 @@ pub struct SvgOptions {
 
 impl Default for SvgOptions {
     fn default() -> Self {
-        SvgOptions { title: String::new(), value_label: "speed, m/s".into(), value_range: None }
+        SvgOptions {
+            title: String::new(),
+            value_label: "speed, m/s".into(),
+            value_range: None,
+        }
     }
 }
 
@@ -50,8 +54,12 @@ struct View {
 
 impl View {
     fn new(ax: fn(Vec3) -> (f64, f64), pts: &[Vec3], left: f64) -> View {
-        let (mut xmin, mut xmax, mut ymin, mut ymax) =
-            (f64::INFINITY, f64::NEG_INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        let (mut xmin, mut xmax, mut ymin, mut ymax) = (
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        );
         for &p in pts {
             let (x, y) = ax(p);
             xmin = xmin.min(x);
@@ -65,11 +73,20 @@ impl View {
         // Centre the drawing in the panel.
         let x0 = xmin - 0.5 * ((PANEL_W - 2.0 * MARGIN) / scale - w);
         let y0 = ymax + 0.5 * ((PANEL_H - 2.0 * MARGIN) / scale - h);
-        View { ax, x0, y0, scale, left }
+        View {
+            ax,
+            x0,
+            y0,
+            scale,
+            left,
+        }
     }
     fn pt(&self, p: Vec3) -> (f64, f64) {
         let (x, y) = (self.ax)(p);
-        (self.left + MARGIN + (x - self.x0) * self.scale, TOP + MARGIN + (self.y0 - y) * self.scale)
+        (
+            self.left + MARGIN + (x - self.x0) * self.scale,
+            TOP + MARGIN + (self.y0 - y) * self.scale,
+        )
     }
 }
 
@@ -79,13 +96,26 @@ fn n(x: f64) -> String {
 
 /// Escapes `& < > "` for XML text and attributes.
 pub fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 /// Colour of `t ∈ [0, 1]` on a blue → cyan → green → yellow → red ramp, as `#rrggbb`.
 pub fn ramp(t: f64) -> String {
-    let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 0.0 };
-    let stops = [(0.0, [48, 18, 160]), (0.25, [30, 150, 230]), (0.5, [40, 190, 80]), (0.75, [240, 200, 30]), (1.0, [215, 40, 30])];
+    let t = if t.is_finite() {
+        t.clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let stops = [
+        (0.0, [48, 18, 160]),
+        (0.25, [30, 150, 230]),
+        (0.5, [40, 190, 80]),
+        (0.75, [240, 200, 30]),
+        (1.0, [215, 40, 30]),
+    ];
     let mut k = 0;
     while k + 2 < stops.len() && t > stops[k + 1].0 {
         k += 1;
@@ -94,7 +124,12 @@ pub fn ramp(t: f64) -> String {
     let (t1, c1) = stops[k + 1];
     let s = ((t - t0) / (t1 - t0)).clamp(0.0, 1.0);
     let mix = |a: i32, b: i32| (a as f64 + (b - a) as f64 * s).round() as i32;
-    format!("#{:02x}{:02x}{:02x}", mix(c0[0], c1[0]), mix(c0[1], c1[1]), mix(c0[2], c1[2]))
+    format!(
+        "#{:02x}{:02x}{:02x}",
+        mix(c0[0], c1[0]),
+        mix(c0[1], c1[1]),
+        mix(c0[2], c1[2])
+    )
 }
 
 /// The duct drawn as a top view (left panel) and a side view (right panel), with optional
@@ -124,7 +159,10 @@ pub fn duct_svg(duct: &Duct, opts: &SvgOptions, overlays: &[Overlay]) -> String 
     });
     let views = [
         ("top view (x →, y ↑)", View::new(|p| (p.x, p.y), &pts, 0.0)),
-        ("side view (x →, z ↑)", View::new(|p| (p.x, p.z), &pts, PANEL_W)),
+        (
+            "side view (x →, z ↑)",
+            View::new(|p| (p.x, p.z), &pts, PANEL_W),
+        ),
     ];
     let width = 2.0 * PANEL_W;
     let height = TOP + PANEL_H + 30.0;
@@ -137,8 +175,17 @@ pub fn duct_svg(duct: &Duct, opts: &SvgOptions, overlays: &[Overlay]) -> String 
         n(width),
         n(height)
     );
-    let _ = writeln!(s, r#"<rect x="0" y="0" width="{}" height="{}" fill="white"/>"#, n(width), n(height));
-    let _ = writeln!(s, r#"<text x="10" y="20" font-size="14">{}</text>"#, xml_escape(&opts.title));
+    let _ = writeln!(
+        s,
+        r#"<rect x="0" y="0" width="{}" height="{}" fill="white"/>"#,
+        n(width),
+        n(height)
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="10" y="20" font-size="14">{}</text>"#,
+        xml_escape(&opts.title)
+    );
     for (name, v) in &views {
         let _ = writeln!(s, "<g>");
         let _ = writeln!(
@@ -149,17 +196,40 @@ pub fn duct_svg(duct: &Duct, opts: &SvgOptions, overlays: &[Overlay]) -> String 
             n(PANEL_W - 8.0),
             n(PANEL_H)
         );
-        let _ = writeln!(s, r#"<text x="{}" y="{}">{}</text>"#, n(v.left + 10.0), n(TOP + 16.0), xml_escape(name));
+        let _ = writeln!(
+            s,
+            r#"<text x="{}" y="{}">{}</text>"#,
+            n(v.left + 10.0),
+            n(TOP + 16.0),
+            xml_escape(name)
+        );
         // Walls: the four lateral edges of each prism, its mitre outlines, the open ends.
-        let _ = writeln!(s, r##"<g stroke="#333333" stroke-width="1.2" fill="none">"##);
+        let _ = writeln!(
+            s,
+            r##"<g stroke="#333333" stroke-width="1.2" fill="none">"##
+        );
         for (i, pr) in prisms.iter().enumerate() {
             for k in 0..4 {
                 let (a, b) = (v.pt(pr[k]), v.pt(pr[k + 4]));
-                let _ = writeln!(s, r#"<line x1="{}" y1="{}" x2="{}" y2="{}"/>"#, n(a.0), n(a.1), n(b.0), n(b.1));
+                let _ = writeln!(
+                    s,
+                    r#"<line x1="{}" y1="{}" x2="{}" y2="{}"/>"#,
+                    n(a.0),
+                    n(a.1),
+                    n(b.0),
+                    n(b.1)
+                );
             }
             let mut ring = |base: usize, dash: bool| {
-                let d: Vec<String> = (0..4).map(|k| v.pt(pr[base + k])).map(|(x, y)| format!("{},{}", n(x), n(y))).collect();
-                let style = if dash { r##" stroke-dasharray="2,2" stroke="#999999""## } else { "" };
+                let d: Vec<String> = (0..4)
+                    .map(|k| v.pt(pr[base + k]))
+                    .map(|(x, y)| format!("{},{}", n(x), n(y)))
+                    .collect();
+                let style = if dash {
+                    r##" stroke-dasharray="2,2" stroke="#999999""##
+                } else {
+                    ""
+                };
                 let _ = writeln!(s, r#"<polygon points="{}"{style}/>"#, d.join(" "));
             };
             ring(0, i != 0);
@@ -189,7 +259,11 @@ pub fn duct_svg(duct: &Duct, opts: &SvgOptions, overlays: &[Overlay]) -> String 
                     continue;
                 }
                 let val = 0.5 * (o.values[k - 1] + o.values[k]);
-                let t = if range[1] > range[0] { (val - range[0]) / (range[1] - range[0]) } else { 0.5 };
+                let t = if range[1] > range[0] {
+                    (val - range[0]) / (range[1] - range[0])
+                } else {
+                    0.5
+                };
                 let (a, b) = (v.pt(p0), v.pt(p1));
                 let _ = writeln!(
                     s,
@@ -205,11 +279,27 @@ pub fn duct_svg(duct: &Duct, opts: &SvgOptions, overlays: &[Overlay]) -> String 
         }
         // Start and numbered waypoints.
         let st = v.pt(duct.segments()[0].start);
-        let _ = writeln!(s, r##"<circle cx="{}" cy="{}" r="4" fill="#2a9d2a"/>"##, n(st.0), n(st.1));
+        let _ = writeln!(
+            s,
+            r##"<circle cx="{}" cy="{}" r="4" fill="#2a9d2a"/>"##,
+            n(st.0),
+            n(st.1)
+        );
         for (k, &w) in duct.waypoints().iter().enumerate() {
             let p = v.pt(w);
-            let _ = writeln!(s, r##"<circle cx="{}" cy="{}" r="3.5" fill="#d62728"/>"##, n(p.0), n(p.1));
-            let _ = writeln!(s, r##"<text x="{}" y="{}" fill="#d62728">{}</text>"##, n(p.0 + 5.0), n(p.1 - 5.0), k + 1);
+            let _ = writeln!(
+                s,
+                r##"<circle cx="{}" cy="{}" r="3.5" fill="#d62728"/>"##,
+                n(p.0),
+                n(p.1)
+            );
+            let _ = writeln!(
+                s,
+                r##"<text x="{}" y="{}" fill="#d62728">{}</text>"##,
+                n(p.0 + 5.0),
+                n(p.1 - 5.0),
+                k + 1
+            );
         }
         // Scale bar: 1 m.
         let (bx, by) = (v.left + 14.0, TOP + PANEL_H - 12.0);

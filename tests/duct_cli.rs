@@ -16,7 +16,9 @@ fn duct(spec: &Path, seed: &str, index: &str, format: &str, out: &Path) -> Outpu
     bin()
         .args(["duct", "--spec"])
         .arg(spec)
-        .args(["--seed", seed, "--index", index, "--format", format, "--out"])
+        .args([
+            "--seed", seed, "--index", index, "--format", format, "--out",
+        ])
         .arg(out)
         .output()
         .expect("runs")
@@ -34,7 +36,14 @@ fn writes_json() {
     assert!(o.status.success(), "{}", stderr(&o));
     let text = std::fs::read_to_string(&out).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    for key in ["spec_hash", "seed", "index", "side_m", "segments", "waypoints"] {
+    for key in [
+        "spec_hash",
+        "seed",
+        "index",
+        "side_m",
+        "segments",
+        "waypoints",
+    ] {
         assert!(v.get(key).is_some(), "missing {key}");
     }
     assert_eq!(v["seed"], 1);
@@ -67,7 +76,9 @@ fn same_seed_byte_identical_different_seed_or_index_differs() {
     let a = run("5", "2", "a.json");
     let b = run("5", "2", "b.json");
     assert_eq!(a, b);
-    let segs = |bytes: &[u8]| serde_json::from_slice::<serde_json::Value>(bytes).unwrap()["segments"].clone();
+    let segs = |bytes: &[u8]| {
+        serde_json::from_slice::<serde_json::Value>(bytes).unwrap()["segments"].clone()
+    };
     assert_ne!(segs(&a), segs(&run("6", "2", "c.json")));
     assert_ne!(segs(&a), segs(&run("5", "3", "d.json")));
 }
@@ -113,9 +124,14 @@ fn writes_svg() {
 fn svg_overlay_is_drawn() {
     let spec = ductbench::duct::DuctSpec::default();
     let d = ductbench::duct::Duct::for_index(&spec, 1, 0).unwrap();
-    let pts: Vec<_> = (0..50).map(|k| d.centerline_point(k as f64 * 0.1).0).collect();
+    let pts: Vec<_> = (0..50)
+        .map(|k| d.centerline_point(k as f64 * 0.1).0)
+        .collect();
     let vals: Vec<f64> = (0..50).map(|k| k as f64 * 0.02).collect();
-    let o = ductbench::svg::Overlay { points: &pts, values: &vals };
+    let o = ductbench::svg::Overlay {
+        points: &pts,
+        values: &vals,
+    };
     let svg = ductbench::svg::duct_svg(&d, &Default::default(), &[o]);
     assert!(balanced(&svg));
     assert!(svg.contains(&ductbench::svg::ramp(0.0)) && svg.contains("speed, m/s"));
@@ -179,7 +195,11 @@ fn unknown_field() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d.json");
     let spec = write_spec(dir.path(), "name = \"x\"\n[duct]\nsides_m = 0.5\n");
-    assert_bad(&duct(&spec, "1", "0", "json", &out), &out, &["spec.toml", "sides_m"]);
+    assert_bad(
+        &duct(&spec, "1", "0", "json", &out),
+        &out,
+        &["spec.toml", "sides_m"],
+    );
 }
 
 #[test]
@@ -187,21 +207,33 @@ fn value_out_of_range() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d.json");
     let spec = write_spec(dir.path(), "name = \"x\"\n[duct]\nmax_turn_deg = 120.0\n");
-    assert_bad(&duct(&spec, "1", "0", "json", &out), &out, &["spec.toml", "duct.max_turn_deg", "allowed"]);
+    assert_bad(
+        &duct(&spec, "1", "0", "json", &out),
+        &out,
+        &["spec.toml", "duct.max_turn_deg", "allowed"],
+    );
 }
 
 #[test]
 fn bad_format() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d.png");
-    assert_bad(&duct(&paper_spec(), "1", "0", "png", &out), &out, &["png", "json", "svg", "obj"]);
+    assert_bad(
+        &duct(&paper_spec(), "1", "0", "png", &out),
+        &out,
+        &["png", "json", "svg", "obj"],
+    );
 }
 
 #[test]
 fn bad_index_and_seed() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("d.json");
-    assert_bad(&duct(&paper_spec(), "1", "70000", "json", &out), &out, &["70000"]);
+    assert_bad(
+        &duct(&paper_spec(), "1", "70000", "json", &out),
+        &out,
+        &["70000"],
+    );
     assert_bad(&duct(&paper_spec(), "-3", "0", "json", &out), &out, &["-3"]);
 }
 
@@ -213,7 +245,11 @@ fn impossible_duct_is_bad_input() {
         dir.path(),
         "name = \"x\"\n[duct]\nseparation_factor = 10.0\nsegment_length_m = [0.5, 0.5]\nmax_redraws = 5\n",
     );
-    assert_bad(&duct(&spec, "1", "0", "json", &out), &out, &["spec.toml", "no valid duct"]);
+    assert_bad(
+        &duct(&spec, "1", "0", "json", &out),
+        &out,
+        &["spec.toml", "no valid duct"],
+    );
 }
 
 #[test]
@@ -221,7 +257,9 @@ fn help_names_formats() {
     let o = bin().args(["duct", "--help"]).output().unwrap();
     let s = String::from_utf8_lossy(&o.stdout);
     assert!(o.status.success());
-    for n in ["--spec", "--seed", "--index", "--format", "--out", "json", "svg", "obj"] {
+    for n in [
+        "--spec", "--seed", "--index", "--format", "--out", "json", "svg", "obj",
+    ] {
         assert!(s.contains(n), "{n}");
     }
 }

@@ -22,7 +22,11 @@ fn spec_strategy() -> impl Strategy<Value = DuctSpec> {
             segments: n,
             segment_length_m: [lo, lo + extra],
             max_turn_deg: turn,
-            axis: if random { TurnAxis::Random } else { TurnAxis::Plane },
+            axis: if random {
+                TurnAxis::Random
+            } else {
+                TurnAxis::Plane
+            },
             separation_factor: sep,
             ..DuctSpec::default()
         })
@@ -38,7 +42,10 @@ fn mitre_t(duct: &Duct, i: usize, a: f64, b: f64) -> (f64, f64) {
     let s = &duct.segments()[i];
     let (mi, mo) = duct.mitre_normals(i);
     let off = s.u * a + s.w * b;
-    (-off.dot(mi) / s.dir.dot(mi), s.length_m - off.dot(mo) / s.dir.dot(mo))
+    (
+        -off.dot(mi) / s.dir.dot(mi),
+        s.length_m - off.dot(mo) / s.dir.dot(mo),
+    )
 }
 
 fn random_quat(rng: &mut Stream) -> Quat {
@@ -292,7 +299,10 @@ fn ends_are_open() {
     assert!(!duct.collides(past, Quat::IDENTITY, &shape, CollisionMode::Exact));
     // straddling the entrance plane on the centerline: no wall there
     assert!(duct.signed_distance(first.start) > 0.2);
-    assert_eq!(duct.locate(first.start + first.dir * 0.01), Location::Inside { segment: 0 });
+    assert_eq!(
+        duct.locate(first.start + first.dir * 0.01),
+        Location::Inside { segment: 0 }
+    );
     // beyond the virtual cap (E = side_m): outside, and the sphere test calls it a collision
     let far = first.start - first.dir * (duct.side_m() + 0.01);
     assert!(duct.signed_distance(far) < 0.0);
@@ -311,7 +321,11 @@ fn same_seed_same_bytes_different_seed_different_duct() {
     let base = gen(&spec, 7, 3);
     for (seed, index) in [(8, 3), (7, 4), (7, 0), (0, 3)] {
         let other = gen(&spec, seed, index);
-        assert_ne!(base.segments()[0].length_m, other.segments()[0].length_m, "seed {seed} index {index}");
+        assert_ne!(
+            base.segments()[0].length_m,
+            other.segments()[0].length_m,
+            "seed {seed} index {index}"
+        );
     }
     // the generator reads only the stream it is given
     let mut a = stream(5, Component::DuctGen, 0, 0);
@@ -327,7 +341,13 @@ fn same_seed_same_bytes_different_seed_different_duct() {
 fn pinned_first_values() {
     let d = gen(&DuctSpec::default(), 1, 0);
     let s = d.segments();
-    println!("seed 1: redraws {} len0 {:?} turn1 {:?} len1 {:?}", d.redraws(), s[0].length_m, s[1].turn_rad, s[1].length_m);
+    println!(
+        "seed 1: redraws {} len0 {:?} turn1 {:?} len1 {:?}",
+        d.redraws(),
+        s[0].length_m,
+        s[1].turn_rad,
+        s[1].length_m
+    );
     assert_eq!(d.redraws(), PIN_REDRAWS);
     assert_eq!(s[0].length_m, PIN_LEN0);
     assert_eq!(s[1].turn_rad, PIN_TURN1);
@@ -348,25 +368,43 @@ const PIN_LEN1: f64 = 1.8313141080644828;
 #[test]
 fn snapshots() {
     let spec = DuctSpec::default();
-    let random = DuctSpec { axis: TurnAxis::Random, ..DuctSpec::default() };
-    for (name, spec, seed, index) in
-        [("seed1_index0", &spec, 1, 0), ("seed1_index1", &spec, 1, 1), ("seed42_index7", &spec, 42, 7), ("random_seed1_index0", &random, 1, 0)]
-    {
+    let random = DuctSpec {
+        axis: TurnAxis::Random,
+        ..DuctSpec::default()
+    };
+    for (name, spec, seed, index) in [
+        ("seed1_index0", &spec, 1, 0),
+        ("seed1_index1", &spec, 1, 1),
+        ("seed42_index7", &spec, 42, 7),
+        ("random_seed1_index0", &random, 1, 0),
+    ] {
         let rec = DuctRecord::new(&gen(spec, seed, index), "0000000000000000", seed, index);
-        let json = rec.to_json().replace(env!("CARGO_PKG_VERSION"), "<version>");
+        let json = rec
+            .to_json()
+            .replace(env!("CARGO_PKG_VERSION"), "<version>");
         insta::assert_snapshot!(name, json);
     }
 }
 
 #[test]
 fn bad_frames_are_errors() {
-    let spec = DuctSpec { plane_normal: [0.0, 0.0, 0.0], ..DuctSpec::default() };
+    let spec = DuctSpec {
+        plane_normal: [0.0, 0.0, 0.0],
+        ..DuctSpec::default()
+    };
     assert!(Duct::for_index(&spec, 1, 0).is_err());
-    let spec = DuctSpec { initial_direction: [0.0, 0.0, 2.0], ..DuctSpec::default() };
+    let spec = DuctSpec {
+        initial_direction: [0.0, 0.0, 2.0],
+        ..DuctSpec::default()
+    };
     assert!(Duct::for_index(&spec, 1, 0).is_err());
     // impossible separation: gives up after max_redraws
-    let spec = DuctSpec { separation_factor: 10.0, segment_length_m: [0.5, 0.5], max_redraws: 20, ..DuctSpec::default() };
+    let spec = DuctSpec {
+        separation_factor: 10.0,
+        segment_length_m: [0.5, 0.5],
+        max_redraws: 20,
+        ..DuctSpec::default()
+    };
     let e = Duct::for_index(&spec, 1, 0).unwrap_err();
     assert!(e.to_string().contains("21 attempts"), "{e}");
 }
-
