@@ -96,6 +96,17 @@ proptest! {
                 prop_assert!((s.w - n).norm() < 1e-12);
             }
         }
+        // watertight mitred joints: segment i's exit corners are segment i+1's entry corners,
+        // and both lie on the bisector plane of the two directions
+        let h = 0.5 * spec.side_m;
+        for i in 1..segs.len() {
+            let (a, b) = (duct.prism_vertices(i - 1, h, 0.0), duct.prism_vertices(i, h, 0.0));
+            let m = (segs[i - 1].dir + segs[i].dir).normalize();
+            for k in 0..4 {
+                prop_assert!((a[k + 4] - b[k]).norm() < 1e-12, "joint {} corner {} open", i, k);
+                prop_assert!((b[k] - segs[i].start).dot(m).abs() < 1e-12);
+            }
+        }
         // waypoints: one per segment end
         prop_assert_eq!(duct.waypoints().len(), segs.len());
         for (w, s) in duct.waypoints().iter().zip(segs) {
