@@ -511,11 +511,11 @@ impl Duct {
             let t = fmin(fmax(r.dot(g.d), 0.0), g.len);
             let q = r - g.d * t;
             let d2 = q.norm2();
-            if d2 < best {
-                best = d2;
-                bi = i;
-                bt = t;
-            }
+            // selects, not a branch (the winner is data-dependent)
+            let better = d2 < best;
+            best = if better { d2 } else { best };
+            bi = if better { i } else { bi };
+            bt = if better { t } else { bt };
         }
         let g = &self.geom[bi];
         ClosestPoint {
