@@ -117,10 +117,11 @@ impl Stream {
         (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
     }
 
-    /// Uniform in the open interval (0, 1): never exactly 0 (safe for `ln`).
+    /// Uniform in the open interval (0, 1) with 52 random bits: `(k + 0.5)·2⁻⁵²`, never 0 nor 1
+    /// (safe for `ln`; every value is exactly representable).
     #[inline]
     pub fn uniform_open(&mut self) -> f64 {
-        ((self.next_u64() >> 11) as f64 + 0.5) * (1.0 / (1u64 << 53) as f64)
+        ((self.next_u64() >> 12) as f64 + 0.5) * (1.0 / (1u64 << 52) as f64)
     }
 
     /// Uniform in [lo, hi).
