@@ -130,7 +130,7 @@ pub fn fly(
     policy: &dyn Policy,
     master: u64,
     episodes: &[u64],
-    mut record: Option<&mut Vec<TrajRow>>,
+    record: Option<&mut Vec<TrajRow>>,
 ) -> Vec<EpisodeResult> {
     let n = episodes.len();
     let mut states: Vec<FlightState> = episodes
@@ -162,8 +162,8 @@ pub fn fly(
                 r.dev_sum += info.deviation_m;
                 r.dev_max = r.dev_max.max(info.deviation_m);
             }
-            for k in 0..NUM_TERMS {
-                r.terms[k] += info.terms[k];
+            for (t, x) in r.terms.iter_mut().zip(info.terms) {
+                *t += x;
             }
             r.waypoints = next.target;
             match info.event {
@@ -190,7 +190,7 @@ pub fn fly(
         }
         live = still;
     }
-    if let Some(out) = record.as_deref_mut() {
+    if let Some(out) = record {
         for r in rows {
             out.extend(r);
         }
@@ -226,8 +226,8 @@ impl Metrics {
         let steps: u64 = results.iter().map(|r| r.steps as u64).sum();
         let mut terms = [0.0; NUM_TERMS];
         for r in results {
-            for k in 0..NUM_TERMS {
-                terms[k] += r.terms[k];
+            for (t, x) in terms.iter_mut().zip(r.terms) {
+                *t += x;
             }
         }
         Metrics {

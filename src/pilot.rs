@@ -76,8 +76,7 @@ impl Pilot {
         let ratio = v.km / v.kf;
         // Allocation: [T, τx, τy, τz] = A f, τ = r × (0, 0, f) + (km/kf)·spin·f.
         let mut a = [[0.0; 4]; 4];
-        for i in 0..4 {
-            let r = v.rotor_positions_m[i];
+        for (i, r) in v.rotor_positions_m.iter().enumerate() {
             a[0][i] = 1.0;
             a[1][i] = r[1];
             a[2][i] = -r[0];

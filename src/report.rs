@@ -677,11 +677,19 @@ pub fn algo_label(s: &Spec) -> &'static str {
 
 /// SVG of the best evaluation episode of checkpoint `ck` of the run in `dir` (its saved
 /// `ckpt-<ck>.policy` flown again on the evaluation ducts of `seed`).
-pub fn best_trajectory_svg(spec: &Spec, dir: &Path, seed: u64, ck: u64, title: &str) -> Result<String> {
+pub fn best_trajectory_svg(
+    spec: &Spec,
+    dir: &Path,
+    seed: u64,
+    ck: u64,
+    title: &str,
+) -> Result<String> {
     let policy = crate::cli::fly::load_policy_file(&dir.join(format!("ckpt-{ck}.policy")))?;
     let env = crate::flight::DuctFlight::new(spec);
     let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
     let mut rows = Vec::new();
     let res = crate::eval::fly(&env, policy.as_ref(), seed, &eps, Some(&mut rows));
-    Ok(crate::cli::fly::best_episode_svg(&env, seed, &eps, &res, &rows, title))
+    Ok(crate::cli::fly::best_episode_svg(
+        &env, seed, &eps, &res, &rows, title,
+    ))
 }

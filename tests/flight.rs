@@ -28,7 +28,11 @@ fn env_checker_reset_step_determinism_obs_and_flags() {
     assert_eq!(oa, ob);
     assert!(oa.iter().all(|x| x.is_finite()));
     let other = env.reset(&EpisodeKey::train(5, 3, 3));
-    assert_ne!(env.duct(&a).waypoints(), env.duct(&other).waypoints(), "next episode, new duct");
+    assert_ne!(
+        env.duct(&a).waypoints(),
+        env.duct(&other).waypoints(),
+        "next episode, new duct"
+    );
     let mut s = a.clone();
     let mut t = b.clone();
     for k in 0..3000 {
@@ -56,7 +60,11 @@ fn flying_down_the_centerline_at_target_speed_scores_each_term_as_expected() {
     let (next, info) = env.step_info(&s, &[0.0; 4]);
     let w = &env.spec().reward;
     let t = info.terms;
-    assert!((t[0] - w.progress * 0.01).abs() < 1e-12, "progress {}", t[0]);
+    assert!(
+        (t[0] - w.progress * 0.01).abs() < 1e-12,
+        "progress {}",
+        t[0]
+    );
     assert!(t[1].abs() < 1e-12, "deviation {}", t[1]);
     assert!((t[2] - w.velocity).abs() < 1e-12, "velocity {}", t[2]);
     assert!((t[3] - w.orientation).abs() < 1e-12, "orientation {}", t[3]);
@@ -79,7 +87,11 @@ fn deviation_angular_and_smoothness_terms_match_their_formulas() {
     let (next, info) = env.step_info(&s, &a);
     let w = &env.spec().reward;
     assert!((info.terms[1] + w.deviation * info.deviation_m / 0.5).abs() < 1e-12);
-    assert!((info.deviation_m - 0.1).abs() < 2e-3, "{}", info.deviation_m);
+    assert!(
+        (info.deviation_m - 0.1).abs() < 2e-3,
+        "{}",
+        info.deviation_m
+    );
     assert_eq!(info.terms[4], -w.angular * next.dynamics.w.norm2());
     assert!((info.terms[5] + w.smoothness * 1.0).abs() < 1e-12);
 }
@@ -145,9 +157,15 @@ fn passing_a_waypoint_advances_the_target_once() {
     let seg = env.duct(&s).segments()[0];
     s.dynamics.p = seg.end - seg.dir * 0.5;
     let (n, info) = env.step_info(&s, &[0.0; 4]);
-    assert_eq!((info.event, n.target, info.terms[6]), (Event::Waypoint, 1, 22.0));
+    assert_eq!(
+        (info.event, n.target, info.terms[6]),
+        (Event::Waypoint, 1, 22.0)
+    );
     let (_, info2) = env.step_info(&n, &[0.0; 4]);
-    assert_eq!(info2.terms[6], 0.0, "the next target is a whole segment away");
+    assert_eq!(
+        info2.terms[6], 0.0,
+        "the next target is a whole segment away"
+    );
 }
 
 #[test]
@@ -171,11 +189,18 @@ fn tilt_beyond_90_degrees_and_leaving_through_the_entrance_are_violations() {
     assert!(info.step.reward.is_finite());
 }
 
-fn run_batch(env: &DuctFlight, n: usize, threads: usize, steps: usize) -> (Vec<f32>, Vec<u64>, Vec<f64>) {
+fn run_batch(
+    env: &DuctFlight,
+    n: usize,
+    threads: usize,
+    steps: usize,
+) -> (Vec<f32>, Vec<u64>, Vec<f64>) {
     let mut v = VecEnv::new(env, n, 77, threads);
     let mut rewards = Vec::new();
     for k in 0..steps {
-        let act: Vec<f32> = (0..n * 4).map(|i| (((i * 31 + k * 17) % 200) as f32 / 100.0) - 1.0).collect();
+        let act: Vec<f32> = (0..n * 4)
+            .map(|i| (((i * 31 + k * 17) % 200) as f32 / 100.0) - 1.0)
+            .collect();
         v.step(&act);
         rewards.extend(v.steps().iter().map(|s| s.reward));
     }
@@ -196,8 +221,9 @@ fn batch_env_is_identical_for_1_2_and_3_threads_and_for_single_envs() {
         let mut ep = 0;
         let mut s: FlightState = env.reset(&EpisodeKey::train(77, i as u32, 0));
         for k in 0..steps {
-            let act: Vec<f32> =
-                (i * 4..i * 4 + 4).map(|j| (((j * 31 + k * 17) % 200) as f32 / 100.0) - 1.0).collect();
+            let act: Vec<f32> = (i * 4..i * 4 + 4)
+                .map(|j| (((j * 31 + k * 17) % 200) as f32 / 100.0) - 1.0)
+                .collect();
             let (nx, st) = env.step(&s, &act);
             assert_eq!(st.reward, one.2[k * n + i]);
             if st.terminated || st.truncated {

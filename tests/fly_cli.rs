@@ -8,7 +8,10 @@ fn bin() -> Command {
 }
 
 fn spec(dir: &Path, extra: &str) -> std::path::PathBuf {
-    let p = dir.join(format!("s{:016x}.toml", ductbench::hash::fnv1a64(extra.as_bytes())));
+    let p = dir.join(format!(
+        "s{:016x}.toml",
+        ductbench::hash::fnv1a64(extra.as_bytes())
+    ));
     std::fs::write(&p, format!("name = \"s\"\n[eval]\nepisodes = 4\n{extra}")).unwrap();
     p
 }
@@ -18,17 +21,31 @@ fn fly_writes_four_files_and_a_single_episode_replays_byte_identically() {
     let d = tempfile::tempdir().unwrap();
     let s = spec(d.path(), "");
     let full = d.path().join("full");
-    let st = bin().args(["fly", "--spec"]).arg(&s).args(["--seed", "5", "--out"]).arg(&full).status().unwrap();
+    let st = bin()
+        .args(["fly", "--spec"])
+        .arg(&s)
+        .args(["--seed", "5", "--out"])
+        .arg(&full)
+        .status()
+        .unwrap();
     assert!(st.success());
-    for f in ["eval.csv", "ducts.json", "trajectories.csv", "trajectory.svg"] {
+    for f in [
+        "eval.csv",
+        "ducts.json",
+        "trajectories.csv",
+        "trajectory.svg",
+    ] {
         assert!(full.join(f).exists(), "{f}");
     }
     let eval = std::fs::read_to_string(full.join("eval.csv")).unwrap();
     let lines: Vec<&str> = eval.lines().collect();
     assert_eq!(lines.len(), 2);
-    assert!(lines[0].starts_with("policy,episodes,avg_reward,avg_waypoints_passed,waypoints_total,avg_collisions"));
+    assert!(lines[0].starts_with(
+        "policy,episodes,avg_reward,avg_waypoints_passed,waypoints_total,avg_collisions"
+    ));
     assert!(lines[1].starts_with("scripted,4,"));
-    let ducts: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(full.join("ducts.json")).unwrap()).unwrap();
+    let ducts: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(full.join("ducts.json")).unwrap()).unwrap();
     assert_eq!(ducts.as_array().unwrap().len(), 4);
     assert_eq!(ducts[2]["index"], 2);
     let svg = std::fs::read_to_string(full.join("trajectory.svg")).unwrap();
@@ -44,16 +61,35 @@ fn fly_writes_four_files_and_a_single_episode_replays_byte_identically() {
         .unwrap();
     assert!(st.success());
     let all = std::fs::read_to_string(full.join("trajectories.csv")).unwrap();
-    let ep2: String = all.lines().filter(|l| l.starts_with("2,")).map(|l| format!("{l}\n")).collect();
+    let ep2: String = all
+        .lines()
+        .filter(|l| l.starts_with("2,"))
+        .map(|l| format!("{l}\n"))
+        .collect();
     let single = std::fs::read_to_string(one.join("trajectories.csv")).unwrap();
     let body: String = single.lines().skip(1).map(|l| format!("{l}\n")).collect();
     assert!(!ep2.is_empty());
     assert_eq!(body, ep2);
     // Same run twice: same bytes.
     let again = d.path().join("again");
-    bin().args(["fly", "--spec"]).arg(&s).args(["--seed", "5", "--out"]).arg(&again).status().unwrap();
-    for f in ["eval.csv", "ducts.json", "trajectories.csv", "trajectory.svg"] {
-        assert_eq!(std::fs::read(full.join(f)).unwrap(), std::fs::read(again.join(f)).unwrap(), "{f}");
+    bin()
+        .args(["fly", "--spec"])
+        .arg(&s)
+        .args(["--seed", "5", "--out"])
+        .arg(&again)
+        .status()
+        .unwrap();
+    for f in [
+        "eval.csv",
+        "ducts.json",
+        "trajectories.csv",
+        "trajectory.svg",
+    ] {
+        assert_eq!(
+            std::fs::read(full.join(f)).unwrap(),
+            std::fs::read(again.join(f)).unwrap(),
+            "{f}"
+        );
     }
 }
 
@@ -63,12 +99,42 @@ fn bad_input_exits_2_with_a_message_and_writes_nothing() {
     let out = d.path().join("out");
     let cases: Vec<(Vec<String>, &str)> = vec![
         (vec!["--spec".into(), "nope.toml".into()], "nope.toml"),
-        (vec!["--spec".into(), spec(d.path(), "[env]\nepisode_steps = 0\n").display().to_string()], "env.episode_steps"),
-        (vec!["--spec".into(), spec(d.path(), "").display().to_string(), "--episodes".into(), "0".into()], "--episodes"),
-        (vec!["--spec".into(), spec(d.path(), "").display().to_string(), "--policy".into(), "nope.policy".into()], "nope.policy"),
+        (
+            vec![
+                "--spec".into(),
+                spec(d.path(), "[env]\nepisode_steps = 0\n")
+                    .display()
+                    .to_string(),
+            ],
+            "env.episode_steps",
+        ),
+        (
+            vec![
+                "--spec".into(),
+                spec(d.path(), "").display().to_string(),
+                "--episodes".into(),
+                "0".into(),
+            ],
+            "--episodes",
+        ),
+        (
+            vec![
+                "--spec".into(),
+                spec(d.path(), "").display().to_string(),
+                "--policy".into(),
+                "nope.policy".into(),
+            ],
+            "nope.policy",
+        ),
     ];
     for (args, needle) in cases {
-        let o = bin().arg("fly").args(&args).args(["--seed", "1", "--out"]).arg(&out).output().unwrap();
+        let o = bin()
+            .arg("fly")
+            .args(&args)
+            .args(["--seed", "1", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
         assert!(err.contains(needle), "{args:?}: {err}");

@@ -8,7 +8,11 @@ use std::path::Path;
 
 #[test]
 fn scripted_pilot_finishes_95_percent_of_100_eval_ducts_without_collision() {
-    let mut spec = Spec::from_toml("name = \"pilot\"\n[eval]\nepisodes = 100\n", Path::new("t.toml")).unwrap();
+    let mut spec = Spec::from_toml(
+        "name = \"pilot\"\n[eval]\nepisodes = 100\n",
+        Path::new("t.toml"),
+    )
+    .unwrap();
     spec.eval.episodes = 100;
     let env = DuctFlight::new(&spec);
     let pilot = Pilot::new(&env);

@@ -72,12 +72,19 @@ fn every_address_field_selects_a_different_stream() {
     assert_ne!(base, first(1, Component::DuctGen, 1, 0), "env index");
     assert_ne!(base, first(1, Component::DuctGen, 0, 1), "episode index");
     // env and episode fields do not alias: (env 1, ep 0) != (env 0, ep 2^40 - 1)
-    assert_ne!(first(1, Component::DuctGen, 1, 0), first(1, Component::DuctGen, 0, (1 << 40) - 1));
+    assert_ne!(
+        first(1, Component::DuctGen, 1, 0),
+        first(1, Component::DuctGen, 0, (1 << 40) - 1)
+    );
 }
 
 #[test]
 fn pack_layout_is_component_env_episode() {
-    let id = StreamId { component: Component::EvalDuct, env: 0xabcd, episode: 0x12_3456_789a };
+    let id = StreamId {
+        component: Component::EvalDuct,
+        env: 0xabcd,
+        episode: 0x12_3456_789a,
+    };
     assert_eq!(id.pack(), (7u64 << 56) | (0xabcd << 40) | 0x12_3456_789a);
 }
 
@@ -89,7 +96,14 @@ fn env_index_out_of_range_panics() {
 
 #[test]
 fn uniform_normal_and_below_have_the_right_moments() {
-    let mut s = Stream::new(3, StreamId { component: Component::Test, env: 0, episode: 0 });
+    let mut s = Stream::new(
+        3,
+        StreamId {
+            component: Component::Test,
+            env: 0,
+            episode: 0,
+        },
+    );
     let n = 200_000;
     let (mut su, mut sn, mut sn2) = (0.0, 0.0, 0.0);
     let mut counts = [0u32; 7];

@@ -16,7 +16,11 @@ fn every_shipped_spec_loads() {
         let p = e.unwrap().path();
         if p.extension().is_some_and(|x| x == "toml") && p.file_name().unwrap() != "profiles.toml" {
             let s = Spec::load(&p).unwrap_or_else(|e| panic!("{}: {e}", p.display()));
-            assert_eq!(p.file_stem().unwrap().to_str().unwrap(), s.name, "file name = spec name");
+            assert_eq!(
+                p.file_stem().unwrap().to_str().unwrap(),
+                s.name,
+                "file name = spec name"
+            );
             n += 1;
         }
     }
@@ -40,7 +44,8 @@ fn defaults_are_the_spec_values() {
 #[test]
 fn hash_ignores_formatting_order_comments_and_description() {
     let a = parse("name = \"a\"\n[duct]\nside_m = 0.5\nsegments = 7\n").unwrap();
-    let b = parse("# c\nname = \"a\"\ndescription = \"x\"\n[duct]\nsegments=7\nside_m=5e-1\n").unwrap();
+    let b =
+        parse("# c\nname = \"a\"\ndescription = \"x\"\n[duct]\nsegments=7\nside_m=5e-1\n").unwrap();
     let c = parse("name = \"a\"\n[duct]\nside_m = 0.6\n").unwrap();
     assert_eq!(a.hash(), b.hash());
     assert_ne!(a.hash(), c.hash());
@@ -52,8 +57,16 @@ fn hash_of_the_default_spec_is_pinned() {
     // Moves whenever a default or a field changes: that is intended (goldens carry the hash).
     // Re-derive with `parse("name = \"a\"").unwrap().hash()` when you change a default on purpose.
     let h = parse("name = \"a\"").unwrap().hash();
-    assert_eq!(h, ductbench::hash::hex(ductbench::hash::fnv1a64(parse("name = \"a\"").unwrap().canonical_json().as_bytes())));
-    assert!(parse("name = \"a\"").unwrap().canonical_json().starts_with("{\"name\":\"a\",\"description\":\"\",\"algo\":\"scripted\""));
+    assert_eq!(
+        h,
+        ductbench::hash::hex(ductbench::hash::fnv1a64(
+            parse("name = \"a\"").unwrap().canonical_json().as_bytes()
+        ))
+    );
+    assert!(parse("name = \"a\"")
+        .unwrap()
+        .canonical_json()
+        .starts_with("{\"name\":\"a\",\"description\":\"\",\"algo\":\"scripted\""));
 }
 
 fn err(text: &str) -> String {
@@ -85,8 +98,13 @@ fn out_of_range_names_field_value_and_range() {
     assert!(m.contains("allowed (0, 10] m"), "{m}");
     let m = err("name = \"a\"\n[duct]\nsegment_length_m = [2.0, 1.0]\n");
     assert!(m.contains("duct.segment_length_m"), "{m}");
-    let m = err("name = \"a\"\nalgo = \"ppo\"\n[ppo]\nnum_envs = 3\nrollout_steps = 1\nmini_batches = 2\n");
-    assert!(m.contains("ppo.mini_batches") && m.contains("divide"), "{m}");
+    let m = err(
+        "name = \"a\"\nalgo = \"ppo\"\n[ppo]\nnum_envs = 3\nrollout_steps = 1\nmini_batches = 2\n",
+    );
+    assert!(
+        m.contains("ppo.mini_batches") && m.contains("divide"),
+        "{m}"
+    );
     let m = err("name = \"a\"\nalgo = \"ppo\"\n[ppo]\nupdates = 10\ncheckpoints = [5, 20]\n");
     assert!(m.contains("ppo.checkpoints"), "{m}");
     let m = err("name = \"A b\"");
@@ -101,4 +119,3 @@ fn missing_file_is_a_read_error_with_exit_2() {
     assert_eq!(e.exit_code(), 2);
     assert!(e.to_string().contains("bench-spec/nope.toml"));
 }
-

@@ -76,13 +76,21 @@ pub fn run_one(spec: &Spec, seed: u64, dir: &Path, threads: usize, progress: boo
         _ => crate::cli::train::train_spec(spec, seed, dir, threads, true, progress)?,
     }
     let secs = t0.elapsed().as_secs_f64();
-    crate::io::write_atomic(&dir.join("wallclock_s.txt"), format!("{secs:.3}\n").as_bytes())?;
+    crate::io::write_atomic(
+        &dir.join("wallclock_s.txt"),
+        format!("{secs:.3}\n").as_bytes(),
+    )?;
     Ok(secs)
 }
 
 /// Runs every incomplete spec × seed of `profile` under `out`, `jobs` at a time.
 /// Returns (spec, seed, seconds, skipped) per run in profile order.
-pub fn run_profile(profile: &Profile, out: &Path, jobs: usize, threads: usize) -> Result<Vec<(String, u64, f64, bool)>> {
+pub fn run_profile(
+    profile: &Profile,
+    out: &Path,
+    jobs: usize,
+    threads: usize,
+) -> Result<Vec<(String, u64, f64, bool)>> {
     let mut work = Vec::new();
     for (_, spec) in &profile.specs {
         for &seed in &profile.seeds {
@@ -110,13 +118,21 @@ pub fn run_profile(profile: &Profile, out: &Path, jobs: usize, threads: usize) -
                         .and_then(|t| t.trim().parse().ok())
                         .unwrap_or(f64::NAN);
                     results.lock().unwrap()[i] = Some((secs, true));
-                    eprintln!("[{}/{total}] {} seed {seed}: complete, skipped", i + 1, spec.name);
+                    eprintln!(
+                        "[{}/{total}] {} seed {seed}: complete, skipped",
+                        i + 1,
+                        spec.name
+                    );
                     continue;
                 }
                 eprintln!("[{}/{total}] {} seed {seed}: running", i + 1, spec.name);
                 match run_one(spec, *seed, &dir, per_job, jobs == 1) {
                     Ok(secs) => {
-                        eprintln!("[{}/{total}] {} seed {seed}: done in {secs:.1} s", i + 1, spec.name);
+                        eprintln!(
+                            "[{}/{total}] {} seed {seed}: done in {secs:.1} s",
+                            i + 1,
+                            spec.name
+                        );
                         results.lock().unwrap()[i] = Some((secs, false));
                     }
                     Err(e) => {
@@ -130,10 +146,14 @@ pub fn run_profile(profile: &Profile, out: &Path, jobs: usize, threads: usize) -
         return Err(e);
     }
     let r = results.into_inner().unwrap();
-    Ok(work.iter().zip(r).map(|((s, seed), r)| {
-        let (secs, skipped) = r.unwrap_or((f64::NAN, false));
-        (s.name.clone(), *seed, secs, skipped)
-    }).collect())
+    Ok(work
+        .iter()
+        .zip(r)
+        .map(|((s, seed), r)| {
+            let (secs, skipped) = r.unwrap_or((f64::NAN, false));
+            (s.name.clone(), *seed, secs, skipped)
+        })
+        .collect())
 }
 
 fn git_commit() -> String {
@@ -155,19 +175,64 @@ pub fn run_reproduce(a: ReproduceArgs) -> Result<()> {
     let runs = run_profile(&profile, &a.out, a.jobs, a.threads)?;
     let wall = t0.elapsed().as_secs_f64();
     let mut prov = vec![
-        ("crate".to_string(), format!("ductbench {}", env!("CARGO_PKG_VERSION"))),
+        (
+            "crate".to_string(),
+            format!("ductbench {}", env!("CARGO_PKG_VERSION")),
+        ),
         ("git commit".to_string(), git_commit()),
         ("profile".to_string(), profile.name.clone()),
-        ("seeds".to_string(), profile.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")),
-        ("threads / jobs".to_string(), format!("{} / {}", a.threads, a.jobs)),
-        ("machine".to_string(), format!("{} logical CPUs, {}", std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1), std::env::consts::ARCH)),
-        ("wall-clock of this invocation".to_string(), format!("{wall:.1} s")),
+        (
+            "seeds".to_string(),
+            profile
+                .seeds
+                .iter()
+                .map(|s| s.to_string())
+                .collect::<Vec<_>>()
+                .join(", "),
+        ),
+        (
+            "threads / jobs".to_string(),
+            format!("{} / {}", a.threads, a.jobs),
+        ),
+        (
+            "machine".to_string(),
+            format!(
+                "{} logical CPUs, {}",
+                std::thread::available_parallelism()
+                    .map(|n| n.get())
+                    .unwrap_or(1),
+                std::env::consts::ARCH
+            ),
+        ),
+        (
+            "wall-clock of this invocation".to_string(),
+            format!("{wall:.1} s"),
+        ),
     ];
     for (name, seed, secs, skipped) in &runs {
-        prov.push((format!("run {name} seed {seed}"), format!("{secs:.1} s{}", if *skipped { " (earlier invocation)" } else { "" })));
+        prov.push((
+            format!("run {name} seed {seed}"),
+            format!(
+                "{secs:.1} s{}",
+                if *skipped {
+                    " (earlier invocation)"
+                } else {
+                    ""
+                }
+            ),
+        ));
     }
-    let written = crate::report::write_report(&crate::report::ReportInputs { root, out: &a.out, profile: &profile, provenance: prov })?;
-    eprintln!("report: {} ({} files, {wall:.1} s)", a.out.join("report.md").display(), written.len());
+    let written = crate::report::write_report(&crate::report::ReportInputs {
+        root,
+        out: &a.out,
+        profile: &profile,
+        provenance: prov,
+    })?;
+    eprintln!(
+        "report: {} ({} files, {wall:.1} s)",
+        a.out.join("report.md").display(),
+        written.len()
+    );
     Ok(())
 }
 
@@ -176,14 +241,19 @@ fn check_counts(jobs: usize, threads: usize) -> Result<()> {
         return Err(Error::Usage(format!("--jobs {jobs}: allowed 1..=64")));
     }
     if threads == 0 || threads > 256 {
-        return Err(Error::Usage(format!("--threads {threads}: allowed 1..=256")));
+        return Err(Error::Usage(format!(
+            "--threads {threads}: allowed 1..=256"
+        )));
     }
     Ok(())
 }
 
 /// A fresh temporary folder (removed by the caller).
 fn temp_dir(tag: &str) -> PathBuf {
-    let nanos = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos()).unwrap_or(0);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos())
+        .unwrap_or(0);
     std::env::temp_dir().join(format!("ductbench-{tag}-{}-{nanos}", std::process::id()))
 }
 
@@ -204,7 +274,10 @@ pub fn run_verify(a: VerifyArgs) -> Result<()> {
     check_counts(a.jobs, 2)?;
     let profile = load(Path::new("."), &a.profile, None)?;
     if !a.golden.is_dir() {
-        return Err(Error::Read { path: a.golden.clone(), source: std::io::Error::new(std::io::ErrorKind::NotFound, "golden folder not found") });
+        return Err(Error::Read {
+            path: a.golden.clone(),
+            source: std::io::Error::new(std::io::ErrorKind::NotFound, "golden folder not found"),
+        });
     }
     let tmp = derive(&profile, a.jobs)?;
     let mut failures = Vec::new();
@@ -223,7 +296,10 @@ pub fn run_verify(a: VerifyArgs) -> Result<()> {
     }
     let _ = std::fs::remove_dir_all(&tmp);
     if failures.is_empty() {
-        println!("verify --profile {}: {checked} golden files identical", profile.name);
+        println!(
+            "verify --profile {}: {checked} golden files identical",
+            profile.name
+        );
         Ok(())
     } else {
         Err(Error::CheckFailed(format!(
@@ -247,10 +323,17 @@ pub fn run_bless(a: BlessArgs) -> Result<()> {
             for f in golden_files(spec) {
                 let src = run_dir(&tmp, spec, seed).join(f);
                 let dst = run_dir(&a.golden, spec, seed).join(f);
-                let bytes = std::fs::read(&src).map_err(|source| Error::Read { path: src.clone(), source })?;
+                let bytes = std::fs::read(&src).map_err(|source| Error::Read {
+                    path: src.clone(),
+                    source,
+                })?;
                 let old = std::fs::read(&dst).ok();
                 if old.as_deref() != Some(&bytes[..]) {
-                    println!("{}: {}", dst.display(), if old.is_some() { "changed" } else { "new" });
+                    println!(
+                        "{}: {}",
+                        dst.display(),
+                        if old.is_some() { "changed" } else { "new" }
+                    );
                 }
                 crate::io::write_atomic(&dst, &bytes)?;
                 n += 1;
@@ -258,6 +341,10 @@ pub fn run_bless(a: BlessArgs) -> Result<()> {
         }
     }
     let _ = std::fs::remove_dir_all(&tmp);
-    println!("bless --profile {}: {n} golden files written under {}", profile.name, a.golden.display());
+    println!(
+        "bless --profile {}: {n} golden files written under {}",
+        profile.name,
+        a.golden.display()
+    );
     Ok(())
 }

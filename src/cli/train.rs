@@ -34,7 +34,10 @@ pub struct TrainArgs {
 /// Runs `ductbench train`.
 pub fn run(a: TrainArgs) -> Result<()> {
     if a.threads == 0 || a.threads > 256 {
-        return Err(Error::Usage(format!("--threads {}: allowed 1..=256", a.threads)));
+        return Err(Error::Usage(format!(
+            "--threads {}: allowed 1..=256",
+            a.threads
+        )));
     }
     let spec = Spec::load(&a.spec)?;
     train_spec(&spec, a.seed, &a.out, a.threads, a.resume, !a.quiet)
@@ -44,11 +47,22 @@ pub fn run(a: TrainArgs) -> Result<()> {
 pub fn eval_columns(env: &DuctFlight, policy: &MeanPolicy, seed: u64) -> Vec<(String, String)> {
     let (m, _) = evaluate(env, policy, seed);
     let hash = env.spec().hash();
-    Metrics::header().split(',').map(str::to_string).zip(m.csv(&hash).split(',').map(str::to_string)).collect()
+    Metrics::header()
+        .split(',')
+        .map(str::to_string)
+        .zip(m.csv(&hash).split(',').map(str::to_string))
+        .collect()
 }
 
 /// Trains `spec` with `seed` into `out` (the learner the spec names).
-pub fn train_spec(spec: &Spec, seed: u64, out: &Path, threads: usize, resume: bool, progress: bool) -> Result<()> {
+pub fn train_spec(
+    spec: &Spec,
+    seed: u64,
+    out: &Path,
+    threads: usize,
+    resume: bool,
+    progress: bool,
+) -> Result<()> {
     let env = DuctFlight::new(spec);
     let mut opts = TrainOptions::new(out);
     opts.threads = threads;
@@ -65,7 +79,9 @@ pub fn train_spec(spec: &Spec, seed: u64, out: &Path, threads: usize, resume: bo
             path: "<spec>".into(),
             field: "algo".into(),
             value: "\"scripted\"".into(),
-            allowed: "\"ppo\" or \"sac\" (fly the scripted pilot with `ductbench fly --policy scripted`)".into(),
+            allowed:
+                "\"ppo\" or \"sac\" (fly the scripted pilot with `ductbench fly --policy scripted`)"
+                    .into(),
         }),
     }
 }
