@@ -34,6 +34,33 @@ pub enum BenchWhat {
         #[arg(long, value_parser = ["table", "json"], default_value = "table")]
         format: String,
     },
+    /// Seconds per PPO update (rollout + learning) beside the floor set by the measured FMA peak.
+    Ppo {
+        /// Spec (default: the paper's sizes, 4096 envs × 256 steps, 8 epochs, 2 mini-batches).
+        #[arg(long, default_value = "bench-spec/paper-ppo.toml")]
+        spec: PathBuf,
+        /// Updates timed (each ≈ a minute at the paper's size on 2 cores).
+        #[arg(long, default_value_t = 1)]
+        updates: u32,
+        /// Threads.
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+        /// Override the spec's env count (smaller = faster benchmark, same per-sample work).
+        #[arg(long)]
+        envs: Option<u32>,
+        /// Override the spec's rollout length.
+        #[arg(long)]
+        rollout: Option<u32>,
+    },
+    /// Gradient steps per second of SAC at batch 512 beside skrl's on this CPU.
+    Sac {
+        /// Fewer repetitions.
+        #[arg(long)]
+        quick: bool,
+        /// Print one JSON object instead of a table.
+        #[arg(long, value_parser = ["table", "json"], default_value = "table")]
+        format: String,
+    },
     /// GFLOP/s of the NN engine's forward+backward vs a BLAS-like reference and the FMA peak.
     Nn {
         /// Fewer repetitions (noisier, seconds instead of a minute).
@@ -48,6 +75,8 @@ pub enum BenchWhat {
 /// Runs `ductbench bench`.
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.what {
+        BenchWhat::Ppo { spec, updates, threads, envs, rollout } => bench_ppo(&spec, updates, threads, envs, rollout),
+        BenchWhat::Sac { quick, format } => crate::sac::run_bench(format == "json", quick),
         BenchWhat::Env {
             spec,
             envs,
@@ -109,5 +138,65 @@ fn bench_env(spec: &std::path::Path, n: usize, steps: usize, json: bool) -> Resu
         }
         println!("2-thread / 1-thread: {:.2}x", rows[1].1 / rows[0].1);
     }
+    Ok(())
+}
+
+/// FLOPs of one PPO update (MACs × 2): one actor and one critic forward per collected sample,
+/// and per epoch forward + backward of both on every sample (research/perf.md §5.3).
+pub fn ppo_update_flops(cfg: &crate::ppo::PpoConfig, obs: usize, act: usize) -> f64 {
+    let h: Vec<usize> = cfg.hidden.iter().map(|&x| x as usize).collect();
+    let macs = |sizes: &[usize]| sizes.windows(2).map(|w| (w[0] * w[1]) as f64).sum::<f64>();
+    let net = |out: usize| {
+        let mut s = vec![obs];
+        s.extend(&h);
+        s.push(out);
+        s
+    };
+    let (a, c) = (net(act), net(1));
+    let fwd = macs(&a) + macs(&c);
+    // Backward: weight gradients for every layer, input gradients for all but the first.
+    let bwd = |s: &[usize]| 2.0 * macs(s) - (s[0] * s[1]) as f64;
+    let samples = cfg.num_envs as f64 * cfg.rollout_steps as f64;
+    2.0 * samples * (fwd + cfg.learning_epochs as f64 * (fwd + bwd(&a) + bwd(&c)))
+}
+
+fn bench_ppo(spec: &std::path::Path, updates: u32, threads: usize, envs: Option<u32>, rollout: Option<u32>) -> Result<()> {
+    let mut spec = Spec::load(spec)?;
+    if let Some(n) = envs {
+        spec.ppo.num_envs = n;
+    }
+    if let Some(r) = rollout {
+        spec.ppo.rollout_steps = r;
+    }
+    spec.ppo.updates = updates.max(1);
+    spec.ppo.checkpoints = vec![spec.ppo.updates];
+    spec.validate_at(std::path::Path::new("<bench ppo>"))?;
+    let env = DuctFlight::new(&spec);
+    let cfg = &spec.ppo;
+    let mut learner = crate::ppo::PpoLearner::new(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM, 1);
+    learner.set_threads(threads);
+    let mut venv = VecEnv::new(&env, cfg.num_envs as usize, 1, threads);
+    eprintln!("measuring the FMA peak...");
+    let peak = crate::nn::bench::measure_peak(true);
+    let flops = ppo_update_flops(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM);
+    println!(
+        "PPO update: {} envs × {} steps, {} epochs × {} mini-batches, hidden {:?}, {threads} threads",
+        cfg.num_envs, cfg.rollout_steps, cfg.learning_epochs, cfg.mini_batches, cfg.hidden
+    );
+    println!("{:>7} {:>11} {:>9} {:>9} {:>12}", "update", "rollout_s", "learn_s", "total_s", "GFLOP/s");
+    let mut totals = Vec::new();
+    for _ in 0..spec.ppo.updates {
+        let st = learner.update(&mut venv);
+        let t = st.rollout_s + st.learn_s;
+        totals.push(t);
+        println!("{:>7} {:>11.2} {:>9.2} {:>9.2} {:>12.1}", st.update, st.rollout_s, st.learn_s, t, flops / t / 1e9);
+    }
+    let best = totals.iter().copied().fold(f64::INFINITY, f64::min);
+    println!("network work per update: {:.1} GFLOP", flops / 1e9);
+    println!(
+        "measured FMA peak (this build, {threads} thread(s) ≈ {threads}× one-thread figure): {peak:.1} GFLOP/s one thread → floor {:.1} s per update on one thread",
+        flops / (peak * 1e9)
+    );
+    println!("best update: {best:.2} s = {:.2}× the one-thread floor", best / (flops / (peak * 1e9)));
     Ok(())
 }
