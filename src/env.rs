@@ -250,17 +250,7 @@ impl RewardWeights {
     }
     /// Checks ranges; `at` is the section's dotted path.
     pub fn validate(&self, v: &mut Validator, at: &str) {
-        let names = [
-            "progress",
-            "deviation",
-            "velocity",
-            "orientation",
-            "angular",
-            "smoothness",
-            "waypoint",
-            "finish",
-            "crash",
-        ];
+        let names = crate::flight::TERM_NAMES;
         for (n, w) in names.iter().zip(self.as_array()) {
             v.non_negative(
                 &format!("{at}.{n}"),
