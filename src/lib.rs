@@ -44,3 +44,4 @@ pub mod stats;
 pub mod svg;
 pub mod toy;
 pub mod train;
+pub mod train_sac;

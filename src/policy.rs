@@ -95,8 +95,9 @@ pub const POLICY_MAGIC: &[u8; 8] = b"DBPOLCY1";
 /// File format (`ckpt-<k>.policy`, little-endian): magic `DBPOLCY1`; `u64` count + `u64` layer
 /// sizes `[obs, hidden…, act]`; `u8` scaler flag, then (if set) `u64 n + f64[n]` mean,
 /// `u64 n + f64[n]` var, `f64` count; `u64 n + f32[n]` actor parameters (layout of
-/// [`crate::nn::Mlp`]); `u64 n + f64[n]` clamped log-std (informational); FNV-1a 64 of all
-/// preceding bytes.
+/// [`crate::nn::Mlp`]); `u64 n + f64[n]` clamped log-std (informational); only when
+/// [`MeanPolicy::tanh`] is set, one `u8` 1 (so files without the flag keep the original bytes
+/// and older files load with `tanh = false`); FNV-1a 64 of all preceding bytes.
 #[derive(Clone, Debug, PartialEq)]
 pub struct MeanPolicy {
     /// The actor network.
@@ -107,6 +108,9 @@ pub struct MeanPolicy {
     pub scaler: Option<RunningStandardScaler>,
     /// The clamped log-std at save time (not used by `act`).
     pub log_std: Vec<f64>,
+    /// Apply `tanh` to the network output (a SAC actor trained with `tanh_squash`: the mean
+    /// action is `tanh(μ)`); false for PPO and skrl-style SAC.
+    pub tanh: bool,
 }
 
 impl MeanPolicy {
@@ -138,6 +142,11 @@ impl MeanPolicy {
             None => self.actor.forward(&self.params, obs, ws),
         };
         out.copy_from_slice(y);
+        if self.tanh {
+            for o in out.iter_mut() {
+                *o = libm::tanh(*o as f64) as f32;
+            }
+        }
     }
 
     /// The file bytes (see the type's docs).
@@ -145,6 +154,9 @@ impl MeanPolicy {
         let mut w = Writer::default();
         w.magic(POLICY_MAGIC);
         self.put(&mut w);
+        if self.tanh {
+            w.u8(1);
+        }
         w.finish()
     }
     pub(crate) fn put(&self, w: &mut Writer) {
@@ -180,6 +192,7 @@ impl MeanPolicy {
             params,
             scaler,
             log_std,
+            tanh: false,
         })
     }
     /// Saves atomically to `path`.
@@ -193,8 +206,15 @@ impl MeanPolicy {
             source,
         })?;
         let mut r = Reader::new(&bytes, path, POLICY_MAGIC)?;
-        let p = Self::get(&mut r)?;
-        r.end()?;
+        let mut p = Self::get(&mut r)?;
+        if r.end().is_err() {
+            // The optional trailer: the tanh flag.
+            if r.u8()? != 1 {
+                return Err(r.err("bad tanh flag"));
+            }
+            p.tanh = true;
+            r.end()?;
+        }
         Ok(p)
     }
 }

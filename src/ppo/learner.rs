@@ -176,6 +176,7 @@ impl PpoLearner {
             params: self.layout.split(&self.params).0.to_vec(),
             scaler: self.obs_scaler.clone(),
             log_std: self.log_std(),
+            tanh: false,
         }
     }
 
