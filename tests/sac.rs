@@ -128,7 +128,7 @@ fn critic_entropy_and_polyak_match_hand_computed_values() {
     assert!(close(st.entropy_loss, want, 1e-6), "{} vs {want}", st.entropy_loss);
     // Adam's first step moves log α by −lr·sign(∂L/∂log α) = −lr·sign(−m) (|g| ≫ ε).
     let step = (l.log_alpha - log_alpha0) as f64;
-    assert!(close(step, 1e-3 * m.signum(), 1e-4), "log α step {step}");
+    assert!((step - 1e-3 * m.signum()).abs() < 1e-6, "log α step {step}");
     assert_eq!(l.alpha, l.log_alpha.exp());
     assert_eq!(st.alpha, l.alpha as f64);
 
@@ -339,4 +339,98 @@ fn ci_sac_runs_threads_and_resume_give_identical_bytes() {
     let p = MeanPolicy::load(&checkpoint_path(a.path(), 160, "policy")).unwrap();
     assert!(p.scaler.is_none() && !p.tanh);
     assert_eq!((p.obs_dim(), p.act_dim()), (20, 4));
+}
+
+/// The actor loss `mean(α·logπ − min(Q1, Q2)(s, a_π))` as a function of the actor's
+/// parameters `[w, b, log σ]` (1-D linear actor), evaluated in f64 with the given critics.
+fn actor_loss(p: [f64; 3], l: &SacLearner, b: &Batch, eps: &[f32], alpha: f64, squash: bool) -> f64 {
+    let q = |net: &Mlp, s: f64, a: f64| {
+        let w = net.params();
+        w[0] as f64 * s + w[1] as f64 * a + w[2] as f64
+    };
+    let sd = p[2].exp();
+    let mut tot = 0.0;
+    for i in 0..3 {
+        let s = b.obs[i] as f64;
+        let mu = p[0] * s + p[1];
+        let u = mu + sd * eps[i] as f64;
+        let (a, mut lp) = (if squash { u.tanh() } else { u }, gauss_logp(u, mu, sd));
+        if squash {
+            lp -= (1.0 - a * a + 1e-6).ln();
+        }
+        tot += alpha * lp - q(&l.q1, s, a).min(q(&l.q2, s, a));
+    }
+    tot / 3.0
+}
+
+#[test]
+fn actor_step_follows_the_finite_difference_gradient() {
+    for squash in [false, true] {
+        let cfg = SacConfig {
+            tanh_squash: squash,
+            ..tiny_cfg()
+        };
+        let mut l = tiny(cfg);
+        let b = tiny_batch();
+        let (e1, e2) = ([0.2f32, -1.0, 0.7], [-0.3f32, 0.8, 1.5]);
+        let p0 = [
+            l.actor.params()[0] as f64,
+            l.actor.params()[1] as f64,
+            l.log_std[0] as f64,
+        ];
+        let st = l.gradient_step_on(&b, &e1, &e2);
+        // The critics the actor step used are the updated ones, unchanged by the actor step.
+        let loss = actor_loss(p0, &l, &b, &e2, 0.2f32 as f64, squash);
+        assert!(close(st.actor_loss, loss, 1e-5), "squash {squash}: {} vs {loss}", st.actor_loss);
+        let p1 = [
+            l.actor.params()[0] as f64,
+            l.actor.params()[1] as f64,
+            l.log_std[0] as f64,
+        ];
+        for k in 0..3 {
+            let h = 1e-6;
+            let (mut up, mut dn) = (p0, p0);
+            up[k] += h;
+            dn[k] -= h;
+            let g = (actor_loss(up, &l, &b, &e2, 0.2f32 as f64, squash)
+                - actor_loss(dn, &l, &b, &e2, 0.2f32 as f64, squash))
+                / (2.0 * h);
+            // Adam's first step is −lr·sign(g) for |g| ≫ ε.
+            let step = p1[k] - p0[k];
+            assert!(
+                g.abs() > 1e-3 && (step + 1e-3 * g.signum()).abs() < 1e-6,
+                "squash {squash}, param {k}: step {step}, finite-difference gradient {g}"
+            );
+        }
+    }
+}
+
+/// `cargo test --release --test sac -- --ignored bench_sac --nocapture`: the `bench sac` table.
+#[test]
+#[ignore]
+fn bench_sac() {
+    ductbench::sac::bench::run_bench(false, std::env::var_os("SAC_BENCH_QUICK").is_some()).unwrap();
+}
+
+/// `SAC_SPEC=bench-spec/quick-sac.toml SAC_OUT=/tmp/x cargo test --release --test sac --
+/// --ignored train_spec --nocapture`: trains a spec on the duct env as `ductbench train` will
+/// (seed `SAC_SEED`, default 1; 2 threads) and prints `checkpoints.csv`.
+#[test]
+#[ignore]
+fn train_spec() {
+    let spec = Spec::load(Path::new(&std::env::var("SAC_SPEC").expect("SAC_SPEC"))).unwrap();
+    let out = std::env::var("SAC_OUT").expect("SAC_OUT");
+    let seed: u64 = std::env::var("SAC_SEED").map_or(1, |s| s.parse().unwrap());
+    let env = DuctFlight::new(&spec);
+    let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, seed);
+    let opts = TrainOptions {
+        threads: 2,
+        resume: true,
+        progress: true,
+        ..TrainOptions::new(&out)
+    };
+    let t = Instant::now();
+    train_sac(&env, &spec.sac, seed, &opts, &mut ev).unwrap();
+    eprintln!("{} trained in {:.1} s", spec.name, t.elapsed().as_secs_f64());
+    print!("{}", std::fs::read_to_string(Path::new(&out).join("checkpoints.csv")).unwrap());
 }
