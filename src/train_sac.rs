@@ -91,7 +91,13 @@ impl Interval {
             self.last_mean_return = self.return_sum / self.episodes as f64;
         }
         let g = self.grads as f64;
-        let m = |x: f64| if self.grads > 0 { e9(x / g) } else { "nan".into() };
+        let m = |x: f64| {
+            if self.grads > 0 {
+                e9(x / g)
+            } else {
+                "nan".into()
+            }
+        };
         let row = format!(
             "{},{},{},{},{},{},{},{},{},{},{}\n",
             t,

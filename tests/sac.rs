@@ -2,6 +2,8 @@
 //! against its closed form, learning a toy task, and the determinism / resume contract of the
 //! SAC training driver on the ci-size spec.
 
+#![allow(clippy::needless_range_loop)] // index loops mirror the hand-written formulas
+
 use ductbench::cli::train::eval_columns;
 use ductbench::flight::DuctFlight;
 use ductbench::io::f6;
@@ -111,7 +113,11 @@ fn critic_entropy_and_polyak_match_hand_computed_values() {
         let (q1, q2) = (s + 2.0 * a + 0.3, 2.0 * s - a - 0.1);
         lq += ((q1 - y[i] as f64).powi(2) + (q2 - y[i] as f64).powi(2)) / 6.0;
     }
-    assert!(close(st.critic_loss, lq, 1e-6), "{} vs {lq}", st.critic_loss);
+    assert!(
+        close(st.critic_loss, lq, 1e-6),
+        "{} vs {lq}",
+        st.critic_loss
+    );
     assert!(q1_0 != l.q1 && q2_0 != l.q2, "critics stepped");
 
     // Entropy loss: −log α · mean(logπ + H̄) with the pre-step actor's sample.
@@ -121,11 +127,19 @@ fn critic_entropy_and_polyak_match_hand_computed_values() {
         let mu = 0.5 * b.obs[i] as f64 + 0.1;
         let a = mu + sd * e2[i] as f64;
         let lp = gauss_logp(a, mu, sd);
-        assert!(close(st.logp[i], lp, 1e-6), "logp {i}: {} vs {lp}", st.logp[i]);
+        assert!(
+            close(st.logp[i], lp, 1e-6),
+            "logp {i}: {} vs {lp}",
+            st.logp[i]
+        );
         m += (lp - 4.0) / 3.0;
     }
     let want = -(log_alpha0 as f64) * m;
-    assert!(close(st.entropy_loss, want, 1e-6), "{} vs {want}", st.entropy_loss);
+    assert!(
+        close(st.entropy_loss, want, 1e-6),
+        "{} vs {want}",
+        st.entropy_loss
+    );
     // Adam's first step moves log α by −lr·sign(∂L/∂log α) = −lr·sign(−m) (|g| ≫ ε).
     let step = (l.log_alpha - log_alpha0) as f64;
     assert!((step - 1e-3 * m.signum()).abs() < 1e-6, "log α step {step}");
@@ -141,7 +155,10 @@ fn critic_entropy_and_polyak_match_hand_computed_values() {
     }
     assert_eq!(l.grad_steps, 1);
     assert_eq!(st.lr, 1e-3);
-    assert!(close(l.lr(), 1e-3 * (1.0 - 1e-6), 1e-12), "linear decay over 1e6 steps");
+    assert!(
+        close(l.lr(), 1e-3 * (1.0 - 1e-6), 1e-12),
+        "linear decay over 1e6 steps"
+    );
 }
 
 #[test]
@@ -175,7 +192,9 @@ fn tanh_squash_log_prob_matches_closed_form() {
         for j in 0..2 {
             let (m, x, l) = (mean[r * 2 + j] as f64, u[r * 2 + j] as f64, ls[j]);
             let t = x.tanh();
-            want += -(x - m).powi(2) / (2.0 * (2.0 * l).exp()) - l - 0.5 * (2.0 * std::f64::consts::PI).ln()
+            want += -(x - m).powi(2) / (2.0 * (2.0 * l).exp())
+                - l
+                - 0.5 * (2.0 * std::f64::consts::PI).ln()
                 - (1.0 - t * t + 1e-6).ln();
         }
         assert!(close(out[r], want, 1e-6), "row {r}: {} vs {want}", out[r]);
@@ -198,7 +217,11 @@ fn tanh_squash_log_prob_matches_closed_form() {
     assert_eq!(out[0], (1.6f32 as f64).tanh() as f32);
     let mut plain = p.clone();
     plain.tanh = false;
-    assert_eq!(plain.to_bytes().len() + 1, p.to_bytes().len(), "one flag byte");
+    assert_eq!(
+        plain.to_bytes().len() + 1,
+        p.to_bytes().len(),
+        "one flag byte"
+    );
 }
 
 #[test]
@@ -229,10 +252,16 @@ fn learns_point_mass() {
     train_sac(&env, &cfg, seed, &TrainOptions::new(dir.path()), &mut ev).unwrap();
     let secs = t.elapsed().as_secs_f64();
     if std::env::var_os("SAC_TEST_DEBUG").is_some() {
-        eprintln!("{}", std::fs::read_to_string(dir.path().join("train.csv")).unwrap());
+        eprintln!(
+            "{}",
+            std::fs::read_to_string(dir.path().join("train.csv")).unwrap()
+        );
     }
     eprintln!("SAC point mass: eval return {before:.2} -> {after:.2} (max 50; a tuned PD controller gets 49.0) in {secs:.2} s");
-    assert!(after > 45.0, "point mass return {after} (untrained {before})");
+    assert!(
+        after > 45.0,
+        "point mass return {after} (untrained {before})"
+    );
 }
 
 fn ci_spec() -> Spec {
@@ -294,7 +323,10 @@ fn ci_sac_runs_threads_and_resume_give_identical_bytes() {
     assert_eq!(csv.lines().count(), 9);
     let train = String::from_utf8(fa[0].1.clone()).unwrap();
     assert_eq!(train.lines().count(), 1 + 16);
-    assert!(!train.contains("nan,nan"), "gradient steps ran every interval:\n{train}");
+    assert!(
+        !train.contains("nan,nan"),
+        "gradient steps ran every interval:\n{train}"
+    );
     // Only the newest state file is kept (keep_states = 1).
     assert!(!checkpoint_path(a.path(), 140, "state").exists());
 
@@ -343,7 +375,14 @@ fn ci_sac_runs_threads_and_resume_give_identical_bytes() {
 
 /// The actor loss `mean(α·logπ − min(Q1, Q2)(s, a_π))` as a function of the actor's
 /// parameters `[w, b, log σ]` (1-D linear actor), evaluated in f64 with the given critics.
-fn actor_loss(p: [f64; 3], l: &SacLearner, b: &Batch, eps: &[f32], alpha: f64, squash: bool) -> f64 {
+fn actor_loss(
+    p: [f64; 3],
+    l: &SacLearner,
+    b: &Batch,
+    eps: &[f32],
+    alpha: f64,
+    squash: bool,
+) -> f64 {
     let q = |net: &Mlp, s: f64, a: f64| {
         let w = net.params();
         w[0] as f64 * s + w[1] as f64 * a + w[2] as f64
@@ -381,7 +420,11 @@ fn actor_step_follows_the_finite_difference_gradient() {
         let st = l.gradient_step_on(&b, &e1, &e2);
         // The critics the actor step used are the updated ones, unchanged by the actor step.
         let loss = actor_loss(p0, &l, &b, &e2, 0.2f32 as f64, squash);
-        assert!(close(st.actor_loss, loss, 1e-5), "squash {squash}: {} vs {loss}", st.actor_loss);
+        assert!(
+            close(st.actor_loss, loss, 1e-5),
+            "squash {squash}: {} vs {loss}",
+            st.actor_loss
+        );
         let p1 = [
             l.actor.params()[0] as f64,
             l.actor.params()[1] as f64,
@@ -431,6 +474,13 @@ fn train_spec() {
     };
     let t = Instant::now();
     train_sac(&env, &spec.sac, seed, &opts, &mut ev).unwrap();
-    eprintln!("{} trained in {:.1} s", spec.name, t.elapsed().as_secs_f64());
-    print!("{}", std::fs::read_to_string(Path::new(&out).join("checkpoints.csv")).unwrap());
+    eprintln!(
+        "{} trained in {:.1} s",
+        spec.name,
+        t.elapsed().as_secs_f64()
+    );
+    print!(
+        "{}",
+        std::fs::read_to_string(Path::new(&out).join("checkpoints.csv")).unwrap()
+    );
 }

@@ -81,7 +81,10 @@ pub fn measure(quick: bool) -> Vec<Case> {
 pub fn run_bench(json: bool, quick: bool) -> Result<()> {
     let cases = measure(quick);
     if json {
-        println!("{}", serde_json::to_string(&cases).expect("report serialises"));
+        println!(
+            "{}",
+            serde_json::to_string(&cases).expect("report serialises")
+        );
         return Ok(());
     }
     println!("SAC gradient steps per second, batch 512, networks 256-128 ELU, buffer 1e6 (best of the repetitions)");

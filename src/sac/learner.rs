@@ -163,8 +163,14 @@ impl SacLearner {
         let actor_sizes = [&[obs_dim][..], &hidden, &[act_dim]].concat();
         let critic_sizes = [&[obs_dim + act_dim][..], &hidden, &[1]].concat();
         let actor = Mlp::new(&actor_sizes, &mut stream(seed, Component::PolicyInit, 0, 0));
-        let q1 = Mlp::new(&critic_sizes, &mut stream(seed, Component::PolicyInit, 1, 0));
-        let q2 = Mlp::new(&critic_sizes, &mut stream(seed, Component::PolicyInit, 2, 0));
+        let q1 = Mlp::new(
+            &critic_sizes,
+            &mut stream(seed, Component::PolicyInit, 1, 0),
+        );
+        let q2 = Mlp::new(
+            &critic_sizes,
+            &mut stream(seed, Component::PolicyInit, 2, 0),
+        );
         let lr = cfg.learning_rate;
         SacLearner {
             cfg: cfg.clone(),
@@ -241,7 +247,11 @@ impl SacLearner {
             PolicySample { u, a, logp }
         } else {
             log_prob(mean, &ls, &u, &mut logp);
-            PolicySample { a: u.clone(), u, logp }
+            PolicySample {
+                a: u.clone(),
+                u,
+                logp,
+            }
         }
     }
 
@@ -332,7 +342,8 @@ impl SacLearner {
         let (od, ad) = (self.obs_dim(), self.act_dim());
         let b = batch.rewards.len();
         let mut mean = vec![0.0f32; b * ad];
-        self.actor.infer(&batch.next_obs, b, &mut mean, self.threads);
+        self.actor
+            .infer(&batch.next_obs, b, &mut mean, self.threads);
         let ps = self.policy_sample(&mean, eps_next);
         let x = concat_rows(&batch.next_obs, od, &ps.a, ad);
         let (mut t1, mut t2) = (vec![0.0f32; b], vec![0.0f32; b]);
@@ -341,8 +352,8 @@ impl SacLearner {
         let alpha = self.alpha as f64;
         (0..b)
             .map(|i| {
-                let masked = batch.terminated[i]
-                    || (batch.truncated[i] && !self.cfg.truncation_bootstrap);
+                let masked =
+                    batch.terminated[i] || (batch.truncated[i] && !self.cfg.truncation_bootstrap);
                 let r = batch.rewards[i] as f64;
                 if masked {
                     r as f32
@@ -356,7 +367,12 @@ impl SacLearner {
 
     /// One gradient step on a given batch (G-3…G-8) with the target-action noise `eps_next`
     /// and the actor-action noise `eps_pi` (each `B × A`).
-    pub fn gradient_step_on(&mut self, batch: &Batch, eps_next: &[f32], eps_pi: &[f32]) -> GradStats {
+    pub fn gradient_step_on(
+        &mut self,
+        batch: &Batch,
+        eps_next: &[f32],
+        eps_pi: &[f32],
+    ) -> GradStats {
         let (od, ad) = (self.obs_dim(), self.act_dim());
         let b = batch.rewards.len();
         let th = self.threads;
@@ -383,7 +399,8 @@ impl SacLearner {
                     (e * inv_b) as f32
                 })
                 .collect();
-            self.q1.backward(&mut self.ws_q1, &d, &mut gc[..n1], None, th);
+            self.q1
+                .backward(&mut self.ws_q1, &d, &mut gc[..n1], None, th);
         }
         {
             let q = self.q2.forward(&mut self.ws_q2, &x, b, th);
@@ -396,7 +413,8 @@ impl SacLearner {
                     (e * inv_b) as f32
                 })
                 .collect();
-            self.q2.backward(&mut self.ws_q2, &d, &mut gc[n1..], None, th);
+            self.q2
+                .backward(&mut self.ws_q2, &d, &mut gc[n1..], None, th);
         }
         let critic_loss = (l1 * inv_b + l2 * inv_b) / 2.0;
         if self.cfg.grad_norm_clip > 0.0 {
@@ -408,7 +426,10 @@ impl SacLearner {
         self.adam_q2.step(self.q2.params_mut(), &gc[n1..]);
 
         // G-5: actor update, L_π = mean(α·logπ − min(Q1, Q2)(s, a_π)), updated critics.
-        let mean = self.actor.forward(&mut self.ws_a, &batch.obs, b, th).to_vec();
+        let mean = self
+            .actor
+            .forward(&mut self.ws_a, &batch.obs, b, th)
+            .to_vec();
         let ps = self.policy_sample(&mean, eps_pi);
         let xa = concat_rows(&batch.obs, od, &ps.a, ad);
         let qa1 = self.q1.forward(&mut self.ws_q1, &xa, b, th).to_vec();
@@ -465,7 +486,11 @@ impl SacLearner {
             .backward(&mut self.ws_a, &dmean, &mut gp[..na], None, th);
         for j in 0..ad {
             let raw = self.log_std[j] as f64;
-            gp[na + j] = if raw >= lo && raw <= hi { dls[j] as f32 } else { 0.0 };
+            gp[na + j] = if raw >= lo && raw <= hi {
+                dls[j] as f32
+            } else {
+                0.0
+            };
         }
         if self.cfg.grad_norm_clip > 0.0 {
             clip_grad_norm(&mut gp, self.cfg.grad_norm_clip as f32);
