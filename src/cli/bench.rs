@@ -76,7 +76,7 @@ pub enum BenchWhat {
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.what {
         BenchWhat::Ppo { spec, updates, threads, envs, rollout } => bench_ppo(&spec, updates, threads, envs, rollout),
-        BenchWhat::Sac { quick, format } => crate::sac::run_bench(format == "json", quick),
+        BenchWhat::Sac { quick, format } => crate::sac::bench::run_bench(format == "json", quick),
         BenchWhat::Env {
             spec,
             envs,

@@ -74,7 +74,11 @@ pub fn train_spec(
             train_ppo(&env, &spec.ppo, seed, &opts, &mut ev)?;
             Ok(())
         }
-        Algo::Sac => Err(Error::Usage("SAC training is not implemented yet".into())),
+        Algo::Sac => {
+            let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, seed);
+            crate::train_sac::train_sac(&env, &spec.sac, seed, &opts, &mut ev)?;
+            Ok(())
+        }
         Algo::Scripted => Err(Error::Invalid {
             path: "<spec>".into(),
             field: "algo".into(),

@@ -218,7 +218,3 @@ impl SacConfig {
     }
 }
 
-/// Placeholder until the SAC learner lands.
-pub fn run_bench(_json: bool, _quick: bool) -> crate::error::Result<()> {
-    Err(crate::error::Error::Usage("bench sac: SAC is not built yet".into()))
-}
