@@ -384,15 +384,21 @@ pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
                 .collect::<Vec<_>>()
         ),
     });
+    // The deviation claim is about a policy that flies the course: only checkpoints where PPO
+    // finishes at least 90% of the evaluation ducts count.
     let dev = means(ppo, "avg_deviation_m");
-    let late_min = dev[pos.min(n.saturating_sub(1))..]
-        .iter()
-        .copied()
+    let late_min = (pos.min(n.saturating_sub(1))..n)
+        .filter(|&k| fin[k] >= 0.9)
+        .map(|k| dev[k])
         .fold(f64::INFINITY, f64::min);
     out.push(Claim {
-        claim: "PPO's average deviation falls to about 0.06 m (paper 0.063–0.064 m; we accept 0.034–0.094 m)".into(),
+        claim: "PPO's average deviation falls to about 0.06 m on completed courses (paper 0.063–0.064 m; we accept 0.034–0.094 m)".into(),
         supported: (late_min - 0.064).abs() <= 0.03,
-        evidence: format!("lowest mean average deviation from the 6th checkpoint on: {late_min:.3} m"),
+        evidence: if late_min.is_finite() {
+            format!("lowest mean average deviation from the 6th checkpoint on, where PPO finishes ≥ 90%: {late_min:.3} m")
+        } else {
+            "no checkpoint from the 6th on where PPO finishes ≥ 90% of the ducts".to_string()
+        },
     });
     let sfin = means(sac, "finish_rate");
     let scol = means(sac, "avg_collisions");

@@ -46,11 +46,21 @@ fn verify_passes_on_the_committed_goldens_and_fails_on_one_altered_value() {
     cells[col] = format!("{}1", &cells[col][..cells[col].len() - 1]);
     lines[2] = cells.join(",");
     std::fs::write(&f, lines.join("\n") + "\n").unwrap();
-    let o = bin().args(["verify", "--profile", "ci", "--golden"]).arg(&g).output().unwrap();
+    let o = bin()
+        .args(["verify", "--profile", "ci", "--golden"])
+        .arg(&g)
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(1), "{err}");
-    assert!(err.contains("ci-ppo/seed-20250822/checkpoints.csv"), "{err}");
-    assert!(err.contains("row 3") && err.contains("`avg_deviation_m`"), "{err}");
+    assert!(
+        err.contains("ci-ppo/seed-20250822/checkpoints.csv"),
+        "{err}"
+    );
+    assert!(
+        err.contains("row 3") && err.contains("`avg_deviation_m`"),
+        "{err}"
+    );
     assert!(err.contains("1 of "), "exactly one file differs: {err}");
 }
 
@@ -62,7 +72,8 @@ fn col(csv: &str, name: &str) -> Vec<f64> {
     let mut l = csv.lines();
     let h: Vec<&str> = l.next().unwrap().split(',').collect();
     let i = h.iter().position(|x| *x == name).unwrap();
-    l.map(|r| r.split(',').nth(i).unwrap().parse().unwrap()).collect()
+    l.map(|r| r.split(',').nth(i).unwrap().parse().unwrap())
+        .collect()
 }
 
 /// Every file of a run tree except the wall-clock ones, as (relative path, bytes).
@@ -77,8 +88,13 @@ fn tree(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
                 if name != "figures" {
                     stack.push(p);
                 }
-            } else if !["timing.csv", "wallclock_s.txt", "report.md", "index.html"].contains(&name.as_str()) {
-                out.push((p.strip_prefix(root).unwrap().to_path_buf(), std::fs::read(&p).unwrap()));
+            } else if !["timing.csv", "wallclock_s.txt", "report.md", "index.html"]
+                .contains(&name.as_str())
+            {
+                out.push((
+                    p.strip_prefix(root).unwrap().to_path_buf(),
+                    std::fs::read(&p).unwrap(),
+                ));
             }
         }
     }
@@ -90,45 +106,109 @@ fn tree(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
 fn reproduce_writes_a_report_matching_its_csvs_and_resumes_to_the_same_bytes() {
     let d = tempfile::tempdir().unwrap();
     let full = d.path().join("full");
-    let o = bin().args(["reproduce", "--profile", "ci", "--jobs", "2", "--out"]).arg(&full).output().unwrap();
+    let o = bin()
+        .args(["reproduce", "--profile", "ci", "--jobs", "2", "--out"])
+        .arg(&full)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let md = read(&full.join("report.md"));
     let html = read(&full.join("index.html"));
     assert!(html.starts_with("<!DOCTYPE html>") && html.contains("<table>"));
     // Table II's average-reward row: mean over the two ci seeds of each checkpoint.
     let seeds = [20250822u64, 7340113];
-    let r: Vec<Vec<f64>> =
-        seeds.iter().map(|s| col(&read(&full.join(format!("ci-ppo/seed-{s}/checkpoints.csv"))), "avg_reward")).collect();
-    let row = md.lines().skip_while(|l| !l.starts_with("## Table II")).find(|l| l.starts_with("| Average reward")).unwrap();
-    let cells: Vec<&str> = row.split('|').map(str::trim).filter(|c| !c.is_empty()).collect();
+    let r: Vec<Vec<f64>> = seeds
+        .iter()
+        .map(|s| {
+            col(
+                &read(&full.join(format!("ci-ppo/seed-{s}/checkpoints.csv"))),
+                "avg_reward",
+            )
+        })
+        .collect();
+    let row = md
+        .lines()
+        .skip_while(|l| !l.starts_with("## Table II"))
+        .find(|l| l.starts_with("| Average reward"))
+        .unwrap();
+    let cells: Vec<&str> = row
+        .split('|')
+        .map(str::trim)
+        .filter(|c| !c.is_empty())
+        .collect();
     assert_eq!(cells.len() - 1, r[0].len(), "{row}");
     for (k, cell) in cells[1..].iter().enumerate() {
         let m = (r[0][k] + r[1][k]) / 2.0;
-        let shown = if m.abs() >= 1000.0 { format!("{:.1}k", m / 1000.0) } else { format!("{m:.0}") };
-        assert!(cell.starts_with(&format!("{shown} ± ")), "checkpoint {k}: {cell} vs mean {m}");
+        let shown = if m.abs() >= 1000.0 {
+            format!("{:.1}k", m / 1000.0)
+        } else {
+            format!("{m:.0}")
+        };
+        assert!(
+            cell.starts_with(&format!("{shown} ± ")),
+            "checkpoint {k}: {cell} vs mean {m}"
+        );
     }
     // The scripted row: mean finish rate over seeds.
-    let f: Vec<f64> =
-        seeds.iter().map(|s| col(&read(&full.join(format!("ci-scripted/seed-{s}/eval.csv"))), "finish_rate")[0]).collect();
-    let row = md.lines().skip_while(|l| !l.starts_with("## Reference")).find(|l| l.starts_with("| Course finish rate")).unwrap();
-    assert!(row.contains(&format!("{:.0}%", 100.0 * (f[0] + f[1]) / 2.0)), "{row}");
+    let f: Vec<f64> = seeds
+        .iter()
+        .map(|s| {
+            col(
+                &read(&full.join(format!("ci-scripted/seed-{s}/eval.csv"))),
+                "finish_rate",
+            )[0]
+        })
+        .collect();
+    let row = md
+        .lines()
+        .skip_while(|l| !l.starts_with("## Reference"))
+        .find(|l| l.starts_with("| Course finish rate"))
+        .unwrap();
+    assert!(
+        row.contains(&format!("{:.0}%", 100.0 * (f[0] + f[1]) / 2.0)),
+        "{row}"
+    );
     assert!(md.contains("## The paper's claims"));
-    for fig in ["curve-avg_reward.svg", "curve-avg_waypoints_passed.svg", "curve-avg_collisions.svg", "best-ppo.svg", "best-sac.svg"] {
+    for fig in [
+        "curve-avg_reward.svg",
+        "curve-avg_waypoints_passed.svg",
+        "curve-avg_collisions.svg",
+        "best-ppo.svg",
+        "best-sac.svg",
+    ] {
         let s = read(&full.join("figures").join(fig));
-        assert!(s.starts_with("<svg") && s.trim_end().ends_with("</svg>"), "{fig}");
+        assert!(
+            s.starts_with("<svg") && s.trim_end().ends_with("</svg>"),
+            "{fig}"
+        );
     }
 
     // Interrupted: kill the run part-way, then run again; same bytes as the full run.
     let part = d.path().join("part");
-    let mut child = bin().args(["reproduce", "--profile", "ci", "--out"]).arg(&part).spawn().unwrap();
+    let mut child = bin()
+        .args(["reproduce", "--profile", "ci", "--out"])
+        .arg(&part)
+        .spawn()
+        .unwrap();
     std::thread::sleep(std::time::Duration::from_millis(1500));
     let _ = child.kill();
     let _ = child.wait();
-    let o = bin().args(["reproduce", "--profile", "ci", "--out"]).arg(&part).output().unwrap();
+    let o = bin()
+        .args(["reproduce", "--profile", "ci", "--out"])
+        .arg(&part)
+        .output()
+        .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let (a, b) = (tree(&full), tree(&part));
-    assert_eq!(a.iter().map(|x| &x.0).collect::<Vec<_>>(), b.iter().map(|x| &x.0).collect::<Vec<_>>());
+    assert_eq!(
+        a.iter().map(|x| &x.0).collect::<Vec<_>>(),
+        b.iter().map(|x| &x.0).collect::<Vec<_>>()
+    );
     for ((p, x), (_, y)) in a.iter().zip(&b) {
-        assert!(x == y, "{} differs after an interrupted reproduce", p.display());
+        assert!(
+            x == y,
+            "{} differs after an interrupted reproduce",
+            p.display()
+        );
     }
 }

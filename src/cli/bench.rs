@@ -75,7 +75,13 @@ pub enum BenchWhat {
 /// Runs `ductbench bench`.
 pub fn run(args: BenchArgs) -> Result<()> {
     match args.what {
-        BenchWhat::Ppo { spec, updates, threads, envs, rollout } => bench_ppo(&spec, updates, threads, envs, rollout),
+        BenchWhat::Ppo {
+            spec,
+            updates,
+            threads,
+            envs,
+            rollout,
+        } => bench_ppo(&spec, updates, threads, envs, rollout),
         BenchWhat::Sac { quick, format } => crate::sac::bench::run_bench(format == "json", quick),
         BenchWhat::Env {
             spec,
@@ -160,7 +166,13 @@ pub fn ppo_update_flops(cfg: &crate::ppo::PpoConfig, obs: usize, act: usize) -> 
     2.0 * samples * (fwd + cfg.learning_epochs as f64 * (fwd + bwd(&a) + bwd(&c)))
 }
 
-fn bench_ppo(spec: &std::path::Path, updates: u32, threads: usize, envs: Option<u32>, rollout: Option<u32>) -> Result<()> {
+fn bench_ppo(
+    spec: &std::path::Path,
+    updates: u32,
+    threads: usize,
+    envs: Option<u32>,
+    rollout: Option<u32>,
+) -> Result<()> {
     let mut spec = Spec::load(spec)?;
     if let Some(n) = envs {
         spec.ppo.num_envs = n;
@@ -173,7 +185,8 @@ fn bench_ppo(spec: &std::path::Path, updates: u32, threads: usize, envs: Option<
     spec.validate_at(std::path::Path::new("<bench ppo>"))?;
     let env = DuctFlight::new(&spec);
     let cfg = &spec.ppo;
-    let mut learner = crate::ppo::PpoLearner::new(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM, 1);
+    let mut learner =
+        crate::ppo::PpoLearner::new(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM, 1);
     learner.set_threads(threads);
     let mut venv = VecEnv::new(&env, cfg.num_envs as usize, 1, threads);
     eprintln!("measuring the FMA peak...");
@@ -183,13 +196,23 @@ fn bench_ppo(spec: &std::path::Path, updates: u32, threads: usize, envs: Option<
         "PPO update: {} envs × {} steps, {} epochs × {} mini-batches, hidden {:?}, {threads} threads",
         cfg.num_envs, cfg.rollout_steps, cfg.learning_epochs, cfg.mini_batches, cfg.hidden
     );
-    println!("{:>7} {:>11} {:>9} {:>9} {:>12}", "update", "rollout_s", "learn_s", "total_s", "GFLOP/s");
+    println!(
+        "{:>7} {:>11} {:>9} {:>9} {:>12}",
+        "update", "rollout_s", "learn_s", "total_s", "GFLOP/s"
+    );
     let mut totals = Vec::new();
     for _ in 0..spec.ppo.updates {
         let st = learner.update(&mut venv);
         let t = st.rollout_s + st.learn_s;
         totals.push(t);
-        println!("{:>7} {:>11.2} {:>9.2} {:>9.2} {:>12.1}", st.update, st.rollout_s, st.learn_s, t, flops / t / 1e9);
+        println!(
+            "{:>7} {:>11.2} {:>9.2} {:>9.2} {:>12.1}",
+            st.update,
+            st.rollout_s,
+            st.learn_s,
+            t,
+            flops / t / 1e9
+        );
     }
     let best = totals.iter().copied().fold(f64::INFINITY, f64::min);
     println!("network work per update: {:.1} GFLOP", flops / 1e9);
@@ -197,6 +220,9 @@ fn bench_ppo(spec: &std::path::Path, updates: u32, threads: usize, envs: Option<
         "measured FMA peak (this build, {threads} thread(s) ≈ {threads}× one-thread figure): {peak:.1} GFLOP/s one thread → floor {:.1} s per update on one thread",
         flops / (peak * 1e9)
     );
-    println!("best update: {best:.2} s = {:.2}× the one-thread floor", best / (flops / (peak * 1e9)));
+    println!(
+        "best update: {best:.2} s = {:.2}× the one-thread floor",
+        best / (flops / (peak * 1e9))
+    );
     Ok(())
 }
