@@ -389,14 +389,26 @@ impl Duct {
             }
         }
         // (c) free space of each segment (open ends extended) stays off non-adjacent walls.
+        // Bounding spheres of both polytopes skip the separating-axis test for far pairs
+        // (the test's answer is the same: disjoint spheres are separated).
+        let free: Vec<Poly> = (0..nseg).map(|i| duct.poly(i, half, ext)).collect();
+        let solid: Vec<Poly> = (0..nseg).map(|i| duct.poly(i, outer, 0.0)).collect();
+        let bound = |p: &Poly| {
+            let c = p.v.iter().fold(Vec3::ZERO, |a, &v| a + v) * (1.0 / 8.0);
+            let r = p.v.iter().map(|&v| (v - c).norm()).fold(0.0, f64::max);
+            (c, r)
+        };
+        let fb: Vec<(Vec3, f64)> = free.iter().map(bound).collect();
+        let sb: Vec<(Vec3, f64)> = solid.iter().map(bound).collect();
         for i in 0..nseg {
             for j in 0..nseg {
                 if i.abs_diff(j) < 2 {
                     continue;
                 }
-                let free = duct.poly(i, half, ext);
-                let solid = duct.poly(j, outer, 0.0);
-                if !sat_separated(&free, &solid) {
+                if (fb[i].0 - sb[j].0).norm() > fb[i].1 + sb[j].1 {
+                    continue;
+                }
+                if !sat_separated(&free[i], &solid[j]) {
                     return Err(format!(
                         "segment {i}'s free space touches segment {j}'s walls"
                     ));
