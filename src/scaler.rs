@@ -54,7 +54,7 @@ impl RunningStandardScaler {
     pub fn update(&mut self, x: &[f32]) {
         let d = self.size();
         assert!(
-            d > 0 && x.len() % d == 0,
+            d > 0 && x.len().is_multiple_of(d),
             "scaler update: length {} not a multiple of {d}",
             x.len()
         );

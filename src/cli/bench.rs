@@ -190,7 +190,7 @@ fn bench_ppo(
     learner.set_threads(threads);
     let mut venv = VecEnv::new(&env, cfg.num_envs as usize, 1, threads);
     eprintln!("measuring the FMA peak...");
-    let peak = crate::nn::bench::measure_peak(true);
+    let peak = crate::nn::bench::measure_machine_peak(true);
     let flops = ppo_update_flops(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM);
     println!(
         "PPO update: {} envs × {} steps, {} epochs × {} mini-batches, hidden {:?}, {threads} threads",
@@ -217,7 +217,7 @@ fn bench_ppo(
     let best = totals.iter().copied().fold(f64::INFINITY, f64::min);
     println!("network work per update: {:.1} GFLOP", flops / 1e9);
     println!(
-        "measured FMA peak (this build, {threads} thread(s) ≈ {threads}× one-thread figure): {peak:.1} GFLOP/s one thread → floor {:.1} s per update on one thread",
+        "measured single-thread FMA peak of this machine: {peak:.1} GFLOP/s → physical floor {:.1} s per update on one core (the second vCPU adds ≈1.2–1.3×)",
         flops / (peak * 1e9)
     );
     println!(

@@ -33,10 +33,12 @@ pub struct Case {
 pub struct Report {
     /// All cases.
     pub cases: Vec<Case>,
-    /// Register-only FMA loop on one thread, GFLOP/s, with this build's vectors
-    /// ([`measure_peak`]).
+    /// The machine's single-thread FMA peak with its widest vectors, GFLOP/s
+    /// ([`measure_machine_peak`]; ≈208 with AVX-512 on this project's machine).
     pub peak_gflops: f64,
-    /// Lanes of those vectors (8 = AVX2, 16 = AVX-512).
+    /// The single-thread FMA peak at the kernels' width (AVX2), GFLOP/s ([`measure_peak`]).
+    pub build_peak_gflops: f64,
+    /// Lanes of the kernels' vectors (8 = AVX2).
     pub peak_lanes: usize,
 }
 
@@ -54,52 +56,95 @@ pub fn fwd_bwd_flops(sizes: &[usize], batch: usize) -> f64 {
     2.0 * batch as f64 * macs as f64
 }
 
-/// Lanes of the widest vectors this build may use (16 with AVX-512 enabled at compile time).
-pub const PEAK_LANES: usize = if cfg!(target_feature = "avx512f") {
-    16
-} else {
-    8
-};
+/// Lanes of the vectors the deterministic kernels use in this build (8 = AVX2).
+pub const PEAK_LANES: usize = 8;
 
-#[inline(never)]
-#[allow(clippy::needless_range_loop)]
-fn fma_loop<const L: usize>(iters: u64, seed: f32) -> f32 {
-    let mut acc = [[0f32; L]; 12];
-    for (i, a) in acc.iter_mut().enumerate() {
-        for (j, x) in a.iter_mut().enumerate() {
-            *x = seed * (i * L + j) as f32;
-        }
-    }
-    let b = [std::hint::black_box(0.999f32); L];
-    let c = [std::hint::black_box(0.001f32); L];
-    for _ in 0..iters {
-        for a in acc.iter_mut() {
-            for l in 0..L {
-                a[l] = a[l].mul_add(b[l], c[l]);
+macro_rules! peak_loop {
+    ($name:ident, $feat:literal, $set1:ident, $fma:ident, $add:ident, $zero:ident, $store:ident, $lanes:literal, $ty:ty) => {
+        #[target_feature(enable = $feat)]
+        unsafe fn $name(iters: u64) -> f32 {
+            use std::arch::x86_64::*;
+            let b = $set1(std::hint::black_box(0.999));
+            let c = $set1(std::hint::black_box(0.001));
+            let mut a: [$ty; 12] = [$zero(); 12];
+            for (i, x) in a.iter_mut().enumerate() {
+                *x = $set1(i as f32);
             }
+            let [mut a0, mut a1, mut a2, mut a3, mut a4, mut a5, mut a6, mut a7, mut a8, mut a9, mut a10, mut a11] = a;
+            for _ in 0..iters {
+                a0 = $fma(a0, b, c);
+                a1 = $fma(a1, b, c);
+                a2 = $fma(a2, b, c);
+                a3 = $fma(a3, b, c);
+                a4 = $fma(a4, b, c);
+                a5 = $fma(a5, b, c);
+                a6 = $fma(a6, b, c);
+                a7 = $fma(a7, b, c);
+                a8 = $fma(a8, b, c);
+                a9 = $fma(a9, b, c);
+                a10 = $fma(a10, b, c);
+                a11 = $fma(a11, b, c);
+            }
+            let s = [a0, a1, a2, a3, a4, a5, a6, a7, a8, a9, a10, a11].iter().fold($zero(), |x, &y| $add(x, y));
+            let mut o = [0f32; $lanes];
+            $store(o.as_mut_ptr(), s);
+            o.iter().sum()
         }
-    }
-    acc.iter().flatten().sum()
+    };
 }
 
-/// Measured single-thread FMA peak in GFLOP/s: 12 independent register-only `mul_add`
-/// chains of [`PEAK_LANES`] lanes (best of three short runs). This is the ceiling of this
-/// build: AVX2 in the default x86-64-v3 build (AVX-512 needs Rust ≥ 1.89 for intrinsics or a
-/// `-C target-cpu=x86-64-v4` build; the crate's MSRV is 1.85 and it never dispatches at run
-/// time).
-pub fn measure_peak(quick: bool) -> f64 {
-    let iters: u64 = if quick { 2_000_000 } else { 20_000_000 };
+#[cfg(target_arch = "x86_64")]
+peak_loop!(
+    peak256,
+    "avx2,fma",
+    _mm256_set1_ps,
+    _mm256_fmadd_ps,
+    _mm256_add_ps,
+    _mm256_setzero_ps,
+    _mm256_storeu_ps,
+    8,
+    __m256
+);
+#[cfg(target_arch = "x86_64")]
+peak_loop!(
+    peak512,
+    "avx512f",
+    _mm512_set1_ps,
+    _mm512_fmadd_ps,
+    _mm512_add_ps,
+    _mm512_setzero_ps,
+    _mm512_storeu_ps,
+    16,
+    __m512
+);
+
+fn time_peak(quick: bool, lanes: u64, f: unsafe fn(u64) -> f32) -> f64 {
+    let iters: u64 = if quick { 5_000_000 } else { 50_000_000 };
     (0..3)
         .map(|_| {
             let t = Instant::now();
-            if PEAK_LANES == 16 {
-                std::hint::black_box(fma_loop::<16>(iters, 1.0));
-            } else {
-                std::hint::black_box(fma_loop::<8>(iters, 1.0));
-            }
-            (iters * 12 * PEAK_LANES as u64 * 2) as f64 / t.elapsed().as_secs_f64() / 1e9
+            // SAFETY: the caller checked the target features `f` needs.
+            std::hint::black_box(unsafe { f(iters) });
+            (iters * 12 * lanes * 2) as f64 / t.elapsed().as_secs_f64() / 1e9
         })
         .fold(0.0, f64::max)
+}
+
+/// Measured single-thread FMA peak of the deterministic kernels' vector width (AVX2 + FMA,
+/// the x86-64-v3 baseline of this build), GFLOP/s: 12 independent register-only FMA chains,
+/// best of three runs. Benchmark only: nothing that produces numbers depends on it.
+pub fn measure_peak(quick: bool) -> f64 {
+    time_peak(quick, 8, peak256)
+}
+
+/// The machine's single-thread FMA peak with its widest vectors (AVX-512 when the CPU has it,
+/// detected at run time — benchmark only), GFLOP/s.
+pub fn measure_machine_peak(quick: bool) -> f64 {
+    if std::is_x86_feature_detected!("avx512f") {
+        time_peak(quick, 16, peak512)
+    } else {
+        measure_peak(quick)
+    }
 }
 
 fn min(v: Vec<f64>) -> f64 {
@@ -229,7 +274,8 @@ fn par_rows(
 
 /// Measures every case (`quick`: batches 512 and 4096 only, fewer repetitions).
 pub fn measure(quick: bool) -> Report {
-    let peak = measure_peak(quick);
+    let peak = measure_machine_peak(quick);
+    let build_peak = measure_peak(quick);
     let batches: &[usize] = if quick {
         &[512, 4096]
     } else {
@@ -281,6 +327,7 @@ pub fn measure(quick: bool) -> Report {
     Report {
         cases,
         peak_gflops: peak,
+        build_peak_gflops: build_peak,
         peak_lanes: PEAK_LANES,
     }
 }
@@ -298,7 +345,7 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
     );
     println!(
         "{:<7} {:>6} {:>7} {:>9} {:>9} {:>7} {:>7}",
-        "net", "batch", "threads", "ductbench", "faer", "ratio", "%peak"
+        "net", "batch", "threads", "ductbench", "faer", "ratio", "%peak/thr"
     );
     for c in &r.cases {
         println!(
@@ -309,12 +356,12 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
             c.gflops,
             c.reference_gflops,
             c.gflops / c.reference_gflops,
-            100.0 * c.gflops / r.peak_gflops
+            100.0 * c.gflops / (r.peak_gflops * c.threads as f64)
         );
     }
     println!(
-        "single-thread FMA peak of this build: {:.1} GFLOP/s ({}-lane register-only mul_add loop)",
-        r.peak_gflops, r.peak_lanes
+        "single-thread FMA peak: machine {:.1} GFLOP/s (widest vectors), kernels' width ({} lanes, AVX2) {:.1} GFLOP/s",
+        r.peak_gflops, r.peak_lanes, r.build_peak_gflops
     );
     Ok(())
 }

@@ -518,7 +518,7 @@ impl Workspace {
     /// If `chunk_rows` is 0 or not a multiple of [`KC`] (256).
     pub fn with_chunk_rows(chunk_rows: usize) -> Workspace {
         assert!(
-            chunk_rows > 0 && chunk_rows % KC == 0,
+            chunk_rows > 0 && chunk_rows.is_multiple_of(KC),
             "chunk_rows must be a positive multiple of {KC}"
         );
         Workspace {

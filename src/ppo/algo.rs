@@ -22,7 +22,7 @@ pub fn gae(
 ) -> (Vec<f64>, Vec<f64>) {
     let n = last_values.len();
     let len = rewards.len();
-    assert!(n > 0 && len % n == 0 && values.len() == len && dones.len() == len);
+    assert!(n > 0 && len.is_multiple_of(n) && values.len() == len && dones.len() == len);
     let t_len = len / n;
     let mut adv = vec![0.0f64; len];
     for e in 0..n {

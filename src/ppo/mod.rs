@@ -138,7 +138,7 @@ impl PpoConfig {
         let batch = self.num_envs as u64 * self.rollout_steps as u64;
         v.check(
             &format!("{at}.mini_batches"),
-            self.mini_batches >= 1 && batch % self.mini_batches as u64 == 0,
+            self.mini_batches >= 1 && batch.is_multiple_of(self.mini_batches as u64),
             self.mini_batches,
             format!("must be >= 1 and divide num_envs × rollout_steps = {batch}"),
         );
