@@ -53,21 +53,26 @@ fn hash_ignores_formatting_order_comments_and_description() {
 }
 
 #[test]
+fn fnv1a_matches_the_published_test_vectors() {
+    use ductbench::hash::fnv1a64;
+    assert_eq!(fnv1a64(b""), 0xcbf29ce484222325);
+    assert_eq!(fnv1a64(b"a"), 0xaf63dc4c8601ec8c);
+    assert_eq!(fnv1a64(b"foobar"), 0x85944171f73967e8);
+}
+
+#[test]
 fn hash_of_the_default_spec_is_pinned() {
-    // Moves whenever a default or a field changes: that is intended (goldens carry the hash).
-    // Re-derive with `parse("name = \"a\"").unwrap().hash()` when you change a default on purpose.
-    let h = parse("name = \"a\"").unwrap().hash();
-    assert_eq!(
-        h,
-        ductbench::hash::hex(ductbench::hash::fnv1a64(
-            parse("name = \"a\"").unwrap().canonical_json().as_bytes()
-        ))
-    );
-    assert!(parse("name = \"a\"")
-        .unwrap()
+    // Moves whenever a default or a field changes: that is intended (every output carries the
+    // hash, so the goldens move too). Re-derive with `parse("name = \"a\"").unwrap().hash()`
+    // when you change a default on purpose, and bless the goldens in the same commit.
+    let s = parse("name = \"a\"").unwrap();
+    assert!(s
         .canonical_json()
         .starts_with("{\"name\":\"a\",\"description\":\"\",\"algo\":\"scripted\""));
+    assert_eq!(s.hash(), PINNED_DEFAULT_HASH);
 }
+
+const PINNED_DEFAULT_HASH: &str = "60420cd50570602c";
 
 fn err(text: &str) -> String {
     let e = parse(text).unwrap_err();
