@@ -555,6 +555,20 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
 
     b.push(Block::Heading(
         2,
+        "Reward audit: what the reward pays for hovering vs flying".into(),
+    ));
+    let (rows, mut para) = reward_audit(ppo_spec);
+    para.push_str(&ppo_vs_audit(&ppo, ppo_spec));
+    b.push(Block::Para(para));
+    b.push(Block::Table(
+        ["Behaviour", "Per step", "Steps", "Episode return"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        rows,
+    ));
+    b.push(Block::Heading(
+        2,
         "The paper's claims, checked against our data".into(),
     ));
     let cl = claims(&ppo, &sac);
@@ -698,4 +712,77 @@ pub fn best_trajectory_svg(
     Ok(crate::cli::fly::best_episode_svg(
         &env, seed, &eps, &res, &rows, title,
     ))
+}
+
+/// The returns of two idealised behaviours under a spec's reward (SPEC §5): hovering level on
+/// the centerline facing the waypoint until the time limit, and flying the mean duct at v*
+/// along the centerline to the finish. Table rows and an explanatory paragraph.
+pub fn reward_audit(spec: &Spec) -> (Vec<Vec<String>>, String) {
+    let w = &spec.reward;
+    let e = &spec.env;
+    let dt = spec.dynamics.dt_s;
+    let hover = w.orientation + w.velocity * libm::exp(-e.beta_v * e.target_speed_m_s);
+    let fly = w.orientation + w.velocity + w.progress * e.target_speed_m_s * dt;
+    let t = e.episode_steps as f64;
+    let mean_len = spec.duct.segments as f64
+        * 0.5
+        * (spec.duct.segment_length_m[0] + spec.duct.segment_length_m[1])
+        - e.start_offset_m
+        - e.waypoint_radius_factor * spec.duct.side_m;
+    let fly_steps = (mean_len / (e.target_speed_m_s * dt)).ceil();
+    let bonus = spec.duct.segments as f64 * w.waypoint + w.finish;
+    let hover_ret = hover * t;
+    let fly_ret = fly * fly_steps + bonus;
+    let rows = vec![
+        vec![
+            "hover level on the centerline, facing the waypoint, until the time limit".into(),
+            format!("{hover:.2}"),
+            format!("{t:.0}"),
+            format!("{hover_ret:.0}"),
+        ],
+        vec![
+            format!(
+                "fly the mean duct ({mean_len:.2} m to the last pass) at v* = {} m/s and finish",
+                e.target_speed_m_s
+            ),
+            format!("{fly:.2} (+ {bonus:.0} in bonuses)"),
+            format!("{fly_steps:.0}"),
+            format!("{fly_ret:.0}"),
+        ],
+    ];
+    let verdict = if hover_ret > fly_ret {
+        "hovering earns more than finishing: a return-maximising learner has no reason to fly the course, and \
+         crashing costs it the rest of the episode's per-step reward, far more than the crash penalty"
+    } else {
+        "finishing earns more than hovering"
+    };
+    let para = format!(
+        "Computed from the PPO spec's weights and MDP constants (`{}`), not from a run. The orientation term pays \
+         ≈{:.0} per step to a level drone that merely faces the waypoint, whatever it does, and the episode runs \
+         {} steps unless it ends: {verdict}.",
+        spec.name, w.orientation, e.episode_steps
+    );
+    (rows, para)
+}
+
+/// What our PPO did relative to the audit: its best checkpoint's mean return and finish rate.
+fn ppo_vs_audit(ppo: &LearnerData, spec: &Spec) -> String {
+    let r = means(ppo, "avg_reward");
+    let f = means(ppo, "finish_rate");
+    let Some(k) = (0..r.len()).max_by(|&a, &b| r[a].total_cmp(&r[b])) else {
+        return String::new();
+    };
+    let (rows, _) = reward_audit(spec);
+    let fly: f64 = rows[1][3].parse().unwrap_or(f64::NAN);
+    format!(
+        " Our PPO's best checkpoint ({}) returns {:.0} on average with {:.0}% of the ducts finished{}.",
+        ppo.checkpoints[k],
+        r[k],
+        100.0 * f[k],
+        if r[k] > fly && f[k] < 0.5 {
+            ": more than finishing the mean duct pays, without finishing — the hovering optimum"
+        } else {
+            ""
+        }
+    )
 }
