@@ -210,6 +210,28 @@ impl Validator {
         );
     }
 
+    /// A non-empty, strictly increasing list of values in `1..=max` (checkpoint schedules).
+    pub fn increasing_in(&mut self, field: &str, list: &[u64], max: u64, unit: &str) {
+        let sorted = list.windows(2).all(|w| w[0] < w[1]);
+        let inside = list.iter().all(|&c| c >= 1 && c <= max);
+        self.check(
+            field,
+            !list.is_empty() && sorted && inside,
+            format!("{list:?}"),
+            format!("a non-empty, strictly increasing list of {unit} in 1..={max}"),
+        );
+    }
+
+    /// A non-empty list of hidden-layer sizes in `1..=4096`.
+    pub fn layer_sizes(&mut self, field: &str, sizes: &[u32]) {
+        self.check(
+            field,
+            !sizes.is_empty() && sizes.iter().all(|&h| (1..=4096).contains(&h)),
+            format!("{sizes:?}"),
+            "a non-empty list of layer sizes in 1..=4096",
+        );
+    }
+
     /// Finite.
     pub fn finite(&mut self, field: &str, x: f64) {
         self.check(field, x.is_finite(), x, "must be a finite number");

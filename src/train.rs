@@ -94,6 +94,28 @@ pub fn is_complete(dir: &Path) -> bool {
     dir.join("done").is_file()
 }
 
+/// Prepares `opts.out_dir` for a run: `Ok(None)` when it holds a complete run and `resume` is
+/// set (nothing to do); an error when it holds a run and `resume` is not set; otherwise creates
+/// it and returns its checkpoint indices (empty for a fresh start). Shared by PPO and SAC.
+pub fn prepare_run_dir(opts: &TrainOptions) -> Result<Option<Vec<u32>>> {
+    let dir = &opts.out_dir;
+    if is_complete(dir) && opts.resume {
+        return Ok(None);
+    }
+    let existing = checkpoints_in(dir);
+    if !opts.resume && (is_complete(dir) || !existing.is_empty()) {
+        return Err(Error::Usage(format!(
+            "{} already holds a run; pass --resume to continue it or choose an empty directory",
+            dir.display()
+        )));
+    }
+    std::fs::create_dir_all(dir).map_err(|source| Error::Write {
+        path: dir.clone(),
+        source,
+    })?;
+    Ok(Some(existing))
+}
+
 /// `ckpt-<k>.<ext>` in `dir`.
 pub fn checkpoint_path(dir: &Path, k: u32, ext: &str) -> PathBuf {
     dir.join(format!("ckpt-{k}.{ext}"))
@@ -224,25 +246,14 @@ pub fn train_ppo<E: Env>(
     evaluator: &mut Evaluator<'_>,
 ) -> Result<TrainSummary> {
     let dir = &opts.out_dir;
-    if is_complete(dir) && opts.resume {
+    let Some(existing) = prepare_run_dir(opts)? else {
         return Ok(TrainSummary {
             resumed_from: None,
             updates_run: 0,
             last: None,
             complete: true,
         });
-    }
-    let existing = checkpoints_in(dir);
-    if !opts.resume && (is_complete(dir) || !existing.is_empty()) {
-        return Err(Error::Usage(format!(
-            "{} already holds a run; pass --resume to continue it or choose an empty directory",
-            dir.display()
-        )));
-    }
-    std::fs::create_dir_all(dir).map_err(|source| Error::Write {
-        path: dir.clone(),
-        source,
-    })?;
+    };
 
     let mut learner = PpoLearner::new(cfg, env.obs_dim(), env.act_dim(), seed);
     learner.set_threads(opts.threads);

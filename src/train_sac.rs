@@ -289,25 +289,14 @@ pub fn train_sac<E: Env>(
     evaluator: &mut Evaluator<'_>,
 ) -> Result<SacTrainSummary> {
     let dir = opts.out_dir.as_path();
-    if is_complete(dir) && opts.resume {
+    let Some(existing) = crate::train::prepare_run_dir(opts)? else {
         return Ok(SacTrainSummary {
             resumed_from: None,
             timesteps_run: 0,
             last_row: None,
             complete: true,
         });
-    }
-    let existing = checkpoints_in(dir);
-    if !opts.resume && (is_complete(dir) || !existing.is_empty()) {
-        return Err(Error::Usage(format!(
-            "{} already holds a run; pass --resume to continue it or choose an empty directory",
-            dir.display()
-        )));
-    }
-    std::fs::create_dir_all(dir).map_err(|source| Error::Write {
-        path: dir.to_path_buf(),
-        source,
-    })?;
+    };
     let n = cfg.num_envs as usize;
     let mut learner = SacLearner::new(cfg, env.obs_dim(), env.act_dim(), seed);
     learner.set_threads(opts.threads);

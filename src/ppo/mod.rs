@@ -142,26 +142,14 @@ impl PpoConfig {
             self.mini_batches,
             format!("must be >= 1 and divide num_envs × rollout_steps = {batch}"),
         );
-        let sorted = self.checkpoints.windows(2).all(|w| w[0] < w[1]);
-        let inside = self
-            .checkpoints
-            .iter()
-            .all(|&c| c >= 1 && c <= self.updates);
-        v.check(
+        let ck: Vec<u64> = self.checkpoints.iter().map(|&c| c as u64).collect();
+        v.increasing_in(
             &format!("{at}.checkpoints"),
-            !self.checkpoints.is_empty() && sorted && inside,
-            format!("{:?}", self.checkpoints),
-            format!(
-                "a non-empty, strictly increasing list of updates in 1..={}",
-                self.updates
-            ),
+            &ck,
+            self.updates as u64,
+            "updates",
         );
-        v.check(
-            &format!("{at}.hidden"),
-            !self.hidden.is_empty() && self.hidden.iter().all(|&h| (1..=4096).contains(&h)),
-            format!("{:?}", self.hidden),
-            "a non-empty list of layer sizes in 1..=4096",
-        );
+        v.layer_sizes(&format!("{at}.hidden"), &self.hidden);
         v.range(&format!("{at}.gamma"), self.gamma, 0.0, 1.0, "");
         v.range(&format!("{at}.lambda"), self.lambda, 0.0, 1.0, "");
         v.range_open_lo(

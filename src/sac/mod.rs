@@ -122,26 +122,13 @@ impl SacConfig {
     pub fn validate(&self, v: &mut Validator, at: &str) {
         v.int_range(&format!("{at}.num_envs"), self.num_envs as u64, 1, 65535);
         v.int_range(&format!("{at}.timesteps"), self.timesteps, 1, 1_000_000_000);
-        let sorted = self.checkpoints.windows(2).all(|w| w[0] < w[1]);
-        let inside = self
-            .checkpoints
-            .iter()
-            .all(|&c| c >= 1 && c <= self.timesteps);
-        v.check(
+        v.increasing_in(
             &format!("{at}.checkpoints"),
-            !self.checkpoints.is_empty() && sorted && inside,
-            format!("{:?}", self.checkpoints),
-            format!(
-                "a non-empty, strictly increasing list of timesteps in 1..={}",
-                self.timesteps
-            ),
+            &self.checkpoints,
+            self.timesteps,
+            "timesteps",
         );
-        v.check(
-            &format!("{at}.hidden"),
-            !self.hidden.is_empty() && self.hidden.iter().all(|&h| (1..=4096).contains(&h)),
-            format!("{:?}", self.hidden),
-            "a non-empty list of layer sizes in 1..=4096",
-        );
+        v.layer_sizes(&format!("{at}.hidden"), &self.hidden);
         v.int_range(
             &format!("{at}.buffer_size"),
             self.buffer_size,
