@@ -141,3 +141,48 @@ fn bad_input_exits_2_with_a_message_and_writes_nothing() {
         assert!(!out.exists(), "{args:?} wrote output");
     }
 }
+
+#[test]
+fn a_saved_checkpoint_policy_flies_and_matches_its_checkpoint_row() {
+    let d = tempfile::tempdir().unwrap();
+    let spec = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench-spec/ci-ppo.toml");
+    let run = d.path().join("run");
+    let st = bin()
+        .args([
+            "train",
+            "--quiet",
+            "--threads",
+            "1",
+            "--seed",
+            "3",
+            "--spec",
+        ])
+        .arg(&spec)
+        .arg("--out")
+        .arg(&run)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let out = d.path().join("fly");
+    let st = bin()
+        .args(["fly", "--seed", "3", "--spec"])
+        .arg(&spec)
+        .arg("--policy")
+        .arg(run.join("ckpt-2.policy"))
+        .arg("--out")
+        .arg(&out)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    // The evaluation of checkpoint 2 during training and the replay of its saved policy agree.
+    let ck = std::fs::read_to_string(run.join("checkpoints.csv")).unwrap();
+    let row2: Vec<&str> = ck.lines().nth(2).unwrap().split(',').collect();
+    let ev = std::fs::read_to_string(out.join("eval.csv")).unwrap();
+    let ev: Vec<&str> = ev.lines().nth(1).unwrap().split(',').collect();
+    assert_eq!(row2[0], "2");
+    assert_eq!(
+        &row2[2..],
+        &ev[2..],
+        "checkpoint row vs fly of the saved policy"
+    );
+}
