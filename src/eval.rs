@@ -36,11 +36,11 @@ use crate::pilot::Pilot;
 /// the input, so that any batch composition gives the same per-episode results.
 pub trait Policy: Sync {
     /// Writes `[n × 4]` actions for `n = states.len()` states and their `[n × 20]` observations.
-    fn act(&self, env: &DuctFlight, states: &[FlightState], obs: &[f32], out: &mut [f32]);
+    fn act(&self, env: &DuctFlight, states: &[&FlightState], obs: &[f32], out: &mut [f32]);
 }
 
 impl Policy for Pilot {
-    fn act(&self, env: &DuctFlight, states: &[FlightState], _obs: &[f32], out: &mut [f32]) {
+    fn act(&self, env: &DuctFlight, states: &[&FlightState], _obs: &[f32], out: &mut [f32]) {
         for (s, o) in states.iter().zip(out.chunks_exact_mut(ACT_DIM)) {
             o.copy_from_slice(&Pilot::act(self, env, s));
         }
@@ -143,15 +143,14 @@ pub fn fly(
     let dt = env.dt();
     let mut obs = vec![0.0f32; n * OBS_DIM];
     let mut act = vec![0.0f32; n * ACT_DIM];
-    let mut batch: Vec<FlightState> = Vec::with_capacity(n);
     while !live.is_empty() {
         let m = live.len();
-        batch.clear();
         for (j, &i) in live.iter().enumerate() {
             env.observe(&states[i], &mut obs[j * OBS_DIM..(j + 1) * OBS_DIM]);
-            batch.push(states[i].clone());
         }
+        let batch: Vec<&FlightState> = live.iter().map(|&i| &states[i]).collect();
         policy.act(env, &batch, &obs[..m * OBS_DIM], &mut act[..m * ACT_DIM]);
+        drop(batch);
         let mut still = Vec::with_capacity(m);
         for (j, &i) in live.iter().enumerate() {
             let (next, info) = env.step_info(&states[i], &act[j * ACT_DIM..(j + 1) * ACT_DIM]);
@@ -284,7 +283,7 @@ pub fn evaluate(
 }
 
 impl Policy for crate::policy::MeanPolicy {
-    fn act(&self, _env: &DuctFlight, _states: &[FlightState], obs: &[f32], out: &mut [f32]) {
+    fn act(&self, _env: &DuctFlight, _states: &[&FlightState], obs: &[f32], out: &mut [f32]) {
         crate::policy::MeanPolicy::act(self, obs, out);
     }
 }
