@@ -399,37 +399,22 @@ impl PpoLearner {
                     returns: &g_ret,
                     values_old: &g_val,
                 };
-                if cfg.kl_early_stop > 0.0 {
-                    // skrl checks the KL before the step and leaves this epoch's loop.
-                    let parts = loss_and_grad(
-                        &cfg,
-                        &self.actor,
-                        &self.critic,
-                        &self.layout,
-                        &self.params,
-                        &mb,
-                        &mut grad,
-                        &mut lw,
-                    );
-                    kls.push(parts.kl);
-                    if parts.kl > cfg.kl_early_stop {
-                        break;
-                    }
-                    self.apply(&mut grad, &parts, &mut sums, &mut steps_taken);
-                } else {
-                    let parts = loss_and_grad(
-                        &cfg,
-                        &self.actor,
-                        &self.critic,
-                        &self.layout,
-                        &self.params,
-                        &mb,
-                        &mut grad,
-                        &mut lw,
-                    );
-                    kls.push(parts.kl);
-                    self.apply(&mut grad, &parts, &mut sums, &mut steps_taken);
+                let parts = loss_and_grad(
+                    &cfg,
+                    &self.actor,
+                    &self.critic,
+                    &self.layout,
+                    &self.params,
+                    &mb,
+                    &mut grad,
+                    &mut lw,
+                );
+                kls.push(parts.kl);
+                // skrl checks the KL before the step and leaves this epoch's loop.
+                if cfg.kl_early_stop > 0.0 && parts.kl > cfg.kl_early_stop {
+                    break;
                 }
+                self.apply(&mut grad, &parts, &mut sums, &mut steps_taken);
             }
             if cfg.kl_threshold > 0.0 {
                 let kl = kls.iter().sum::<f64>() / kls.len() as f64;
