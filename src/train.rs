@@ -89,6 +89,11 @@ pub struct TrainSummary {
     pub complete: bool,
 }
 
+/// Writes the `done` marker (last file of a run) with a one-line summary.
+pub fn mark_complete(dir: &Path, what: &str) -> Result<()> {
+    write_atomic(&dir.join("done"), format!("complete: {what}\n").as_bytes())
+}
+
 /// `true` when `dir` holds a complete run (its `done` marker exists).
 pub fn is_complete(dir: &Path) -> bool {
     dir.join("done").is_file()
@@ -370,10 +375,7 @@ pub fn train_ppo<E: Env>(
             });
         }
     }
-    write_atomic(
-        &dir.join("done"),
-        format!("complete: {} updates\n", cfg.updates).as_bytes(),
-    )?;
+    mark_complete(dir, &format!("{} updates", cfg.updates))?;
     bar.finish();
     Ok(TrainSummary {
         resumed_from,

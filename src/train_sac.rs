@@ -385,10 +385,7 @@ pub fn train_sac<E: Env>(
             });
         }
     }
-    write_atomic(
-        &dir.join("done"),
-        format!("complete: {} timesteps\n", cfg.timesteps).as_bytes(),
-    )?;
+    crate::train::mark_complete(dir, &format!("{} timesteps", cfg.timesteps))?;
     bar.finish();
     Ok(SacTrainSummary {
         resumed_from,
