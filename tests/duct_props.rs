@@ -17,6 +17,12 @@ fn spec_strategy() -> impl Strategy<Value = DuctSpec> {
         prop::bool::ANY,
         0.5f64..1.5,
     )
+        .prop_map(|(side, n, lo, extra, turn, random, sep)| {
+            // Feasible specs only: two near-90° turns make a U whose arms are one segment
+            // apart, so the shortest segment must exceed the required separation.
+            let lo = lo.max((sep + 0.5) * side);
+            (side, n, lo, extra, turn, random, sep)
+        })
         .prop_map(|(side, n, lo, extra, turn, random, sep)| DuctSpec {
             side_m: side,
             segments: n,
@@ -53,7 +59,12 @@ fn random_quat(rng: &mut Stream) -> Quat {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 128, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 128,
+        // Fixed seed: CI runs the same cases every time (a failure reproduces exactly).
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x6475_6374),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn structure(spec in spec_strategy(), seed in any::<u64>(), index in 0u32..1000) {
@@ -220,7 +231,12 @@ proptest! {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 48,
+        // Fixed seed: CI runs the same cases every time (a failure reproduces exactly).
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x6475_6374),
+        ..ProptestConfig::default()
+    })]
 
     /// The analytic sphere test never says "free" where parry3d says "collides" (poses near
     /// walls and joints; slack 1e-6 m for parry3d's f32).

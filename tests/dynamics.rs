@@ -480,7 +480,12 @@ fn close(a: &State, b: &State, tol: f64) -> bool {
 }
 
 proptest! {
-    #![proptest_config(ProptestConfig { cases: 64, ..ProptestConfig::default() })]
+    #![proptest_config(ProptestConfig {
+        cases: 64,
+        // Fixed seed: CI runs the same cases every time (a failure reproduces exactly).
+        rng_seed: proptest::test_runner::RngSeed::Fixed(0x6479_6e61),
+        ..ProptestConfig::default()
+    })]
 
     #[test]
     fn quaternion_stays_unit(s0 in random_state(), acts in actions(200), rk4 in any::<bool>()) {
