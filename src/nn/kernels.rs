@@ -13,18 +13,215 @@
 
 #![allow(clippy::needless_range_loop)] // index loops over fixed-size arrays are the kernel
 
-/// Rows of the register micro-tile.
-pub const MR: usize = 6;
-/// Columns of the register micro-tile: two AVX2 vectors (12 accumulator registers). Tiling
-/// never changes a bit: a `-C target-cpu=x86-64-v4` build with 32 columns gave the same pinned
-/// digest, but LLVM did not keep that tile in registers, so 16 is used everywhere.
-pub const NR: usize = 16;
+/// A register micro-tile: `MR × NR` outputs, one FMA chain each over the `kc` products of
+/// [`Operands`], then `c = c0 + chain` into [`Dest`].
+pub(crate) trait Tile {
+    /// Rows of the tile.
+    const MR: usize;
+    /// Columns of the tile.
+    const NR: usize;
+    /// Computes and stores one tile.
+    ///
+    /// # Safety
+    /// `o` and `d` must describe valid memory (see [`gemm`]).
+    unsafe fn run(o: Operands, d: Dest);
+}
+
+/// One micro-tile's operands: `a[i·a_rs + k·a_cs]` (`i < MR`) and `b[k·b_rs + j]` (`j < NR`)
+/// for `k < kc`. Packed panels have `a_rs = 1, a_cs = MR` and `b_rs = NR`.
+#[derive(Clone, Copy)]
+pub(crate) struct Operands {
+    kc: usize,
+    a: *const f32,
+    a_rs: usize,
+    a_cs: usize,
+    b: *const f32,
+    b_rs: usize,
+}
+
+/// Where a micro-tile goes: `mr × nr` valid entries of `c`, starting from `c0` per [`Init`]
+/// on the first K block (`first`), else accumulating.
+#[derive(Clone, Copy)]
+pub(crate) struct Dest {
+    c: ViewMut,
+    mr: usize,
+    nr: usize,
+    init: Init,
+    col0: usize,
+    first: bool,
+    /// Apply ELU to the result (set only on the last K block).
+    elu: bool,
+}
+
+/// Scalar store of a spilled micro-tile (partial tiles and strided outputs).
+#[inline(never)]
+unsafe fn store_scalar<const R: usize, const C: usize>(acc: &[[f32; C]; R], d: Dest) {
+    for (i, row) in acc.iter().enumerate().take(d.mr) {
+        for (j, &s) in row.iter().enumerate().take(d.nr) {
+            let p = d.c.ptr.add(i * d.c.rs + j * d.c.cs);
+            let c0 = match (d.first, d.init) {
+                (true, Init::Zero) => 0.0,
+                (true, Init::Bias(b)) => *b.add(d.col0 + j),
+                _ => *p,
+            };
+            let v = c0 + s;
+            *p = if d.elu { elu1(v) } else { v };
+        }
+    }
+}
+
+/// ELU (α = 1) of one value, the operations of [`elu_inplace`].
+#[inline(always)]
+fn elu1(z: f32) -> f32 {
+    let zn = if z > 0.0 { 0.0 } else { z };
+    let e = expm1_nonpos(zn);
+    if z > 0.0 {
+        z
+    } else {
+        e
+    }
+}
+
+/// Generates a SIMD tile: `$mr` rows × two vectors of `$lanes` lanes.
+macro_rules! simd_tile {
+    ($name:ident, $mr:literal, $lanes:literal, $vec:ty, $zero:ident, $set1:ident, $load:ident,
+     $store:ident, $fma:ident, $add:ident, $doc:literal) => {
+        #[doc = $doc]
+        pub(crate) struct $name;
+        impl Tile for $name {
+            const MR: usize = $mr;
+            const NR: usize = 2 * $lanes;
+            #[inline(always)]
+            unsafe fn run(o: Operands, d: Dest) {
+                use std::arch::x86_64::*;
+                let mut acc: [[$vec; 2]; $mr] = [[$zero(); 2]; $mr];
+                let (mut ap, mut bp) = (o.a, o.b);
+                for _ in 0..o.kc {
+                    let b0 = $load(bp);
+                    let b1 = $load(bp.add($lanes));
+                    for (i, row) in acc.iter_mut().enumerate() {
+                        let av = $set1(*ap.add(i * o.a_rs));
+                        row[0] = $fma(av, b0, row[0]);
+                        row[1] = $fma(av, b1, row[1]);
+                    }
+                    ap = ap.add(o.a_cs);
+                    bp = bp.add(o.b_rs);
+                }
+                // One move of all accumulators to memory; indexing only the copy keeps the
+                // loop's accumulators in registers (indexing `acc` itself made LLVM store
+                // every FMA result to the stack).
+                let tile: [[f32; 2 * $lanes]; $mr] = std::mem::transmute(acc);
+                if d.mr == $mr && d.nr == 2 * $lanes && d.c.cs == 1 {
+                    for (i, row) in tile.iter().enumerate() {
+                        let p = d.c.ptr.add(i * d.c.rs);
+                        let mut v = [0.0f32; 2 * $lanes];
+                        for h in 0..2 {
+                            let s = $load(row.as_ptr().add($lanes * h));
+                            let c0 = match (d.first, d.init) {
+                                (true, Init::Zero) => $zero(),
+                                (true, Init::Bias(b)) => $load(b.add(d.col0 + $lanes * h)),
+                                _ => $load(p.add($lanes * h)),
+                            };
+                            $store(v.as_mut_ptr().add($lanes * h), $add(c0, s));
+                        }
+                        if d.elu {
+                            for x in v.iter_mut() {
+                                *x = elu1(*x);
+                            }
+                        }
+                        std::ptr::copy_nonoverlapping(v.as_ptr(), p, 2 * $lanes);
+                    }
+                } else {
+                    store_scalar(&tile, d);
+                }
+            }
+        }
+    };
+}
+
+#[cfg(all(target_arch = "x86_64", target_feature = "fma"))]
+simd_tile!(
+    Avx2Tile,
+    6,
+    8,
+    __m256,
+    _mm256_setzero_ps,
+    _mm256_set1_ps,
+    _mm256_loadu_ps,
+    _mm256_storeu_ps,
+    _mm256_fmadd_ps,
+    _mm256_add_ps,
+    "6 × 16 outputs in 12 AVX2 registers (the x86-64-v3 build's tile)."
+);
+
+#[cfg(target_arch = "x86_64")]
+simd_tile!(
+    Avx512Tile,
+    12,
+    16,
+    __m512,
+    _mm512_setzero_ps,
+    _mm512_set1_ps,
+    _mm512_loadu_ps,
+    _mm512_storeu_ps,
+    _mm512_fmadd_ps,
+    _mm512_add_ps,
+    "12 × 32 outputs in 24 AVX-512 registers (the tile of a build with `avx512f` enabled; \
+     usable elsewhere only inside [`gemm_avx512`])."
+);
+
+/// Portable tile for builds without FMA: the same operations through `f32::mul_add`.
+#[cfg(not(all(target_arch = "x86_64", target_feature = "fma")))]
+pub(crate) struct PortableTile;
+#[cfg(not(all(target_arch = "x86_64", target_feature = "fma")))]
+impl Tile for PortableTile {
+    const MR: usize = 6;
+    const NR: usize = 16;
+    #[inline(always)]
+    unsafe fn run(o: Operands, d: Dest) {
+        let mut acc = [[0.0f32; 16]; 6];
+        for k in 0..o.kc {
+            for (i, row) in acc.iter_mut().enumerate() {
+                let av = *o.a.add(k * o.a_cs + i * o.a_rs);
+                for (j, c) in row.iter_mut().enumerate() {
+                    *c = av.mul_add(*o.b.add(k * o.b_rs + j), *c);
+                }
+            }
+        }
+        store_scalar(&acc, d);
+    }
+}
+
+/// The tile this build uses, chosen at compile time (never at run time): AVX-512 when the
+/// build enables `avx512f` (`-C target-cpu=x86-64-v4`), else AVX2.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx512f"))]
+pub(crate) type NativeTile = Avx512Tile;
+/// The tile this build uses, chosen at compile time (never at run time): AVX-512 when the
+/// build enables `avx512f` (`-C target-cpu=x86-64-v4`), else AVX2.
+#[cfg(all(
+    target_arch = "x86_64",
+    target_feature = "fma",
+    not(target_feature = "avx512f")
+))]
+pub(crate) type NativeTile = Avx2Tile;
+/// The tile this build uses (no FMA hardware assumed).
+#[cfg(not(all(target_arch = "x86_64", target_feature = "fma")))]
+pub(crate) type NativeTile = PortableTile;
+
+/// Rows of this build's register micro-tile (6 with AVX2, 12 with AVX-512 enabled).
+pub const MR: usize = NativeTile::MR;
+/// Columns of this build's register micro-tile (16 with AVX2, 32 with AVX-512 enabled).
+pub const NR: usize = NativeTile::NR;
 /// Reduction block: one FMA chain per block of `KC` products, blocks added in order.
 pub const KC: usize = 256;
-/// Rows of A packed at a time (A block `MC × KC` stays in L2).
+/// Rows of A per block (a multiple of every tile's `MR`).
 pub const MC: usize = 96;
-/// Columns of B packed at a time.
+/// Columns of B per block (a multiple of every tile's `NR`).
 pub const NC: usize = 512;
+/// Largest other dimension for which a column-major A or row-major B is read in place rather
+/// than packed: in-place panels stream through more cache lines, which pays only when they
+/// are reused little.
+pub const DIRECT_MAX: usize = 48;
 
 /// A read-only strided matrix view: element `(i, j)` at `ptr + i*rs + j*cs`.
 #[derive(Clone, Copy)]
@@ -87,32 +284,33 @@ pub(crate) struct Scratch {
     b: Vec<f32>,
 }
 
-/// Packs `A[0..mc, 0..kc]` into panels of `MR` rows: panel `p`, then `k`, then row in panel.
+/// Packs `A[0..mc, 0..kc]` into panels of `mr_t` rows: panel `p`, then `k`, then row in panel.
 #[inline(never)]
-unsafe fn pack_a(mc: usize, kc: usize, a: View, dst: &mut [f32]) {
-    let panels = mc.div_ceil(MR);
+unsafe fn pack_a<T: Tile>(mc: usize, kc: usize, a: View, dst: &mut [f32]) {
+    let mr_t = T::MR;
+    let panels = mc.div_ceil(mr_t);
     for p in 0..panels {
-        let out = &mut dst[p * MR * kc..(p + 1) * MR * kc];
-        let rows = (mc - p * MR).min(MR);
-        let ap = a.at(p * MR, 0);
-        if rows == MR && ap.rs == 1 {
+        let out = &mut dst[p * mr_t * kc..(p + 1) * mr_t * kc];
+        let rows = (mc - p * mr_t).min(mr_t);
+        let ap = a.at(p * mr_t, 0);
+        if rows == mr_t && ap.rs == 1 {
             for k in 0..kc {
                 let src = ap.ptr.add(k * ap.cs);
-                for i in 0..MR {
-                    *out.get_unchecked_mut(k * MR + i) = *src.add(i);
+                for i in 0..mr_t {
+                    *out.get_unchecked_mut(k * mr_t + i) = *src.add(i);
                 }
             }
-        } else if rows == MR {
-            for i in 0..MR {
+        } else if rows == mr_t {
+            for i in 0..mr_t {
                 let src = ap.ptr.add(i * ap.rs);
                 for k in 0..kc {
-                    *out.get_unchecked_mut(k * MR + i) = *src.add(k * ap.cs);
+                    *out.get_unchecked_mut(k * mr_t + i) = *src.add(k * ap.cs);
                 }
             }
         } else {
             for k in 0..kc {
-                for i in 0..MR {
-                    out[k * MR + i] = if i < rows {
+                for i in 0..mr_t {
+                    out[k * mr_t + i] = if i < rows {
                         *ap.ptr.add(i * ap.rs + k * ap.cs)
                     } else {
                         0.0
@@ -123,32 +321,33 @@ unsafe fn pack_a(mc: usize, kc: usize, a: View, dst: &mut [f32]) {
     }
 }
 
-/// Packs `B[0..kc, 0..nc]` into panels of `NR` columns: panel `q`, then `k`, then column.
+/// Packs `B[0..kc, 0..nc]` into panels of `nr_t` columns: panel `q`, then `k`, then column.
 #[inline(never)]
-unsafe fn pack_b(kc: usize, nc: usize, b: View, dst: &mut [f32]) {
-    let panels = nc.div_ceil(NR);
+unsafe fn pack_b<T: Tile>(kc: usize, nc: usize, b: View, dst: &mut [f32]) {
+    let nr_t = T::NR;
+    let panels = nc.div_ceil(nr_t);
     for q in 0..panels {
-        let out = &mut dst[q * NR * kc..(q + 1) * NR * kc];
-        let cols = (nc - q * NR).min(NR);
-        let bp = b.at(0, q * NR);
-        if cols == NR && bp.cs == 1 {
+        let out = &mut dst[q * nr_t * kc..(q + 1) * nr_t * kc];
+        let cols = (nc - q * nr_t).min(nr_t);
+        let bp = b.at(0, q * nr_t);
+        if cols == nr_t && bp.cs == 1 {
             for k in 0..kc {
                 let src = bp.ptr.add(k * bp.rs);
-                for j in 0..NR {
-                    *out.get_unchecked_mut(k * NR + j) = *src.add(j);
+                for j in 0..nr_t {
+                    *out.get_unchecked_mut(k * nr_t + j) = *src.add(j);
                 }
             }
-        } else if cols == NR {
-            for j in 0..NR {
+        } else if cols == nr_t {
+            for j in 0..nr_t {
                 let src = bp.ptr.add(j * bp.cs);
                 for k in 0..kc {
-                    *out.get_unchecked_mut(k * NR + j) = *src.add(k * bp.rs);
+                    *out.get_unchecked_mut(k * nr_t + j) = *src.add(k * bp.rs);
                 }
             }
         } else {
             for k in 0..kc {
-                for j in 0..NR {
-                    out[k * NR + j] = if j < cols {
+                for j in 0..nr_t {
+                    out[k * nr_t + j] = if j < cols {
                         *bp.ptr.add(k * bp.rs + j * bp.cs)
                     } else {
                         0.0
@@ -159,73 +358,12 @@ unsafe fn pack_b(kc: usize, nc: usize, b: View, dst: &mut [f32]) {
     }
 }
 
-/// The register micro-kernel: one FMA chain per output element over `kc` packed products.
-#[inline(always)]
-unsafe fn ukernel(kc: usize, a: *const f32, b: *const f32) -> [[f32; NR]; MR] {
-    let mut acc = [[0.0f32; NR]; MR];
-    for k in 0..kc {
-        let bv = *(b.add(k * NR) as *const [f32; NR]);
-        let av = *(a.add(k * MR) as *const [f32; MR]);
-        for i in 0..MR {
-            for j in 0..NR {
-                acc[i][j] = av[i].mul_add(bv[j], acc[i][j]);
-            }
-        }
-    }
-    acc
-}
-
-/// Adds a micro-tile to `c` (`mr × nr` valid entries), starting from `c0` per [`Init`] on the
-/// first K block.
-#[inline(always)]
-unsafe fn store(
-    acc: &[[f32; NR]; MR],
-    mr: usize,
-    nr: usize,
-    c: ViewMut,
-    init: Init,
-    col0: usize,
-    first: bool,
-) {
-    if mr == MR && nr == NR && c.cs == 1 {
-        for (i, row) in acc.iter().enumerate() {
-            let p = c.ptr.add(i * c.rs);
-            let dst = &mut *(p as *mut [f32; NR]);
-            match (first, init) {
-                (true, Init::Zero) => {
-                    for j in 0..NR {
-                        dst[j] = 0.0 + row[j];
-                    }
-                }
-                (true, Init::Bias(b)) => {
-                    let bv = &*(b.add(col0) as *const [f32; NR]);
-                    for j in 0..NR {
-                        dst[j] = bv[j] + row[j];
-                    }
-                }
-                _ => {
-                    for j in 0..NR {
-                        dst[j] += row[j];
-                    }
-                }
-            }
-        }
-        return;
-    }
-    for (i, row) in acc.iter().enumerate().take(mr) {
-        for (j, &s) in row.iter().enumerate().take(nr) {
-            let p = c.ptr.add(i * c.rs + j * c.cs);
-            let c0 = match (first, init) {
-                (true, Init::Zero) => 0.0,
-                (true, Init::Bias(b)) => *b.add(col0 + j),
-                _ => *p,
-            };
-            *p = c0 + s;
-        }
-    }
-}
-
-/// `C[m × n] = c0 + A[m × k] · B[k × n]` in the fixed order described in the module docs.
+/// `C[m × n] = c0 + A[m × k] · B[k × n]` in the fixed order described in the module docs,
+/// with this build's [`NativeTile`].
+///
+/// Row-major A is read in place; column-major A and row-major B are read in place when the
+/// other dimension is at most [`DIRECT_MAX`]; everything else, and partial edge panels, is
+/// packed first. None of this changes a bit.
 ///
 /// # Safety
 /// The views must cover the given shapes; `c` must not alias `a` or `b`; no other thread may
@@ -241,6 +379,63 @@ pub(crate) unsafe fn gemm(
     init: Init,
     s: &mut Scratch,
 ) {
+    gemm_with::<NativeTile>(m, n, k, a, b, c, init, false, s)
+}
+
+/// [`gemm`] followed by ELU (α = 1, [`elu_inplace`]'s operations) on every output, applied
+/// in registers as the last K block is stored.
+///
+/// # Safety
+/// As [`gemm`].
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe fn gemm_elu(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: View,
+    b: View,
+    c: ViewMut,
+    init: Init,
+    s: &mut Scratch,
+) {
+    gemm_with::<NativeTile>(m, n, k, a, b, c, init, true, s)
+}
+
+/// [`gemm`] with the AVX-512 tile, for tests and `bench nn` on CPUs that have AVX-512 (the
+/// caller checks): it must give the same bytes as [`gemm`].
+///
+/// # Safety
+/// As [`gemm`]; the CPU must support AVX-512F.
+#[cfg(target_arch = "x86_64")]
+#[allow(clippy::too_many_arguments)]
+#[target_feature(enable = "avx512f,avx2,fma")]
+pub(crate) unsafe fn gemm_avx512(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: View,
+    b: View,
+    c: ViewMut,
+    init: Init,
+    elu: bool,
+    s: &mut Scratch,
+) {
+    gemm_with::<Avx512Tile>(m, n, k, a, b, c, init, elu, s)
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+unsafe fn gemm_with<T: Tile>(
+    m: usize,
+    n: usize,
+    k: usize,
+    a: View,
+    b: View,
+    c: ViewMut,
+    init: Init,
+    elu: bool,
+    s: &mut Scratch,
+) {
     if m == 0 || n == 0 {
         return;
     }
@@ -253,13 +448,19 @@ pub(crate) unsafe fn gemm(
                     Init::Accumulate => *p,
                     Init::Bias(b) => *b.add(j),
                 };
+                if elu {
+                    *p = elu1(*p);
+                }
             }
         }
         return;
     }
+    let (mr_t, nr_t) = (T::MR, T::NR);
+    let a_direct = a.cs == 1 || (a.rs == 1 && n <= DIRECT_MAX);
+    let b_direct = b.cs == 1 && m <= DIRECT_MAX;
     let kc_max = k.min(KC);
-    let need_a = MC.min(m).div_ceil(MR) * MR * kc_max;
-    let need_b = NC.min(n).div_ceil(NR) * NR * kc_max;
+    let need_a = MC.min(m).div_ceil(mr_t) * mr_t * kc_max;
+    let need_b = NC.min(n).div_ceil(nr_t) * nr_t * kc_max;
     if s.a.len() < need_a {
         s.a.resize(need_a, 0.0);
     }
@@ -269,27 +470,60 @@ pub(crate) unsafe fn gemm(
     let mut jc = 0;
     while jc < n {
         let nc = NC.min(n - jc);
+        // Full panels of B read in place; the rest (all of it unless direct) is packed.
+        let nc_direct = if b_direct { nc / nr_t * nr_t } else { 0 };
         let mut pc = 0;
         while pc < k {
             let kc = KC.min(k - pc);
             let first = pc == 0;
-            pack_b(kc, nc, b.at(pc, jc), &mut s.b);
+            let last_elu = elu && pc + kc == k;
+            if nc_direct < nc {
+                pack_b::<T>(kc, nc - nc_direct, b.at(pc, jc + nc_direct), &mut s.b);
+            }
             let mut ic = 0;
             while ic < m {
                 let mc = MC.min(m - ic);
-                pack_a(mc, kc, a.at(ic, pc), &mut s.a);
+                let mc_direct = if a_direct { mc / mr_t * mr_t } else { 0 };
+                if mc_direct < mc {
+                    pack_a::<T>(mc - mc_direct, kc, a.at(ic + mc_direct, pc), &mut s.a);
+                }
                 let mut jr = 0;
                 while jr < nc {
-                    let nr = NR.min(nc - jr);
-                    let bp = s.b.as_ptr().add(jr * kc);
+                    let nr = nr_t.min(nc - jr);
+                    let (bp, b_rs) = if jr < nc_direct {
+                        (b.at(pc, jc + jr).ptr, b.rs)
+                    } else {
+                        (s.b.as_ptr().add((jr - nc_direct) * kc), nr_t)
+                    };
                     let mut ir = 0;
                     while ir < mc {
-                        let mr = MR.min(mc - ir);
-                        let acc = ukernel(kc, s.a.as_ptr().add(ir * kc), bp);
-                        store(&acc, mr, nr, c.at(ic + ir, jc + jr), init, jc + jr, first);
-                        ir += MR;
+                        let (ap, a_rs, a_cs) = if ir < mc_direct {
+                            (a.at(ic + ir, pc).ptr, a.rs, a.cs)
+                        } else {
+                            (s.a.as_ptr().add((ir - mc_direct) * kc), 1, mr_t)
+                        };
+                        T::run(
+                            Operands {
+                                kc,
+                                a: ap,
+                                a_rs,
+                                a_cs,
+                                b: bp,
+                                b_rs,
+                            },
+                            Dest {
+                                c: c.at(ic + ir, jc + jr),
+                                mr: mr_t.min(mc - ir),
+                                nr,
+                                init,
+                                col0: jc + jr,
+                                first,
+                                elu: last_elu,
+                            },
+                        );
+                        ir += mr_t;
                     }
-                    jr += NR;
+                    jr += nr_t;
                 }
                 ic += MC;
             }
@@ -346,7 +580,9 @@ const ROUND_MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23: (t + M) − M rounds t to
 #[inline(always)]
 pub fn expm1_nonpos(x: f32) -> f32 {
     let x = if x < -20.0 { -20.0 } else { x };
-    let nf = (x * LOG2E + ROUND_MAGIC) - ROUND_MAGIC;
+    // t = n + 1.5·2^23 exactly, so its low mantissa bits hold the integer n (−29 ≤ n ≤ 0).
+    let t = x * LOG2E + ROUND_MAGIC;
+    let nf = t - ROUND_MAGIC;
     let r = nf.mul_add(-LN2_HI, x);
     let r = nf.mul_add(-LN2_LO, r);
     // expm1(r) on |r| ≤ ln2/2: Taylor to r^8.
@@ -357,8 +593,14 @@ pub fn expm1_nonpos(x: f32) -> f32 {
     let q = q.mul_add(r, 1.0 / 6.0);
     let q = q.mul_add(r, 0.5);
     let p = (r * r).mul_add(q, r);
-    let n = nf as i32;
-    let two_n = f32::from_bits(((n + 127) as u32) << 23);
+    // 2^n from n's bits (no float→int conversion, whose NaN/saturation rules cost branches);
+    // for NaN input `p` is NaN and so is the result.
+    let two_n = f32::from_bits(
+        t.to_bits()
+            .wrapping_sub(ROUND_MAGIC.to_bits())
+            .wrapping_add(127)
+            << 23,
+    );
     two_n.mul_add(p, two_n - 1.0)
 }
 

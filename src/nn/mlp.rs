@@ -1,7 +1,7 @@
 //! The multilayer perceptron: ELU (α = 1) hidden layers, linear output, f32 parameters in one
 //! flat vector.
 
-use super::kernels::{self, gemm, Init, Scratch, View, ViewMut, KC, MR, NR};
+use super::kernels::{self, gemm, gemm_elu, Init, Scratch, View, ViewMut, KC, MR, NR};
 use super::par::{split, team};
 use crate::seed::Stream;
 use std::sync::Mutex;
@@ -168,7 +168,10 @@ impl Mlp {
                 let (wo, bo) = self.layer_offsets(l);
                 let w = self.params.as_ptr().add(wo);
                 let (src, dst) = io(l, c0);
-                gemm(
+                let bias = self.params.as_ptr().add(bo);
+                // Hidden layers: ELU applied as each tile is stored.
+                let f = if l + 1 < l_count { gemm_elu } else { gemm };
+                f(
                     rows,
                     n,
                     k,
@@ -187,12 +190,9 @@ impl Mlp {
                         rs: n,
                         cs: 1,
                     },
-                    Init::Bias(self.params.as_ptr().add(bo)),
+                    Init::Bias(bias),
                     s,
                 );
-                if l + 1 < l_count {
-                    kernels::elu_inplace(std::slice::from_raw_parts_mut(dst, rows * n));
-                }
             }
             c0 += rows;
         }
@@ -364,8 +364,10 @@ impl Mlp {
                     unsafe {
                         // Phase B: dW += dZᵀ·A, db += colsum(dZ), split over output features.
                         let dw = gp.get().add(wo);
-                        let cost1 = n_out.div_ceil(MR) * MR * k_in.div_ceil(NR) * NR;
-                        let cost2 = k_in.div_ceil(MR) * MR * n_out.div_ceil(NR) * NR;
+                        // Padded tile work of the two orientations; the second stores dWᵀ
+                        // with a stride (element by element), so it must win by > 10%.
+                        let cost1 = n_out.div_ceil(MR) * MR * k_in.div_ceil(NR) * NR * 9;
+                        let cost2 = k_in.div_ceil(MR) * MR * n_out.div_ceil(NR) * NR * 10;
                         let (j0, j1) = if cost1 <= cost2 {
                             split(n_out, threads, tid, MR)
                         } else {
