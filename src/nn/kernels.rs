@@ -53,11 +53,13 @@ pub(crate) struct Dest {
     elu: bool,
 }
 
-/// Scalar store of a spilled micro-tile (partial tiles and strided outputs).
+/// Scalar store of a spilled micro-tile (row `i` at `acc + i·row_len`; partial tiles and
+/// strided outputs).
 #[inline(never)]
-unsafe fn store_scalar<const R: usize, const C: usize>(acc: &[[f32; C]; R], d: Dest) {
-    for (i, row) in acc.iter().enumerate().take(d.mr) {
-        for (j, &s) in row.iter().enumerate().take(d.nr) {
+unsafe fn store_scalar(acc: *const f32, row_len: usize, d: Dest) {
+    for i in 0..d.mr {
+        for j in 0..d.nr {
+            let s = *acc.add(i * row_len + j);
             let p = d.c.ptr.add(i * d.c.rs + j * d.c.cs);
             let c0 = match (d.first, d.init) {
                 (true, Init::Zero) => 0.0,
@@ -82,93 +84,209 @@ fn elu1(z: f32) -> f32 {
     }
 }
 
-/// Generates a SIMD tile: `$mr` rows × two vectors of `$lanes` lanes.
-macro_rules! simd_tile {
-    ($name:ident, $mr:literal, $lanes:literal, $vec:ty, $zero:ident, $set1:ident, $load:ident,
-     $store:ident, $fma:ident, $add:ident, $doc:literal) => {
-        #[doc = $doc]
-        pub(crate) struct $name;
-        impl Tile for $name {
-            const MR: usize = $mr;
-            const NR: usize = 2 * $lanes;
-            #[inline(always)]
-            unsafe fn run(o: Operands, d: Dest) {
-                use std::arch::x86_64::*;
-                let mut acc: [[$vec; 2]; $mr] = [[$zero(); 2]; $mr];
-                let (mut ap, mut bp) = (o.a, o.b);
-                for _ in 0..o.kc {
-                    let b0 = $load(bp);
-                    let b1 = $load(bp.add($lanes));
-                    for (i, row) in acc.iter_mut().enumerate() {
-                        let av = $set1(*ap.add(i * o.a_rs));
-                        row[0] = $fma(av, b0, row[0]);
-                        row[1] = $fma(av, b1, row[1]);
-                    }
-                    ap = ap.add(o.a_cs);
-                    bp = bp.add(o.b_rs);
-                }
-                // One move of all accumulators to memory; indexing only the copy keeps the
-                // loop's accumulators in registers (indexing `acc` itself made LLVM store
-                // every FMA result to the stack).
-                let tile: [[f32; 2 * $lanes]; $mr] = std::mem::transmute(acc);
-                if d.mr == $mr && d.nr == 2 * $lanes && d.c.cs == 1 {
-                    for (i, row) in tile.iter().enumerate() {
-                        let p = d.c.ptr.add(i * d.c.rs);
-                        let mut v = [0.0f32; 2 * $lanes];
-                        for h in 0..2 {
-                            let s = $load(row.as_ptr().add($lanes * h));
-                            let c0 = match (d.first, d.init) {
-                                (true, Init::Zero) => $zero(),
-                                (true, Init::Bias(b)) => $load(b.add(d.col0 + $lanes * h)),
-                                _ => $load(p.add($lanes * h)),
-                            };
-                            $store(v.as_mut_ptr().add($lanes * h), $add(c0, s));
-                        }
-                        if d.elu {
-                            for x in v.iter_mut() {
-                                *x = elu1(*x);
-                            }
-                        }
-                        std::ptr::copy_nonoverlapping(v.as_ptr(), p, 2 * $lanes);
-                    }
-                } else {
-                    store_scalar(&tile, d);
-                }
-            }
-        }
-    };
+/// The vector operations the tiles need, for one register width.
+pub(crate) trait Lanes: Copy {
+    /// f32 lanes per register.
+    const N: usize;
+    unsafe fn zero() -> Self;
+    unsafe fn splat(x: f32) -> Self;
+    unsafe fn load(p: *const f32) -> Self;
+    unsafe fn store(p: *mut f32, v: Self);
+    unsafe fn add(a: Self, b: Self) -> Self;
+    unsafe fn sub(a: Self, b: Self) -> Self;
+    unsafe fn mul(a: Self, b: Self) -> Self;
+    /// `a·b + c`, one rounding.
+    unsafe fn fma(a: Self, b: Self, c: Self) -> Self;
+    /// x86 `max`: `a > b ? a : b`, so `b` when either is NaN.
+    unsafe fn max(a: Self, b: Self) -> Self;
+    /// `from_bits((bits(t) + k) << 23)` per lane (wrapping).
+    unsafe fn exp2_bits(t: Self, k: u32) -> Self;
+    /// `z > 0 ? z : e` per lane (`e` for NaN `z`).
+    unsafe fn select_pos(z: Self, e: Self) -> Self;
 }
 
 #[cfg(all(target_arch = "x86_64", target_feature = "fma"))]
-simd_tile!(
-    Avx2Tile,
-    6,
-    8,
-    __m256,
-    _mm256_setzero_ps,
-    _mm256_set1_ps,
-    _mm256_loadu_ps,
-    _mm256_storeu_ps,
-    _mm256_fmadd_ps,
-    _mm256_add_ps,
-    "6 × 16 outputs in 12 AVX2 registers (the x86-64-v3 build's tile)."
-);
+impl Lanes for std::arch::x86_64::__m256 {
+    const N: usize = 8;
+    #[inline(always)]
+    unsafe fn zero() -> Self {
+        std::arch::x86_64::_mm256_setzero_ps()
+    }
+    #[inline(always)]
+    unsafe fn splat(x: f32) -> Self {
+        std::arch::x86_64::_mm256_set1_ps(x)
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const f32) -> Self {
+        std::arch::x86_64::_mm256_loadu_ps(p)
+    }
+    #[inline(always)]
+    unsafe fn store(p: *mut f32, v: Self) {
+        std::arch::x86_64::_mm256_storeu_ps(p, v)
+    }
+    #[inline(always)]
+    unsafe fn add(a: Self, b: Self) -> Self {
+        std::arch::x86_64::_mm256_add_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn sub(a: Self, b: Self) -> Self {
+        std::arch::x86_64::_mm256_sub_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn mul(a: Self, b: Self) -> Self {
+        std::arch::x86_64::_mm256_mul_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn fma(a: Self, b: Self, c: Self) -> Self {
+        std::arch::x86_64::_mm256_fmadd_ps(a, b, c)
+    }
+    #[inline(always)]
+    unsafe fn max(a: Self, b: Self) -> Self {
+        std::arch::x86_64::_mm256_max_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn exp2_bits(t: Self, k: u32) -> Self {
+        use std::arch::x86_64::*;
+        let i = _mm256_add_epi32(_mm256_castps_si256(t), _mm256_set1_epi32(k as i32));
+        _mm256_castsi256_ps(_mm256_slli_epi32::<23>(i))
+    }
+    #[inline(always)]
+    unsafe fn select_pos(z: Self, e: Self) -> Self {
+        use std::arch::x86_64::*;
+        let m = _mm256_cmp_ps::<_CMP_GT_OQ>(z, _mm256_setzero_ps());
+        _mm256_blendv_ps(e, z, m)
+    }
+}
 
 #[cfg(target_arch = "x86_64")]
-simd_tile!(
-    Avx512Tile,
-    12,
-    16,
-    __m512,
-    _mm512_setzero_ps,
-    _mm512_set1_ps,
-    _mm512_loadu_ps,
-    _mm512_storeu_ps,
-    _mm512_fmadd_ps,
-    _mm512_add_ps,
-    "12 × 32 outputs in 24 AVX-512 registers (the tile of a build with `avx512f` enabled; \
-     usable elsewhere only inside [`gemm_avx512`])."
-);
+impl Lanes for std::arch::x86_64::__m512 {
+    const N: usize = 16;
+    #[inline(always)]
+    unsafe fn zero() -> Self {
+        std::arch::x86_64::_mm512_setzero_ps()
+    }
+    #[inline(always)]
+    unsafe fn splat(x: f32) -> Self {
+        std::arch::x86_64::_mm512_set1_ps(x)
+    }
+    #[inline(always)]
+    unsafe fn load(p: *const f32) -> Self {
+        std::arch::x86_64::_mm512_loadu_ps(p)
+    }
+    #[inline(always)]
+    unsafe fn store(p: *mut f32, v: Self) {
+        std::arch::x86_64::_mm512_storeu_ps(p, v)
+    }
+    #[inline(always)]
+    unsafe fn add(a: Self, b: Self) -> Self {
+        std::arch::x86_64::_mm512_add_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn sub(a: Self, b: Self) -> Self {
+        std::arch::x86_64::_mm512_sub_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn mul(a: Self, b: Self) -> Self {
+        std::arch::x86_64::_mm512_mul_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn fma(a: Self, b: Self, c: Self) -> Self {
+        std::arch::x86_64::_mm512_fmadd_ps(a, b, c)
+    }
+    #[inline(always)]
+    unsafe fn max(a: Self, b: Self) -> Self {
+        std::arch::x86_64::_mm512_max_ps(a, b)
+    }
+    #[inline(always)]
+    unsafe fn exp2_bits(t: Self, k: u32) -> Self {
+        use std::arch::x86_64::*;
+        let i = _mm512_add_epi32(_mm512_castps_si512(t), _mm512_set1_epi32(k as i32));
+        _mm512_castsi512_ps(_mm512_slli_epi32::<23>(i))
+    }
+    #[inline(always)]
+    unsafe fn select_pos(z: Self, e: Self) -> Self {
+        use std::arch::x86_64::*;
+        let m = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(z, _mm512_setzero_ps());
+        _mm512_mask_blend_ps(m, e, z)
+    }
+}
+
+/// ELU of a vector: exactly the operations of [`expm1_nonpos`] and [`elu_inplace`] per lane
+/// (the clamp at −20 as `max(−20, z)`, which keeps NaN), so the same bits.
+#[inline(always)]
+unsafe fn elu_v<V: Lanes>(z: V) -> V {
+    let x = V::max(V::splat(-20.0), z);
+    let t = V::add(V::mul(x, V::splat(LOG2E)), V::splat(ROUND_MAGIC));
+    let nf = V::sub(t, V::splat(ROUND_MAGIC));
+    let r = V::fma(nf, V::splat(-LN2_HI), x);
+    let r = V::fma(nf, V::splat(-LN2_LO), r);
+    let q = V::fma(V::splat(1.0 / 40320.0), r, V::splat(1.0 / 5040.0));
+    let q = V::fma(q, r, V::splat(1.0 / 720.0));
+    let q = V::fma(q, r, V::splat(1.0 / 120.0));
+    let q = V::fma(q, r, V::splat(1.0 / 24.0));
+    let q = V::fma(q, r, V::splat(1.0 / 6.0));
+    let q = V::fma(q, r, V::splat(0.5));
+    let p = V::fma(V::mul(r, r), q, r);
+    let two_n = V::exp2_bits(t, 127u32.wrapping_sub(ROUND_MAGIC.to_bits()));
+    let e = V::fma(two_n, p, V::sub(two_n, V::splat(1.0)));
+    V::select_pos(z, e)
+}
+
+/// A SIMD register tile: `R` rows × two vectors of `V`'s lanes, `2R` accumulators.
+pub(crate) struct SimdTile<V, const R: usize>(std::marker::PhantomData<V>);
+
+impl<V: Lanes, const R: usize> Tile for SimdTile<V, R> {
+    const MR: usize = R;
+    const NR: usize = 2 * V::N;
+    #[inline(always)]
+    unsafe fn run(o: Operands, d: Dest) {
+        let n = V::N;
+        let mut acc = [[V::zero(); 2]; R];
+        let (mut ap, mut bp) = (o.a, o.b);
+        for _ in 0..o.kc {
+            let b0 = V::load(bp);
+            let b1 = V::load(bp.add(n));
+            for (i, row) in acc.iter_mut().enumerate() {
+                let av = V::splat(*ap.add(i * o.a_rs));
+                row[0] = V::fma(av, b0, row[0]);
+                row[1] = V::fma(av, b1, row[1]);
+            }
+            ap = ap.add(o.a_cs);
+            bp = bp.add(o.b_rs);
+        }
+        // One move of all accumulators to memory; indexing only the copy keeps the loop's
+        // accumulators in registers (indexing `acc` itself made LLVM store every FMA result
+        // to the stack).
+        let tile: [[V; 2]; R] = acc;
+        let tp = tile.as_ptr() as *const f32;
+        if d.mr == R && d.nr == 2 * n && d.c.cs == 1 {
+            for i in 0..R {
+                let p = d.c.ptr.add(i * d.c.rs);
+                for h in 0..2 {
+                    let s = V::load(tp.add(2 * n * i + n * h));
+                    let c0 = match (d.first, d.init) {
+                        (true, Init::Zero) => V::zero(),
+                        (true, Init::Bias(b)) => V::load(b.add(d.col0 + n * h)),
+                        _ => V::load(p.add(n * h)),
+                    };
+                    let v = V::add(c0, s);
+                    V::store(p.add(n * h), if d.elu { elu_v(v) } else { v });
+                }
+            }
+        } else {
+            store_scalar(tp, 2 * n, d);
+        }
+    }
+}
+
+/// 6 × 16 outputs in 12 AVX2 registers (the x86-64-v3 build's tile).
+#[cfg(all(target_arch = "x86_64", target_feature = "fma"))]
+pub(crate) type Avx2Tile = SimdTile<std::arch::x86_64::__m256, 6>;
+/// 12 × 32 outputs in 24 AVX-512 registers (the tile of a build with `avx512f` enabled;
+/// elsewhere usable only inside [`gemm_avx512`]).
+#[cfg(target_arch = "x86_64")]
+#[cfg_attr(not(any(test, target_feature = "avx512f")), allow(dead_code))]
+pub(crate) type Avx512Tile = SimdTile<std::arch::x86_64::__m512, 12>;
 
 /// Portable tile for builds without FMA: the same operations through `f32::mul_add`.
 #[cfg(not(all(target_arch = "x86_64", target_feature = "fma")))]
@@ -188,7 +306,7 @@ impl Tile for PortableTile {
                 }
             }
         }
-        store_scalar(&acc, d);
+        store_scalar(acc.as_ptr() as *const f32, 16, d);
     }
 }
 
@@ -407,6 +525,7 @@ pub(crate) unsafe fn gemm_elu(
 /// # Safety
 /// As [`gemm`]; the CPU must support AVX-512F.
 #[cfg(target_arch = "x86_64")]
+#[cfg_attr(not(test), allow(dead_code))]
 #[allow(clippy::too_many_arguments)]
 #[target_feature(enable = "avx512f,avx2,fma")]
 pub(crate) unsafe fn gemm_avx512(
@@ -628,5 +747,134 @@ pub fn elu_backward_inplace(g: &mut [f32], a: &[f32]) {
     for (g, &a) in g.iter_mut().zip(a) {
         let d = if a > 0.0 { 1.0 } else { a + 1.0 };
         *g *= d;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn data(n: usize, seed: u32) -> Vec<f32> {
+        let mut s = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
+        (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 17;
+                s ^= s << 5;
+                // Values in [-4, 4) with both signs, so ELU takes both branches.
+                (s as f32 / u32::MAX as f32) * 8.0 - 4.0
+            })
+            .collect()
+    }
+
+    /// The AVX-512 tile (what a `-C target-cpu=x86-64-v4` build uses) gives the bytes of this
+    /// build's tile for every layout, init, ELU flag and edge shape. Skipped (passes) on CPUs
+    /// without AVX-512: the check needs both paths.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx512_tile_matches_native_tile_bytes() {
+        if !std::arch::is_x86_feature_detected!("avx512f") {
+            eprintln!("no AVX-512 on this CPU: cross-check skipped");
+            return;
+        }
+        let (mut s1, mut s2) = (Scratch::default(), Scratch::default());
+        let mut seed = 1;
+        let mut cases = 0;
+        for &(m, n, k) in &[
+            (1, 1, 1),
+            (5, 17, 3),
+            (13, 33, 20),
+            (20, 256, 300),
+            (97, 130, 257),
+            (4, 128, 512),
+            (512, 128, 256),
+            (50, 4, 128),
+        ] {
+            for lay in 0..8u32 {
+                let (ar, ac) = if lay & 1 == 0 { (k, 1) } else { (1, m) };
+                let (br, bc) = if lay & 2 == 0 { (n, 1) } else { (1, k) };
+                let (cr, cc) = if lay & 4 == 0 { (n, 1) } else { (1, m) };
+                seed += 1;
+                let a = data(m * k, seed);
+                let b = data(k * n, seed + 100);
+                let bias = data(n, seed + 200);
+                for init in 0..3 {
+                    for elu in [false, true] {
+                        let c0 = data(m * n, seed + 300);
+                        let (mut c1, mut c2) = (c0.clone(), c0);
+                        let init = match init {
+                            0 => Init::Zero,
+                            1 => Init::Accumulate,
+                            _ => Init::Bias(bias.as_ptr()),
+                        };
+                        let av = View {
+                            ptr: a.as_ptr(),
+                            rs: ar,
+                            cs: ac,
+                        };
+                        let bv = View {
+                            ptr: b.as_ptr(),
+                            rs: br,
+                            cs: bc,
+                        };
+                        // SAFETY: the views cover the buffers; AVX-512F was detected above.
+                        unsafe {
+                            let f = if elu { gemm_elu } else { gemm };
+                            f(m, n, k, av, bv, out(&mut c1, cr, cc), init, &mut s1);
+                            gemm_avx512(m, n, k, av, bv, out(&mut c2, cr, cc), init, elu, &mut s2);
+                        }
+                        let same = c1.iter().zip(&c2).all(|(x, y)| x.to_bits() == y.to_bits());
+                        assert!(same, "m{m} n{n} k{k} layout {lay} elu {elu}: bytes differ");
+                        cases += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(cases, 8 * 8 * 6);
+    }
+
+    fn out(c: &mut [f32], rs: usize, cs: usize) -> ViewMut {
+        ViewMut {
+            ptr: c.as_mut_ptr(),
+            rs,
+            cs,
+        }
+    }
+
+    /// The fused vector ELU equals the scalar one bit for bit, NaN and the clamp included.
+    #[cfg(all(target_arch = "x86_64", target_feature = "fma"))]
+    #[test]
+    fn vector_elu_matches_scalar_elu() {
+        use std::arch::x86_64::__m256;
+        let mut xs = data(4096, 9);
+        xs.extend([
+            0.0,
+            -0.0,
+            -20.0,
+            -20.5,
+            -1e30,
+            1e30,
+            f32::NAN,
+            f32::INFINITY,
+        ]);
+        xs.extend([
+            f32::NEG_INFINITY,
+            f32::MIN_POSITIVE,
+            -f32::MIN_POSITIVE,
+            88.0,
+        ]);
+        xs.resize(xs.len().div_ceil(8) * 8, -3.0);
+        for c in xs.chunks_exact(8) {
+            let mut got = [0.0f32; 8];
+            // SAFETY: 8 readable and writable lanes; FMA is enabled in this build.
+            unsafe { __m256::store(got.as_mut_ptr(), elu_v(__m256::load(c.as_ptr()))) };
+            for (g, &x) in got.iter().zip(c) {
+                let want = elu1(x);
+                assert!(
+                    g.to_bits() == want.to_bits() || (g.is_nan() && want.is_nan()),
+                    "elu({x}): vector {g}, scalar {want}"
+                );
+            }
+        }
     }
 }
