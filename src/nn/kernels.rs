@@ -281,6 +281,7 @@ impl<V: Lanes, const R: usize> Tile for SimdTile<V, R> {
 
 /// 6 × 16 outputs in 12 AVX2 registers (the x86-64-v3 build's tile).
 #[cfg(all(target_arch = "x86_64", target_feature = "fma"))]
+#[cfg_attr(target_feature = "avx512f", allow(dead_code))]
 pub(crate) type Avx2Tile = SimdTile<std::arch::x86_64::__m256, 6>;
 /// 12 × 32 outputs in 24 AVX-512 registers (the tile of a build with `avx512f` enabled;
 /// elsewhere usable only inside [`gemm_avx512`]).
