@@ -242,16 +242,25 @@ impl<V: Lanes, const R: usize> Tile for SimdTile<V, R> {
     unsafe fn run(o: Operands, d: Dest) {
         let n = V::N;
         let mut acc = [[V::zero(); 2]; R];
-        let (mut ap, mut bp) = (o.a, o.b);
+        // Rows in groups of 6 from one moving base each, at loop-invariant offsets: every
+        // address is `base + offset` (stepping one pointer row by row made a dependent chain
+        // of R additions per k).
+        let rs = o.a_rs;
+        let off = std::hint::black_box([0, rs, 2 * rs, 3 * rs, 4 * rs, 5 * rs]);
+        let mut base = [o.a, o.a.wrapping_add(6 * rs)]; // the second group only when R > 6
+        let mut bp = o.b;
         for _ in 0..o.kc {
             let b0 = V::load(bp);
             let b1 = V::load(bp.add(n));
             for (i, row) in acc.iter_mut().enumerate() {
-                let av = V::splat(*ap.add(i * o.a_rs));
+                let av = V::splat(*base[i / 6].add(off[i % 6]));
                 row[0] = V::fma(av, b0, row[0]);
                 row[1] = V::fma(av, b1, row[1]);
             }
-            ap = ap.add(o.a_cs);
+            base[0] = base[0].add(o.a_cs);
+            if R > 6 {
+                base[1] = base[1].wrapping_add(o.a_cs);
+            }
             bp = bp.add(o.b_rs);
         }
         // One move of all accumulators to memory; indexing only the copy keeps the loop's
