@@ -4,9 +4,11 @@
 //!
 //! FLOPs per case = 2 · batch · (Σ in·out [forward] + Σ in·out [weight gradients] +
 //! Σ over layers after the first of in·out [input gradients]) — perf.md §5.3; biases, ELU and
-//! packing are done but not counted. The faer reference runs exactly those products on the
-//! whole batch (`Par::Seq`; for 2 threads the rows, or the weight-gradient output columns,
-//! are split over two scoped threads), without bias or ELU.
+//! packing are done but not counted. The faer reference does the same whole step: its
+//! matmul (`Par::Seq`; for 2 threads the rows, or the weight-gradient output columns, are
+//! split over two scoped threads) for the products, and this crate's own element-wise code
+//! for bias, ELU, ELU′ and bias gradients (research/nn-backends.md measured it this way);
+//! `reference_products_gflops` times faer's products alone.
 
 use super::mlp::{Mlp, Workspace};
 use crate::error::Result;
@@ -24,8 +26,10 @@ pub struct Case {
     pub threads: usize,
     /// Deterministic engine, GFLOP/s (best of the repetitions).
     pub gflops: f64,
-    /// faer's matmul on the same products, GFLOP/s.
+    /// faer's matmul on the same products, plus the same bias/ELU work, GFLOP/s.
     pub reference_gflops: f64,
+    /// faer's products alone (no bias, ELU or bias gradients), GFLOP/s.
+    pub reference_products_gflops: f64,
 }
 
 /// The whole report.
@@ -36,9 +40,9 @@ pub struct Report {
     /// The machine's single-thread FMA peak with its widest vectors, GFLOP/s
     /// ([`measure_machine_peak`]; ≈208 with AVX-512 on this project's machine).
     pub peak_gflops: f64,
-    /// The single-thread FMA peak at the kernels' width (AVX2), GFLOP/s ([`measure_peak`]).
+    /// The single-thread FMA peak at the kernels' width, GFLOP/s ([`measure_peak`]).
     pub build_peak_gflops: f64,
-    /// Lanes of the kernels' vectors (8 = AVX2).
+    /// Lanes of the kernels' vectors in this build (8 = AVX2, 16 = AVX-512).
     pub peak_lanes: usize,
 }
 
@@ -56,8 +60,9 @@ pub fn fwd_bwd_flops(sizes: &[usize], batch: usize) -> f64 {
     2.0 * batch as f64 * macs as f64
 }
 
-/// Lanes of the vectors the deterministic kernels use in this build (8 = AVX2).
-pub const PEAK_LANES: usize = 8;
+/// Lanes of the vectors the deterministic kernels use in this build: 8 (AVX2, the
+/// x86-64-v3 baseline) or 16 (a build with `avx512f` enabled).
+pub const PEAK_LANES: usize = super::kernels::NR / 2;
 
 macro_rules! peak_loop {
     ($name:ident, $feat:literal, $set1:ident, $fma:ident, $add:ident, $zero:ident, $store:ident, $lanes:literal, $ty:ty) => {
@@ -130,11 +135,15 @@ fn time_peak(quick: bool, lanes: u64, f: unsafe fn(u64) -> f32) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// Measured single-thread FMA peak of the deterministic kernels' vector width (AVX2 + FMA,
-/// the x86-64-v3 baseline of this build), GFLOP/s: 12 independent register-only FMA chains,
-/// best of three runs. Benchmark only: nothing that produces numbers depends on it.
+/// Measured single-thread FMA peak at the deterministic kernels' vector width in this build
+/// ([`PEAK_LANES`]), GFLOP/s: 12 independent register-only FMA chains, best of three runs.
+/// Benchmark only: nothing that produces numbers depends on it.
 pub fn measure_peak(quick: bool) -> f64 {
-    time_peak(quick, 8, peak256)
+    if PEAK_LANES == 16 {
+        time_peak(quick, 16, peak512)
+    } else {
+        time_peak(quick, 8, peak256)
+    }
 }
 
 /// The machine's single-thread FMA peak with its widest vectors (AVX-512 when the CPU has it,
@@ -169,6 +178,8 @@ fn time_it(reps: usize, mut f: impl FnMut()) -> f64 {
 struct FaerCase {
     sizes: Vec<usize>,
     w: Vec<Vec<f32>>,
+    b: Vec<Vec<f32>>,
+    db: Vec<Vec<f32>>,
     acts: Vec<Vec<f32>>,
     grads: Vec<Vec<f32>>,
     dw: Vec<Vec<f32>>,
@@ -192,13 +203,17 @@ impl FaerCase {
         FaerCase {
             sizes: sizes.to_vec(),
             w: sizes.windows(2).map(|w| v(w[0] * w[1])).collect(),
+            b: sizes[1..].iter().map(|&n| v(n)).collect(),
+            db: sizes[1..].iter().map(|&n| vec![0.0; n]).collect(),
             acts: sizes.iter().map(|&n| v(n * batch)).collect(),
             grads: sizes.iter().map(|&n| v(n * batch)).collect(),
             dw: sizes.windows(2).map(|w| vec![0.0; w[0] * w[1]]).collect(),
         }
     }
 
-    fn run(&mut self, batch: usize, threads: usize) {
+    /// One forward+backward; `full` adds bias, ELU, ELU′ and bias gradients (row-split like
+    /// the products), else the products alone.
+    fn run(&mut self, batch: usize, threads: usize, full: bool) {
         use faer::MatRef;
         let l_count = self.sizes.len() - 1;
         let rows_split = |rows: usize, t: usize| super::par::split(rows, threads, t, 16);
@@ -208,10 +223,22 @@ impl FaerCase {
             let x = &lo[l];
             let w = &self.w[l];
             let y = &mut hi[0];
+            let bias = &self.b[l];
+            let hidden = l + 1 < l_count;
             par_rows(y, n, batch, threads, &rows_split, |dst, r0, r1| {
                 let a = MatRef::from_row_major_slice(&x[r0 * k..r1 * k], r1 - r0, k);
                 let b = MatRef::from_row_major_slice(w, n, k).transpose();
                 faer_mm(dst, r1 - r0, n, a, b);
+                if full {
+                    for row in dst.chunks_exact_mut(n) {
+                        for (v, &bj) in row.iter_mut().zip(bias) {
+                            *v += bj;
+                        }
+                    }
+                    if hidden {
+                        super::kernels::elu_inplace(dst);
+                    }
+                }
             });
         }
         for l in (0..l_count).rev() {
@@ -219,6 +246,16 @@ impl FaerCase {
             let x = &self.acts[l];
             let (glo, ghi) = self.grads.split_at_mut(l + 1);
             let dy = &ghi[0];
+            if full {
+                let db = &mut self.db[l];
+                par_rows(db, 1, n, threads, &rows_split, |dst, c0, c1| {
+                    for row in dy[..batch * n].chunks_exact(n) {
+                        for (d, &g) in dst.iter_mut().zip(&row[c0..c1]) {
+                            *d += g;
+                        }
+                    }
+                });
+            }
             // dW [n × k] = dYᵀ·X: split output columns (k) across threads via a transposed
             // product dWᵀ [k × n] = Xᵀ·dY written into a per-thread row block.
             let dwt = &mut self.dw[l];
@@ -236,6 +273,9 @@ impl FaerCase {
                     let a = MatRef::from_row_major_slice(&dy[r0 * n..r1 * n], r1 - r0, n);
                     let b = MatRef::from_row_major_slice(w, n, k);
                     faer_mm(dst, r1 - r0, k, a, b);
+                    if full {
+                        super::kernels::elu_backward_inplace(dst, &x[r0 * k..r1 * k]);
+                    }
                 });
             }
         }
@@ -307,12 +347,14 @@ pub fn measure(quick: bool) -> Report {
                 // Interleave ours and faer's repetitions so load changes hit both alike.
                 let mut ours = Vec::new();
                 let mut theirs = Vec::new();
+                let mut products = Vec::new();
                 for _ in 0..3 {
                     ours.push(time_it(reps.div_ceil(3), || {
                         mlp.forward(&mut ws, &x, batch, threads);
                         mlp.backward(&mut ws, &dout, &mut grads, None, threads);
                     }));
-                    theirs.push(time_it(reps.div_ceil(3), || fc.run(batch, threads)));
+                    theirs.push(time_it(reps.div_ceil(3), || fc.run(batch, threads, true)));
+                    products.push(time_it(reps.div_ceil(3), || fc.run(batch, threads, false)));
                 }
                 cases.push(Case {
                     net: name.to_string(),
@@ -320,6 +362,7 @@ pub fn measure(quick: bool) -> Report {
                     threads,
                     gflops: flops / min(ours) / 1e9,
                     reference_gflops: flops / min(theirs) / 1e9,
+                    reference_products_gflops: flops / min(products) / 1e9,
                 });
             }
         }
@@ -344,23 +387,32 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
         "nn forward+backward, GFLOP/s (FLOPs = 2·MACs of the products; best of the repetitions)"
     );
     println!(
-        "{:<7} {:>6} {:>7} {:>9} {:>9} {:>7} {:>7}",
-        "net", "batch", "threads", "ductbench", "faer", "ratio", "%peak/thr"
+        "faer = faer's matmul + the same bias/ELU/bias-gradient work; faer-mm = its products alone"
+    );
+    println!(
+        "{:<7} {:>6} {:>7} {:>9} {:>9} {:>7} {:>9} {:>9}",
+        "net", "batch", "threads", "ductbench", "faer", "ratio", "faer-mm", "%peak/thr"
     );
     for c in &r.cases {
         println!(
-            "{:<7} {:>6} {:>7} {:>9.1} {:>9.1} {:>7.2} {:>6.0}%",
+            "{:<7} {:>6} {:>7} {:>9.1} {:>9.1} {:>7.2} {:>9.1} {:>8.0}%",
             c.net,
             c.batch,
             c.threads,
             c.gflops,
             c.reference_gflops,
             c.gflops / c.reference_gflops,
+            c.reference_products_gflops,
             100.0 * c.gflops / (r.peak_gflops * c.threads as f64)
         );
     }
+    let width = if r.peak_lanes == 16 {
+        "AVX-512, an x86-64-v4 build"
+    } else {
+        "AVX2, the x86-64-v3 build"
+    };
     println!(
-        "single-thread FMA peak: machine {:.1} GFLOP/s (widest vectors), kernels' width ({} lanes, AVX2) {:.1} GFLOP/s",
+        "single-thread FMA peak: machine {:.1} GFLOP/s (widest vectors); the kernels' width ({} lanes, {width}) {:.1} GFLOP/s",
         r.peak_gflops, r.peak_lanes, r.build_peak_gflops
     );
     Ok(())
