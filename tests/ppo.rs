@@ -493,3 +493,53 @@ fn shuffle_and_early_stop_are_deterministic_and_change_results() {
         std::fs::read(c.path().join("train.csv")).unwrap()
     );
 }
+
+/// The loss runs over a minibatch in chunks; the chunk size must not change a byte of the
+/// gradient or the loss terms (the weight-gradient blocks stay aligned, sums carry over).
+#[test]
+fn loss_chunking_does_not_change_bytes() {
+    let cfg = PpoConfig {
+        hidden: vec![32, 16],
+        ..PpoConfig::default()
+    };
+    let (od, ad, b) = (5usize, 3usize, 1300usize);
+    let l = PpoLearner::new(&cfg, od, ad, 5);
+    let mut s = stream(9, Component::Test, 0, 1);
+    let mut v = |n: usize, a: f32| (0..n).map(|_| s.range_f32(-a, a)).collect::<Vec<f32>>();
+    let (obs, actions, adv, ret, values_old) = (
+        v(b * od, 2.0),
+        v(b * ad, 1.5),
+        v(b, 2.0),
+        v(b, 1.0),
+        v(b, 1.0),
+    );
+    let logp_old: Vec<f64> = v(b, 1.0).iter().map(|&x| x as f64 - 3.0).collect();
+    let mb = Minibatch {
+        obs: &obs,
+        actions: &actions,
+        logp_old: &logp_old,
+        advantages: &adv,
+        returns: &ret,
+        values_old: &values_old,
+    };
+    let run = |ws: &mut LossWorkspace| {
+        let mut grad = vec![0.0f32; l.layout.len()];
+        let parts = loss_and_grad(
+            &cfg, &l.actor, &l.critic, &l.layout, &l.params, &mb, &mut grad, ws,
+        );
+        (
+            parts,
+            grad.iter().map(|g| g.to_bits()).collect::<Vec<u32>>(),
+        )
+    };
+    let (p_one, g_one) = run(&mut LossWorkspace::with_chunk_rows(4096));
+    for chunk in [256, 512, 1280] {
+        let (p, g) = run(&mut LossWorkspace::with_chunk_rows(chunk));
+        assert_eq!(g, g_one, "gradient bytes differ with chunk {chunk}");
+        assert_eq!(p, p_one, "loss terms differ with chunk {chunk}");
+    }
+    assert!(
+        g_one.iter().any(|&g| g != 0),
+        "the gradient must not be all zero"
+    );
+}

@@ -186,6 +186,14 @@ impl LossParts {
     }
 }
 
+/// Rows per forward/backward pass inside [`loss_and_grad`]: the activations of one chunk
+/// (≈ 13 MB per network) are kept instead of a whole minibatch's (≈ 0.9 GB at the paper's
+/// 524,288 rows), which also saves the page faults of touching that memory. A multiple
+/// of [`crate::nn::kernels::KC`], so the weight-gradient reduction blocks fall where one
+/// whole-batch pass puts them, and every running sum is carried across chunks in row order:
+/// the bytes are those of one pass over the minibatch.
+pub const LOSS_CHUNK_ROWS: usize = 8192;
+
 /// Scratch buffers of [`loss_and_grad`].
 #[derive(Default)]
 pub struct LossWorkspace {
@@ -195,12 +203,35 @@ pub struct LossWorkspace {
     pub critic: Workspace,
     logp: Vec<f64>,
     g: Vec<f64>,
+    out: Vec<f32>,
     d_mean: Vec<f32>,
     d_v: Vec<f32>,
+    chunk_rows: usize,
+}
+
+impl LossWorkspace {
+    /// A workspace running the loss in chunks of `chunk_rows` rows (a positive multiple of
+    /// [`crate::nn::kernels::KC`]; the default is [`LOSS_CHUNK_ROWS`]). The bytes do not
+    /// depend on it.
+    ///
+    /// # Panics
+    /// If `chunk_rows` is not a positive multiple of 256.
+    pub fn with_chunk_rows(chunk_rows: usize) -> Self {
+        assert!(
+            chunk_rows > 0 && chunk_rows.is_multiple_of(crate::nn::kernels::KC),
+            "chunk_rows must be a positive multiple of {}",
+            crate::nn::kernels::KC
+        );
+        LossWorkspace {
+            chunk_rows,
+            ..Default::default()
+        }
+    }
 }
 
 /// The PPO loss of `mb` (skrl 1.4.3 U-5) and its gradient w.r.t. the flat parameters
-/// `[actor | log_std | critic]`, written into `grad` (overwritten).
+/// `[actor | log_std | critic]`, written into `grad` (overwritten). Runs over the minibatch in
+/// chunks of [`LOSS_CHUNK_ROWS`] (same bytes as one pass).
 #[allow(clippy::too_many_arguments)]
 pub fn loss_and_grad(
     cfg: &PpoConfig,
@@ -216,44 +247,56 @@ pub fn loss_and_grad(
     let a_dim = layout.act;
     let b = mb.logp_old.len();
     let bf = b as f64;
+    let od = if b > 0 { mb.obs.len() / b } else { 0 };
     let ls = clamp_log_std(pl, cfg.log_std_bounds);
-    let mean = actor.forward(pa, mb.obs, &mut ws.actor).to_vec();
-    ws.logp.resize(b, 0.0);
-    log_prob(&mean, &ls, mb.actions, &mut ws.logp);
-    let kl = approx_kl(&ws.logp, mb.logp_old);
-
-    // Clipped surrogate and d L_pi / d logp.
-    let (lo, hi) = (1.0 - cfg.ratio_clip, 1.0 + cfg.ratio_clip);
-    ws.g.resize(b, 0.0);
-    let mut sur = 0.0f64;
-    for r in 0..b {
-        let adv = mb.advantages[r] as f64;
-        let rho = libm::exp(ws.logp[r] - mb.logp_old[r]);
-        let s1 = adv * rho;
-        let s2 = adv * rho.clamp(lo, hi);
-        if s1 <= s2 {
-            sur += s1;
-            ws.g[r] = -s1 / bf;
-        } else {
-            sur += s2;
-            // The clipped term's gradient is zero outside the clip range (inside, s1 == s2).
-            ws.g[r] = if (lo..=hi).contains(&rho) {
-                -s1 / bf
-            } else {
-                0.0
-            };
-        }
-    }
-    let policy = -sur / bf;
-
     let (ga, gl, gc) = layout.split_mut(grad);
     ga.fill(0.0);
     gl.fill(0.0);
     gc.fill(0.0);
-    ws.d_mean.resize(b * a_dim, 0.0);
+    let ch = if ws.chunk_rows == 0 {
+        LOSS_CHUNK_ROWS
+    } else {
+        ws.chunk_rows
+    };
+    let chunks = move || (0..b).step_by(ch).map(move |c0| (c0, ch.min(b - c0)));
+
+    // Clipped surrogate, d L_pi / d logp, and the actor's backward pass, chunk by chunk.
+    let (lo, hi) = (1.0 - cfg.ratio_clip, 1.0 + cfg.ratio_clip);
+    ws.logp.resize(b, 0.0);
+    let mut sur = 0.0f64;
     let mut d_ls = vec![0.0f64; a_dim];
-    log_prob_backward(&mean, &ls, mb.actions, &ws.g, &mut ws.d_mean, &mut d_ls);
-    actor.backward(pa, &mut ws.actor, &ws.d_mean, ga);
+    actor.load(pa, &mut ws.actor);
+    for (c0, rows) in chunks() {
+        let mean = actor.forward_loaded(&mb.obs[c0 * od..(c0 + rows) * od], &mut ws.actor);
+        ws.out.clear();
+        ws.out.extend_from_slice(mean);
+        let acts = &mb.actions[c0 * a_dim..(c0 + rows) * a_dim];
+        log_prob(&ws.out, &ls, acts, &mut ws.logp[c0..c0 + rows]);
+        ws.g.resize(rows, 0.0);
+        for r in 0..rows {
+            let adv = mb.advantages[c0 + r] as f64;
+            let rho = libm::exp(ws.logp[c0 + r] - mb.logp_old[c0 + r]);
+            let s1 = adv * rho;
+            let s2 = adv * rho.clamp(lo, hi);
+            if s1 <= s2 {
+                sur += s1;
+                ws.g[r] = -s1 / bf;
+            } else {
+                sur += s2;
+                // The clipped term's gradient is zero outside the clip range (inside, s1 == s2).
+                ws.g[r] = if (lo..=hi).contains(&rho) {
+                    -s1 / bf
+                } else {
+                    0.0
+                };
+            }
+        }
+        ws.d_mean.resize(rows * a_dim, 0.0);
+        log_prob_backward(&ws.out, &ls, acts, &ws.g, &mut ws.d_mean, &mut d_ls);
+        actor.backward(pa, &mut ws.actor, &ws.d_mean, ga);
+    }
+    let kl = approx_kl(&ws.logp, mb.logp_old);
+    let policy = -sur / bf;
 
     // Entropy: H per element = ½ + ½ ln 2π + log σ; mean over B × A.
     let entropy = if cfg.entropy_loss_scale != 0.0 {
@@ -271,31 +314,35 @@ pub fn loss_and_grad(
         gl[j] = if inside { d_ls[j] as f32 } else { 0.0 };
     }
 
-    // Value loss.
-    let v = critic.forward(pc, mb.obs, &mut ws.critic).to_vec();
-    ws.d_v.resize(b, 0.0);
+    // Value loss, chunk by chunk.
     let mut vsum = 0.0f64;
-    for r in 0..b {
-        let (vp, vo, ret) = (v[r] as f64, mb.values_old[r] as f64, mb.returns[r] as f64);
-        let (vc, pass) = if cfg.clip_predicted_values {
-            let d = vp - vo;
-            (
-                vo + d.clamp(-cfg.value_clip, cfg.value_clip),
-                d.abs() <= cfg.value_clip,
-            )
-        } else {
-            (vp, true)
-        };
-        let e = ret - vc;
-        vsum += e * e;
-        ws.d_v[r] = if pass {
-            (-2.0 * cfg.value_loss_scale * e / bf) as f32
-        } else {
-            0.0
-        };
+    critic.load(pc, &mut ws.critic);
+    for (c0, rows) in chunks() {
+        let v = critic.forward_loaded(&mb.obs[c0 * od..(c0 + rows) * od], &mut ws.critic);
+        ws.d_v.resize(rows, 0.0);
+        for r in 0..rows {
+            let i = c0 + r;
+            let (vp, vo, ret) = (v[r] as f64, mb.values_old[i] as f64, mb.returns[i] as f64);
+            let (vc, pass) = if cfg.clip_predicted_values {
+                let d = vp - vo;
+                (
+                    vo + d.clamp(-cfg.value_clip, cfg.value_clip),
+                    d.abs() <= cfg.value_clip,
+                )
+            } else {
+                (vp, true)
+            };
+            let e = ret - vc;
+            vsum += e * e;
+            ws.d_v[r] = if pass {
+                (-2.0 * cfg.value_loss_scale * e / bf) as f32
+            } else {
+                0.0
+            };
+        }
+        critic.backward(pc, &mut ws.critic, &ws.d_v, gc);
     }
     let value = cfg.value_loss_scale * vsum / bf;
-    critic.backward(pc, &mut ws.critic, &ws.d_v, gc);
 
     LossParts {
         policy,

@@ -74,6 +74,23 @@ impl Mlp {
         net.forward(&mut ws.inner, x, rows, self.threads)
     }
 
+    /// Loads `params` into `ws` once, for several [`forward_loaded`](Self::forward_loaded)
+    /// calls (chunks of one batch) without copying the parameters again.
+    pub fn load(&self, params: &[f32], ws: &mut Workspace) {
+        ws.net = Some(self.net(params));
+    }
+
+    /// [`forward`](Self::forward) with the parameters of the last [`load`](Self::load).
+    ///
+    /// # Panics
+    /// If nothing was loaded.
+    pub fn forward_loaded<'w>(&self, x: &[f32], ws: &'w mut Workspace) -> &'w [f32] {
+        assert_eq!(x.len() % self.input(), 0);
+        let rows = x.len() / self.input();
+        let net = ws.net.as_ref().expect("forward_loaded needs load first");
+        net.forward(&mut ws.inner, x, rows, self.threads)
+    }
+
     /// Backward pass for the last [`forward`](Self::forward) in `ws` (same `params`): **adds**
     /// the parameter gradient for output gradient `dy` (`rows × output`) to `grad`.
     pub fn backward(&self, _params: &[f32], ws: &mut Workspace, dy: &[f32], grad: &mut [f32]) {
