@@ -7,7 +7,10 @@ fn main() {
     let mut s = stream(1, Component::Test, 1, 7);
     let x: Vec<f32> = (0..batch * 20).map(|_| s.range_f32(-1.0, 1.0)).collect();
     let dout: Vec<f32> = (0..batch * 4).map(|_| s.range_f32(-1.0, 1.0)).collect();
-    let chunk: usize = std::env::args().nth(3).map(|a| a.parse().unwrap()).unwrap_or(512);
+    let chunk: usize = std::env::args()
+        .nth(3)
+        .map(|a| a.parse().unwrap())
+        .unwrap_or(512);
     let mut ws = Workspace::with_chunk_rows(chunk);
     let mut g = mlp.zero_grads();
     let reps: usize = std::env::args()

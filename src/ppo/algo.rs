@@ -247,7 +247,7 @@ pub fn loss_and_grad(
     let a_dim = layout.act;
     let b = mb.logp_old.len();
     let bf = b as f64;
-    let od = if b > 0 { mb.obs.len() / b } else { 0 };
+    let od = mb.obs.len().checked_div(b).unwrap_or(0);
     let ls = clamp_log_std(pl, cfg.log_std_bounds);
     let (ga, gl, gc) = layout.split_mut(grad);
     ga.fill(0.0);
