@@ -8,6 +8,11 @@
 
 use crate::env::{Env, EpisodeKey, Step};
 
+/// How many envs ahead [`VecEnv::step`] asks for the first level of an env's data.
+const PREFETCH_FAR: usize = 8;
+/// How many envs ahead it asks for the second level.
+const PREFETCH_NEAR: usize = 4;
+
 /// N envs stepped as a batch.
 pub struct VecEnv<'a, E: Env> {
     env: &'a E,
@@ -112,16 +117,23 @@ impl<'a, E: Env> VecEnv<'a, E> {
                     obs: &mut [f32],
                     fobs: &mut [f32],
                     steps: &mut [Step]| {
-            for j in 0..states.len() {
+            let len = states.len();
+            for j in 0..len {
+                // Out-of-line env data (a duct per env) is fetched ahead: the batch is
+                // otherwise bound by the latency of those cache misses.
+                if j + PREFETCH_FAR < len {
+                    env.prefetch(&states[j + PREFETCH_FAR], false);
+                }
+                if j + PREFETCH_NEAR < len {
+                    env.prefetch(&states[j + PREFETCH_NEAR], true);
+                }
                 let i = base + j;
-                let (next, st) = env.step(&states[j], &actions[i * ad..(i + 1) * ad]);
+                let st = env.step_mut(&mut states[j], &actions[i * ad..(i + 1) * ad]);
                 let o = &mut obs[j * od..(j + 1) * od];
                 if st.terminated || st.truncated {
-                    env.observe(&next, &mut fobs[j * od..(j + 1) * od]);
+                    env.observe(&states[j], &mut fobs[j * od..(j + 1) * od]);
                     episodes[j] += 1;
                     states[j] = env.reset(&EpisodeKey::train(master, i as u32, episodes[j]));
-                } else {
-                    states[j] = next;
                 }
                 env.observe(&states[j], o);
                 steps[j] = st;

@@ -427,6 +427,22 @@ impl Duct {
         Ok(duct)
     }
 
+    /// Prefetches the query data (segments, geometry, waypoints) into cache: a hint, no effect
+    /// on any result.
+    #[inline]
+    pub fn prefetch(&self) {
+        fn lines<T>(v: &[T]) {
+            let (p, n) = (v.as_ptr() as *const u8, std::mem::size_of_val(v));
+            for off in (0..n).step_by(64) {
+                prefetch_line(p.wrapping_add(off));
+            }
+        }
+        lines(&self.geom);
+        lines(&self.segments);
+        lines(&self.waypoints);
+        lines(&self.wall_reach);
+    }
+
     /// Side of the square cross-section R_d, m.
     #[inline]
     pub fn side_m(&self) -> f64 {
@@ -661,6 +677,19 @@ impl Duct {
         o.push('\n');
         o
     }
+}
+
+/// Asks the CPU to bring the cache line at `p` closer (no effect on results; nothing on
+/// targets other than x86_64).
+#[inline(always)]
+pub(crate) fn prefetch_line(p: *const u8) {
+    #[cfg(target_arch = "x86_64")]
+    // SAFETY: prefetch never faults, whatever the address.
+    unsafe {
+        std::arch::x86_64::_mm_prefetch::<{ std::arch::x86_64::_MM_HINT_T0 }>(p as *const i8)
+    };
+    #[cfg(not(target_arch = "x86_64"))]
+    let _ = p;
 }
 
 /// `max` as one compare-and-select (`maxsd`); NaN handling is not needed on these paths.

@@ -74,6 +74,18 @@ pub trait Env: Sync {
     fn observe(&self, s: &Self::State, obs: &mut [f32]);
     /// One control step from `s` under `action` (length `act_dim`).
     fn step(&self, s: &Self::State, action: &[f32]) -> (Self::State, Step);
+    /// [`step`](Env::step) in place: `*s` becomes the next state. The same result; an env
+    /// may implement it without building a second state. Default: through `step`.
+    fn step_mut(&self, s: &mut Self::State, action: &[f32]) -> Step {
+        let (next, st) = self.step(s, action);
+        *s = next;
+        st
+    }
+    /// A hint from a batch that `s` will be stepped soon: the env may prefetch the state's
+    /// out-of-line data into cache (`deep = false`: the first level, a few envs ahead;
+    /// `deep = true`: what that level points to, closer). Never changes a result. Default:
+    /// nothing.
+    fn prefetch(&self, _s: &Self::State, _deep: bool) {}
 }
 
 /// How the drone's collision with the walls is tested.

@@ -204,6 +204,34 @@ impl DuctFlight {
 
     /// One step with the full breakdown (the [`Env::step`] of this env).
     pub fn step_info(&self, s: &FlightState, action: &[f32]) -> (FlightState, StepInfo) {
+        let (dynamics, target, prev_action, info) = self.advance(s, action);
+        let next = FlightState {
+            key: s.key,
+            dynamics,
+            target,
+            steps: s.steps + 1,
+            prev_action,
+            duct: s.duct.clone(),
+        };
+        (next, info)
+    }
+
+    /// [`step_info`](Self::step_info) in place (no second state, no duct handle copied).
+    pub fn step_info_mut(&self, s: &mut FlightState, action: &[f32]) -> StepInfo {
+        let (dynamics, target, prev_action, info) = self.advance(s, action);
+        s.dynamics = dynamics;
+        s.target = target;
+        s.steps += 1;
+        s.prev_action = prev_action;
+        info
+    }
+
+    /// The step's new vehicle state, target index, executed action and breakdown.
+    fn advance(
+        &self,
+        s: &FlightState,
+        action: &[f32],
+    ) -> (DynState, u32, [f32; ACT_DIM], StepInfo) {
         let duct = self.duct(s);
         let a = [0, 1, 2, 3].map(|i| {
             let x = action[i];
@@ -301,14 +329,6 @@ impl DuctFlight {
             event = Event::Timeout;
         }
         let reward = r.iter().sum();
-        let next = FlightState {
-            key: s.key,
-            dynamics: d1,
-            target,
-            steps,
-            prev_action: a,
-            duct: s.duct.clone(),
-        };
         let info = StepInfo {
             step: Step {
                 reward,
@@ -319,7 +339,7 @@ impl DuctFlight {
             event,
             deviation_m: if finite { closest.distance } else { f64::NAN },
         };
-        (next, info)
+        (d1, target, a, info)
     }
 }
 
@@ -385,6 +405,20 @@ impl Env for DuctFlight {
     fn step(&self, s: &FlightState, action: &[f32]) -> (FlightState, Step) {
         let (n, info) = self.step_info(s, action);
         (n, info.step)
+    }
+
+    fn step_mut(&self, s: &mut FlightState, action: &[f32]) -> Step {
+        self.step_info_mut(s, action).step
+    }
+
+    fn prefetch(&self, s: &FlightState, deep: bool) {
+        if let Some(d) = s.duct.0.get() {
+            if deep {
+                d.prefetch();
+            } else {
+                crate::duct::prefetch_line(Arc::as_ptr(d) as *const u8);
+            }
+        }
     }
 }
 
