@@ -45,6 +45,10 @@ impl SpinBarrier {
 }
 
 /// Runs `f(tid, barrier)` on `threads` threads (the caller is thread 0) and waits for all.
+///
+/// The other threads come from a persistent pool (spawning threads per call cost more than a
+/// small pass); if the pool is busy (a concurrent team from another thread) they are scoped
+/// threads spawned for this call. Either way each `tid` runs once, so results are the same.
 pub(crate) fn team<F>(threads: usize, f: F)
 where
     F: Fn(usize, &SpinBarrier) + Sync,
@@ -55,14 +59,144 @@ where
         f(0, &barrier);
         return;
     }
+    let job = |tid: usize| f(tid, &barrier);
+    if pool::run(threads, &job) {
+        return;
+    }
     std::thread::scope(|s| {
         for tid in 1..threads {
-            let f = &f;
-            let barrier = &barrier;
-            s.spawn(move || f(tid, barrier));
+            let job = &job;
+            s.spawn(move || job(tid));
         }
-        f(0, &barrier);
+        job(0);
     });
+}
+
+/// The persistent worker pool behind [`team`].
+mod pool {
+    use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
+    use std::sync::{Condvar, Mutex, OnceLock};
+    use std::time::{Duration, Instant};
+
+    /// How long an idle worker spins for the next job before it sleeps (back-to-back passes
+    /// then start without a wake-up).
+    const SPIN: Duration = Duration::from_micros(200);
+
+    type Job = dyn Fn(usize) + Sync;
+
+    struct Shared {
+        /// Serialises teams: one job at a time.
+        busy: Mutex<()>,
+        /// The job (a lifetime-erased pointer, valid while `remaining > 0`) and its size.
+        slot: Mutex<(Option<*const Job>, usize)>,
+        wake: Condvar,
+        /// Bumped per job; workers watch it.
+        generation: AtomicU64,
+        /// Workers still running the current job.
+        remaining: AtomicUsize,
+        /// A worker's job panicked.
+        panicked: AtomicUsize,
+        workers: Mutex<usize>,
+    }
+
+    // SAFETY: the raw job pointer is only dereferenced while the submitting `run` call waits
+    // for `remaining` to reach 0, i.e. while the pointee is alive; `Job` is `Sync`.
+    unsafe impl Send for Shared {}
+    unsafe impl Sync for Shared {}
+
+    fn shared() -> &'static Shared {
+        static S: OnceLock<Shared> = OnceLock::new();
+        S.get_or_init(|| Shared {
+            busy: Mutex::new(()),
+            slot: Mutex::new((None, 0)),
+            wake: Condvar::new(),
+            generation: AtomicU64::new(0),
+            remaining: AtomicUsize::new(0),
+            panicked: AtomicUsize::new(0),
+            workers: Mutex::new(0),
+        })
+    }
+
+    /// Runs `job(1..threads)` on pool workers and `job(0)` here; false (nothing run) if the
+    /// pool is in use by another thread.
+    pub(super) fn run<'a>(threads: usize, job: &'a (dyn Fn(usize) + Sync + 'a)) -> bool {
+        let sh = shared();
+        let Ok(_guard) = sh.busy.try_lock() else {
+            return false;
+        };
+        {
+            let mut w = sh.workers.lock().unwrap();
+            // A new worker starts from the current generation, so it takes the job posted
+            // below even if it first runs after the post.
+            let gen = sh.generation.load(Ordering::SeqCst);
+            while *w < threads - 1 {
+                let index = *w + 1;
+                std::thread::Builder::new()
+                    .name(format!("ductbench-nn-{index}"))
+                    .spawn(move || worker(index, gen))
+                    .expect("spawn an NN worker thread");
+                *w += 1;
+            }
+        }
+        // SAFETY (lifetime erasure): `job` outlives this call, and the call returns only after
+        // every worker has finished with it (`remaining == 0`).
+        let ptr: *const Job =
+            unsafe { std::mem::transmute::<&'a (dyn Fn(usize) + Sync + 'a), &'static Job>(job) };
+        sh.remaining.store(threads - 1, Ordering::SeqCst);
+        {
+            let mut slot = sh.slot.lock().unwrap();
+            *slot = (Some(ptr), threads);
+            sh.generation.fetch_add(1, Ordering::SeqCst);
+            sh.wake.notify_all();
+        }
+        // The workers use `job` until `remaining` is 0: wait for that even if ours panics.
+        let mine = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(0)));
+        let mut spins = 0u32;
+        while sh.remaining.load(Ordering::Acquire) > 0 {
+            if spins < 2000 {
+                std::hint::spin_loop();
+                spins += 1;
+            } else {
+                std::thread::yield_now();
+            }
+        }
+        *sh.slot.lock().unwrap() = (None, 0);
+        if let Err(p) = mine {
+            std::panic::resume_unwind(p);
+        }
+        if sh.panicked.swap(0, Ordering::SeqCst) > 0 {
+            panic!("an NN worker thread panicked");
+        }
+        true
+    }
+
+    fn worker(index: usize, mut seen: u64) {
+        let sh = shared();
+        loop {
+            // Spin briefly for the next job, then sleep until one is posted.
+            let t0 = Instant::now();
+            while sh.generation.load(Ordering::Acquire) == seen && t0.elapsed() < SPIN {
+                std::hint::spin_loop();
+            }
+            let (job, threads) = {
+                let mut slot = sh.slot.lock().unwrap();
+                while sh.generation.load(Ordering::Acquire) == seen {
+                    slot = sh.wake.wait(slot).unwrap();
+                }
+                seen = sh.generation.load(Ordering::Acquire);
+                *slot
+            };
+            if let (Some(job), true) = (job, index < threads) {
+                // SAFETY: see `run`: the job is alive until `remaining` reaches 0.
+                let job: &Job = unsafe { &*job };
+                let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(index)));
+                if ok.is_err() {
+                    sh.panicked.fetch_add(1, Ordering::SeqCst);
+                }
+                sh.remaining.fetch_sub(1, Ordering::AcqRel);
+            }
+        }
+    }
 }
 
 /// The `part`-th of `parts` contiguous pieces of `0..n`, piece boundaries at multiples of
@@ -72,4 +206,57 @@ pub(crate) fn split(n: usize, parts: usize, part: usize, align: usize) -> (usize
     let lo = units * part / parts;
     let hi = units * (part + 1) / parts;
     ((lo * align).min(n), (hi * align).min(n))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::atomic::AtomicU64;
+
+    /// Every `tid` runs exactly once per team, back to back, after idle gaps (workers asleep),
+    /// with the team size changing, and from two OS threads at once (one falls back to
+    /// scoped threads).
+    #[test]
+    fn each_tid_runs_once_per_team() {
+        let check = |rounds: u64| {
+            for r in 0..rounds {
+                let threads = 1 + (r % 3) as usize;
+                let hits: Vec<AtomicU64> = (0..threads).map(|_| AtomicU64::new(0)).collect();
+                team(threads, |tid, bar| {
+                    bar.wait();
+                    hits[tid].fetch_add(1, Ordering::SeqCst);
+                });
+                assert!(
+                    hits.iter().all(|h| h.load(Ordering::SeqCst) == 1),
+                    "round {r}"
+                );
+                if r % 50 == 0 {
+                    std::thread::sleep(std::time::Duration::from_millis(2));
+                }
+            }
+        };
+        check(300);
+        std::thread::scope(|s| {
+            s.spawn(|| check(300));
+            check(300);
+        });
+    }
+
+    #[test]
+    fn a_panicking_worker_panics_the_caller() {
+        let r = std::panic::catch_unwind(|| {
+            team(2, |tid, _| {
+                if tid == 1 {
+                    panic!("worker fails");
+                }
+            })
+        });
+        assert!(r.is_err());
+        // The pool still works afterwards.
+        let n = AtomicU64::new(0);
+        team(2, |_, _| {
+            n.fetch_add(1, Ordering::SeqCst);
+        });
+        assert_eq!(n.load(Ordering::SeqCst), 2);
+    }
 }
