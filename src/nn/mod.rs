@@ -13,7 +13,8 @@
 //! activations, output features of weight gradients); the batch reduction of the weight
 //! gradient uses fixed 256-row blocks in order. So the bytes are the same for any thread
 //! count, any chunk size and any x86_64 CPU with FMA, and also for a build with AVX-512
-//! enabled (`-C target-cpu=x86-64-v4`), which only widens the vectors. No runtime CPU-feature
+//! enabled (`-C target-cpu=x86-64-v4`), which selects the 12 × 32 AVX-512 register tile at
+//! compile time (tested against the AVX2 tile byte for byte). No runtime CPU-feature
 //! dispatch; ELU's `expm1` is own fixed-operation code ([`kernels::expm1_nonpos`]).
 //! The crate's baseline is x86-64-v3 (AVX2 + FMA): `mul_add` is then one instruction.
 

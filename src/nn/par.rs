@@ -1,4 +1,5 @@
-//! A tiny fork-join team on `std::thread::scope` with a spinning barrier.
+//! A tiny fork-join team (a persistent worker pool, scoped threads as the fallback) with a
+//! spinning barrier.
 //!
 //! Threads only ever split *independent* outputs (rows of a product, or output features of a
 //! weight gradient), so the team size never changes a number.
