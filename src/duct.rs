@@ -379,8 +379,10 @@ impl Duct {
         };
         // (b) non-degenerate prisms, at the outer face of the wall solids.
         let outer = half + WALL_THICKNESS_M;
-        for i in 0..nseg {
-            let v = duct.prism_vertices(i, outer, 0.0);
+        // The wall solids' prisms, used by (b), (c) and the broad-phase bound.
+        let solid: Vec<Poly> = (0..nseg).map(|i| duct.poly(i, outer, 0.0)).collect();
+        for (i, sp) in solid.iter().enumerate() {
+            let v = sp.v;
             for k in 0..4 {
                 let gap = (v[k + 4] - v[k]).dot(duct.segments[i].dir);
                 if gap.is_nan() || gap <= 0.0 {
@@ -392,7 +394,6 @@ impl Duct {
         // Bounding spheres of both polytopes skip the separating-axis test for far pairs
         // (the test's answer is the same: disjoint spheres are separated).
         let free: Vec<Poly> = (0..nseg).map(|i| duct.poly(i, half, ext)).collect();
-        let solid: Vec<Poly> = (0..nseg).map(|i| duct.poly(i, outer, 0.0)).collect();
         let bound = |p: &Poly| {
             let c = p.v.iter().fold(Vec3::ZERO, |a, &v| a + v) * (1.0 / 8.0);
             let r = p.v.iter().map(|&v| (v - c).norm()).fold(0.0, f64::max);
@@ -415,11 +416,11 @@ impl Duct {
                 }
             }
         }
-        duct.wall_reach = (0..nseg)
-            .map(|i| {
-                let s = &duct.segments[i];
-                duct.prism_vertices(i, outer, 0.0)
-                    .iter()
+        duct.wall_reach = solid
+            .iter()
+            .zip(&duct.segments)
+            .map(|(sp, s)| {
+                sp.v.iter()
                     .map(|&p| point_segment_distance(p, s.start, s.end))
                     .fold(0.0, f64::max)
             })
