@@ -105,111 +105,111 @@ pub(crate) trait Lanes: Copy {
     unsafe fn select_pos(z: Self, e: Self) -> Self;
 }
 
+/// Implements [`Lanes`] for one register type from its intrinsics; the last argument is the
+/// body of `select_pos` over `(z, e)`.
+macro_rules! lanes_impl {
+    ($ty:ident, $n:literal, $zero:ident, $set1:ident, $load:ident, $store:ident, $add:ident,
+     $sub:ident, $mul:ident, $fma:ident, $max:ident, $cast_i:ident, $cast_f:ident,
+     $add_i:ident, $set1_i:ident, $sll:ident, |$z:ident, $e:ident| $select:block) => {
+        impl Lanes for std::arch::x86_64::$ty {
+            const N: usize = $n;
+            #[inline(always)]
+            unsafe fn zero() -> Self {
+                std::arch::x86_64::$zero()
+            }
+            #[inline(always)]
+            unsafe fn splat(x: f32) -> Self {
+                std::arch::x86_64::$set1(x)
+            }
+            #[inline(always)]
+            unsafe fn load(p: *const f32) -> Self {
+                std::arch::x86_64::$load(p)
+            }
+            #[inline(always)]
+            unsafe fn store(p: *mut f32, v: Self) {
+                std::arch::x86_64::$store(p, v)
+            }
+            #[inline(always)]
+            unsafe fn add(a: Self, b: Self) -> Self {
+                std::arch::x86_64::$add(a, b)
+            }
+            #[inline(always)]
+            unsafe fn sub(a: Self, b: Self) -> Self {
+                std::arch::x86_64::$sub(a, b)
+            }
+            #[inline(always)]
+            unsafe fn mul(a: Self, b: Self) -> Self {
+                std::arch::x86_64::$mul(a, b)
+            }
+            #[inline(always)]
+            unsafe fn fma(a: Self, b: Self, c: Self) -> Self {
+                std::arch::x86_64::$fma(a, b, c)
+            }
+            #[inline(always)]
+            unsafe fn max(a: Self, b: Self) -> Self {
+                std::arch::x86_64::$max(a, b)
+            }
+            #[inline(always)]
+            unsafe fn exp2_bits(t: Self, k: u32) -> Self {
+                use std::arch::x86_64::*;
+                $cast_f($sll::<23>($add_i($cast_i(t), $set1_i(k as i32))))
+            }
+            #[inline(always)]
+            unsafe fn select_pos($z: Self, $e: Self) -> Self {
+                use std::arch::x86_64::*;
+                $select
+            }
+        }
+    };
+}
+
 #[cfg(all(target_arch = "x86_64", target_feature = "fma"))]
-impl Lanes for std::arch::x86_64::__m256 {
-    const N: usize = 8;
-    #[inline(always)]
-    unsafe fn zero() -> Self {
-        std::arch::x86_64::_mm256_setzero_ps()
-    }
-    #[inline(always)]
-    unsafe fn splat(x: f32) -> Self {
-        std::arch::x86_64::_mm256_set1_ps(x)
-    }
-    #[inline(always)]
-    unsafe fn load(p: *const f32) -> Self {
-        std::arch::x86_64::_mm256_loadu_ps(p)
-    }
-    #[inline(always)]
-    unsafe fn store(p: *mut f32, v: Self) {
-        std::arch::x86_64::_mm256_storeu_ps(p, v)
-    }
-    #[inline(always)]
-    unsafe fn add(a: Self, b: Self) -> Self {
-        std::arch::x86_64::_mm256_add_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn sub(a: Self, b: Self) -> Self {
-        std::arch::x86_64::_mm256_sub_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn mul(a: Self, b: Self) -> Self {
-        std::arch::x86_64::_mm256_mul_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn fma(a: Self, b: Self, c: Self) -> Self {
-        std::arch::x86_64::_mm256_fmadd_ps(a, b, c)
-    }
-    #[inline(always)]
-    unsafe fn max(a: Self, b: Self) -> Self {
-        std::arch::x86_64::_mm256_max_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn exp2_bits(t: Self, k: u32) -> Self {
-        use std::arch::x86_64::*;
-        let i = _mm256_add_epi32(_mm256_castps_si256(t), _mm256_set1_epi32(k as i32));
-        _mm256_castsi256_ps(_mm256_slli_epi32::<23>(i))
-    }
-    #[inline(always)]
-    unsafe fn select_pos(z: Self, e: Self) -> Self {
-        use std::arch::x86_64::*;
+lanes_impl!(
+    __m256,
+    8,
+    _mm256_setzero_ps,
+    _mm256_set1_ps,
+    _mm256_loadu_ps,
+    _mm256_storeu_ps,
+    _mm256_add_ps,
+    _mm256_sub_ps,
+    _mm256_mul_ps,
+    _mm256_fmadd_ps,
+    _mm256_max_ps,
+    _mm256_castps_si256,
+    _mm256_castsi256_ps,
+    _mm256_add_epi32,
+    _mm256_set1_epi32,
+    _mm256_slli_epi32,
+    |z, e| {
         let m = _mm256_cmp_ps::<_CMP_GT_OQ>(z, _mm256_setzero_ps());
         _mm256_blendv_ps(e, z, m)
     }
-}
+);
 
 #[cfg(target_arch = "x86_64")]
-impl Lanes for std::arch::x86_64::__m512 {
-    const N: usize = 16;
-    #[inline(always)]
-    unsafe fn zero() -> Self {
-        std::arch::x86_64::_mm512_setzero_ps()
-    }
-    #[inline(always)]
-    unsafe fn splat(x: f32) -> Self {
-        std::arch::x86_64::_mm512_set1_ps(x)
-    }
-    #[inline(always)]
-    unsafe fn load(p: *const f32) -> Self {
-        std::arch::x86_64::_mm512_loadu_ps(p)
-    }
-    #[inline(always)]
-    unsafe fn store(p: *mut f32, v: Self) {
-        std::arch::x86_64::_mm512_storeu_ps(p, v)
-    }
-    #[inline(always)]
-    unsafe fn add(a: Self, b: Self) -> Self {
-        std::arch::x86_64::_mm512_add_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn sub(a: Self, b: Self) -> Self {
-        std::arch::x86_64::_mm512_sub_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn mul(a: Self, b: Self) -> Self {
-        std::arch::x86_64::_mm512_mul_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn fma(a: Self, b: Self, c: Self) -> Self {
-        std::arch::x86_64::_mm512_fmadd_ps(a, b, c)
-    }
-    #[inline(always)]
-    unsafe fn max(a: Self, b: Self) -> Self {
-        std::arch::x86_64::_mm512_max_ps(a, b)
-    }
-    #[inline(always)]
-    unsafe fn exp2_bits(t: Self, k: u32) -> Self {
-        use std::arch::x86_64::*;
-        let i = _mm512_add_epi32(_mm512_castps_si512(t), _mm512_set1_epi32(k as i32));
-        _mm512_castsi512_ps(_mm512_slli_epi32::<23>(i))
-    }
-    #[inline(always)]
-    unsafe fn select_pos(z: Self, e: Self) -> Self {
-        use std::arch::x86_64::*;
+lanes_impl!(
+    __m512,
+    16,
+    _mm512_setzero_ps,
+    _mm512_set1_ps,
+    _mm512_loadu_ps,
+    _mm512_storeu_ps,
+    _mm512_add_ps,
+    _mm512_sub_ps,
+    _mm512_mul_ps,
+    _mm512_fmadd_ps,
+    _mm512_max_ps,
+    _mm512_castps_si512,
+    _mm512_castsi512_ps,
+    _mm512_add_epi32,
+    _mm512_set1_epi32,
+    _mm512_slli_epi32,
+    |z, e| {
         let m = _mm512_cmp_ps_mask::<_CMP_GT_OQ>(z, _mm512_setzero_ps());
         _mm512_mask_blend_ps(m, e, z)
     }
-}
+);
 
 /// ELU of a vector: exactly the operations of [`expm1_nonpos`] and [`elu_inplace`] per lane
 /// (the clamp at −20 as `max(−20, z)`, which keeps NaN), so the same bits.
