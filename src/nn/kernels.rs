@@ -529,8 +529,8 @@ pub(crate) unsafe fn gemm_elu(
     gemm_with::<NativeTile>(m, n, k, a, b, c, init, true, s)
 }
 
-/// [`gemm`] with the AVX-512 tile, for tests and `bench nn` on CPUs that have AVX-512 (the
-/// caller checks): it must give the same bytes as [`gemm`].
+/// [`gemm`] with the AVX-512 tile, for the test that checks it gives the same bytes as this
+/// build's tile (on CPUs that have AVX-512; the caller checks).
 ///
 /// # Safety
 /// As [`gemm`]; the CPU must support AVX-512F.
@@ -733,21 +733,11 @@ pub fn expm1_nonpos(x: f32) -> f32 {
     two_n.mul_add(p, two_n - 1.0)
 }
 
-/// ELU with α = 1, in place: `x > 0 ? x : expm1(x)`.
+/// ELU with α = 1, in place: `x > 0 ? x : expm1(x)` (the operations the tiles' fused ELU
+/// repeats).
 pub fn elu_inplace(xs: &mut [f32]) {
-    let mut chunks = xs.chunks_exact_mut(8);
-    for c in &mut chunks {
-        let c: &mut [f32; 8] = c.try_into().unwrap();
-        for x in c.iter_mut() {
-            let z = *x;
-            let zn = if z > 0.0 { 0.0 } else { z };
-            let e = expm1_nonpos(zn);
-            *x = if z > 0.0 { z } else { e };
-        }
-    }
-    for x in chunks.into_remainder() {
-        let z = *x;
-        *x = if z > 0.0 { z } else { expm1_nonpos(z) };
+    for x in xs.iter_mut() {
+        *x = elu1(*x);
     }
 }
 
