@@ -89,20 +89,24 @@ pub struct TrajRow {
     pub event: Event,
 }
 
-/// The header of `trajectories.csv`.
+/// The header of `trajectories.csv` (its last two columns, `spec_hash, crate_version`, are
+/// written by [`TrajRow::csv`] from its argument).
 pub fn traj_header() -> String {
     let mut h = String::from("episode,t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,a0,a1,a2,a3");
     for n in TERM_NAMES {
         h.push(',');
         h.push_str(n);
     }
-    h.push_str(",waypoint_index,deviation_m,event\n");
+    h.push_str(",waypoint_index,deviation_m,event,");
+    h.push_str(crate::io::PROVENANCE_HEADER);
+    h.push('\n');
     h
 }
 
 impl TrajRow {
-    /// The CSV line (with newline); floats `{:.6}`.
-    pub fn csv(&self) -> String {
+    /// The CSV line (with newline); floats `{:.6}`; `provenance` is [`crate::io::provenance`]'s
+    /// cells for the run's spec.
+    pub fn csv(&self, provenance: &str) -> String {
         let d = &self.state;
         let mut v: Vec<String> = vec![self.episode.to_string(), crate::io::fixed(self.t, 2)];
         for x in [
@@ -116,6 +120,7 @@ impl TrajRow {
         v.push(self.waypoint_index.to_string());
         v.push(f6(self.deviation_m));
         v.push(self.event.as_str().to_string());
+        v.push(provenance.to_string());
         let mut s = v.join(",");
         s.push('\n');
         s
@@ -241,7 +246,8 @@ impl Metrics {
         }
     }
 
-    /// CSV header of the metrics columns (without `checkpoint, env_steps`), ending in `spec_hash`.
+    /// CSV header of the metrics columns (without `checkpoint, env_steps`), ending in
+    /// `spec_hash, crate_version`.
     pub fn header() -> String {
         let mut h = String::from(
             "avg_reward,avg_waypoints_passed,waypoints_total,avg_collisions,finish_rate,avg_deviation_m,max_deviation_m",
@@ -250,7 +256,8 @@ impl Metrics {
             h.push_str(",term_");
             h.push_str(n);
         }
-        h.push_str(",spec_hash");
+        h.push(',');
+        h.push_str(crate::io::PROVENANCE_HEADER);
         h
     }
 
@@ -266,7 +273,7 @@ impl Metrics {
             f6(self.max_deviation_m),
         ];
         v.extend(self.terms.iter().map(|&t| f6(t)));
-        v.push(spec_hash.to_string());
+        v.push(crate::io::provenance(spec_hash));
         v.join(",")
     }
 }

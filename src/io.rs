@@ -21,6 +21,18 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     Ok(())
 }
 
+/// The crate version every output file carries (SPEC §2), e.g. `0.1.0`.
+pub const CRATE_VERSION: &str = env!("CARGO_PKG_VERSION");
+
+/// The header cells every output CSV ends with (SPEC §2: what produced the file).
+pub const PROVENANCE_HEADER: &str = "spec_hash,crate_version";
+
+/// The cells under [`PROVENANCE_HEADER`]: `spec_hash` (the spec's content hash, or `none` for
+/// runs without a spec, such as the test envs) and [`CRATE_VERSION`]; no leading comma.
+pub fn provenance(spec_hash: &str) -> String {
+    format!("{spec_hash},{CRATE_VERSION}")
+}
+
 /// Reads a whole file as UTF-8.
 pub fn read_to_string(path: &Path) -> Result<String> {
     std::fs::read_to_string(path).map_err(|source| Error::Read {

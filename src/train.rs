@@ -3,8 +3,9 @@
 //! Files written under `out_dir` (every write atomic, via [`write_atomic`]):
 //!
 //! * `train.csv` — one row per update: `update, env_steps, mean_return, episodes, policy_loss,
-//!   value_loss, entropy_loss, kl, learning_rate, std` (see [`UpdateStats`]; `mean_return` and
-//!   `std` with [`f6`], losses, KL and learning rate with [`e9`]).
+//!   value_loss, entropy_loss, kl, learning_rate, std, spec_hash, crate_version` (see
+//!   [`UpdateStats`]; `mean_return` and `std` with [`f6`], losses, KL and learning rate with
+//!   [`e9`]; the last two from [`TrainOptions::spec_hash`] and [`crate::io::CRATE_VERSION`]).
 //! * `checkpoints.csv` — one row per checkpoint: `checkpoint, env_steps`, then the evaluator's
 //!   columns in the order it returns them. `checkpoint` is the update index k.
 //! * `ckpt-<k>.policy` — the deterministic mean-action [`MeanPolicy`] (load with
@@ -14,8 +15,8 @@
 //!   states and episode counters, and the text of `train.csv` and `checkpoints.csv` up to
 //!   update k. Noise and shuffle
 //!   streams are addressed by update index, so no stream position needs storing.
-//! * `timing.csv` — per update: wall-clock seconds and env steps/s (the only file that
-//!   differs between identical runs).
+//! * `timing.csv` — per update: wall-clock seconds and env steps/s, then `spec_hash,
+//!   crate_version` (the only file that differs between identical runs).
 //! * `done` — written last; its presence marks a complete run ([`is_complete`]).
 //!
 //! Same env + config + seed ⇒ the same bytes in every file but `timing.csv`, for any thread
@@ -24,7 +25,7 @@
 use crate::batch::VecEnv;
 use crate::env::Env;
 use crate::error::{Error, Result};
-use crate::io::{e9, f6, write_atomic};
+use crate::io::{e9, f6, write_atomic, PROVENANCE_HEADER};
 use crate::policy::MeanPolicy;
 use crate::ppo::codec::{get_value, put_value, Reader, Writer};
 use crate::ppo::{PpoConfig, PpoLearner, UpdateStats};
@@ -34,10 +35,10 @@ use std::time::Instant;
 /// Magic of `ckpt-<k>.state`.
 pub const STATE_MAGIC: &[u8; 8] = b"DBPPOST1";
 
-/// Header of `train.csv`.
+/// Header of `train.csv` before its provenance columns ([`crate::io::PROVENANCE_HEADER`]).
 pub const TRAIN_HEADER: &str =
     "update,env_steps,mean_return,episodes,policy_loss,value_loss,entropy_loss,kl,learning_rate,std";
-/// Header of `timing.csv`.
+/// Header of `timing.csv` before its provenance columns.
 pub const TIMING_HEADER: &str = "update,env_steps,rollout_s,learn_s,update_s,env_steps_per_s";
 
 /// How to run.
@@ -55,10 +56,13 @@ pub struct TrainOptions {
     /// Test hook: return after this update as a killed process would (no `done` marker,
     /// rows after the last checkpoint already written).
     pub stop_after_update: Option<u32>,
+    /// The spec's content hash, written into the `spec_hash` column of `train.csv` and
+    /// `timing.csv` (SPEC §2) beside the crate version; `none` by default (runs without a spec).
+    pub spec_hash: String,
 }
 
 impl TrainOptions {
-    /// Defaults: 1 thread, no resume, no progress bar, no stop.
+    /// Defaults: 1 thread, no resume, no progress bar, no stop, spec hash `none`.
     pub fn new(out_dir: impl Into<PathBuf>) -> Self {
         TrainOptions {
             out_dir: out_dir.into(),
@@ -66,6 +70,7 @@ impl TrainOptions {
             resume: false,
             progress: false,
             stop_after_update: None,
+            spec_hash: "none".into(),
         }
     }
 }
@@ -150,9 +155,9 @@ struct Texts {
     timing: String,
 }
 
-fn train_row(s: &UpdateStats) -> String {
+fn train_row(s: &UpdateStats, prov: &str) -> String {
     format!(
-        "{},{},{},{},{},{},{},{},{},{}\n",
+        "{},{},{},{},{},{},{},{},{},{},{prov}\n",
         s.update,
         s.env_steps,
         f6(s.mean_return),
@@ -223,7 +228,7 @@ fn load_state<E: Env>(
     // timing.csv is not part of the state (it differs between runs): keep what is on disk up
     // to update k.
     let old = std::fs::read_to_string(path.with_file_name("timing.csv")).unwrap_or_default();
-    let mut timing = format!("{TIMING_HEADER}\n");
+    let mut timing = format!("{TIMING_HEADER},{PROVENANCE_HEADER}\n");
     for line in old.lines().skip(1) {
         match line.split(',').next().and_then(|u| u.parse::<u32>().ok()) {
             Some(u) if u <= k => {
@@ -263,10 +268,11 @@ pub fn train_ppo<E: Env>(
     let mut learner = PpoLearner::new(cfg, env.obs_dim(), env.act_dim(), seed);
     learner.set_threads(opts.threads);
     let mut venv = VecEnv::new(env, cfg.num_envs as usize, seed, opts.threads);
+    let prov = crate::io::provenance(&opts.spec_hash);
     let mut texts = Texts {
-        train: format!("{TRAIN_HEADER}\n"),
+        train: format!("{TRAIN_HEADER},{PROVENANCE_HEADER}\n"),
         checkpoints: String::new(),
-        timing: format!("{TIMING_HEADER}\n"),
+        timing: format!("{TIMING_HEADER},{PROVENANCE_HEADER}\n"),
     };
     let mut resumed_from = None;
     if let Some(&k) = existing.last() {
@@ -302,10 +308,10 @@ pub fn train_ppo<E: Env>(
         let t0 = Instant::now();
         let stats = learner.update(&mut venv);
         let secs = t0.elapsed().as_secs_f64();
-        texts.train.push_str(&train_row(&stats));
+        texts.train.push_str(&train_row(&stats, &prov));
         let batch = cfg.rollout_steps as f64 * cfg.num_envs as f64;
         texts.timing.push_str(&format!(
-            "{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{prov}\n",
             u,
             stats.env_steps,
             f6(stats.rollout_s),

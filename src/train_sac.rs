@@ -8,7 +8,8 @@
 //!   gradient steps (`nan` if none ran); `alpha`, `learning_rate` (the rate of the next
 //!   gradient step) and `std` are the values at the row's timestep; `mean_return` is the mean
 //!   undiscounted return of the training episodes that ended in the interval (the previous
-//!   value when none did, `nan` before the first).
+//!   value when none did, `nan` before the first); then `spec_hash, crate_version`
+//!   ([`TrainOptions::spec_hash`]).
 //! * `checkpoints.csv` — `checkpoint, env_steps`, then the evaluator's columns; `checkpoint`
 //!   is the timestep k (vector env steps, skrl's `agent_<k>.pt` numbering).
 //! * `ckpt-<k>.policy` — the mean-action [`crate::policy::MeanPolicy`] (no scaler; `tanh` with
@@ -20,7 +21,8 @@
 //!   states and episode counters, the partial `train.csv` interval, and the CSV texts. Only
 //!   the newest `keep_states` state files are kept (0 = all).
 //! * `timing.csv` — per `train.csv` row: wall-clock seconds, env steps/s and gradient
-//!   steps/s (the only file that differs between identical runs).
+//!   steps/s, then `spec_hash, crate_version` (the only file that differs between identical
+//!   runs).
 //! * `done` — written last ([`is_complete`]).
 //!
 //! All randomness is addressed by timestep or gradient-step index ([`crate::sac::learner`]),
@@ -33,7 +35,7 @@
 use crate::batch::VecEnv;
 use crate::env::Env;
 use crate::error::{Error, Result};
-use crate::io::{e9, f6, write_atomic};
+use crate::io::{e9, f6, write_atomic, PROVENANCE_HEADER};
 use crate::ppo::codec::{get_value, put_value, Reader, Writer};
 use crate::sac::{ReplayBuffer, SacConfig, SacLearner, TimestepStats};
 pub use crate::train::{checkpoint_path, checkpoints_in, is_complete, Evaluator, TrainOptions};
@@ -43,9 +45,9 @@ use std::time::Instant;
 /// Magic of a SAC `ckpt-<k>.state`.
 pub const STATE_MAGIC: &[u8; 8] = b"DBSACST1";
 
-/// Header of `train.csv`.
+/// Header of `train.csv` before its provenance columns ([`crate::io::PROVENANCE_HEADER`]).
 pub const TRAIN_HEADER: &str = "timestep,env_steps,mean_return,episodes,critic_loss,actor_loss,entropy_loss,alpha,q_mean,learning_rate,std";
-/// Header of `timing.csv`.
+/// Header of `timing.csv` before its provenance columns.
 pub const TIMING_HEADER: &str = "timestep,env_steps,interval_s,env_steps_per_s,grad_steps_per_s";
 
 /// What a call to [`train_sac`] did.
@@ -86,7 +88,7 @@ impl Interval {
             self.q += g.q_mean;
         }
     }
-    fn row(&mut self, t: u64, num_envs: u64, l: &SacLearner) -> String {
+    fn row(&mut self, t: u64, num_envs: u64, l: &SacLearner, prov: &str) -> String {
         if self.episodes > 0 {
             self.last_mean_return = self.return_sum / self.episodes as f64;
         }
@@ -99,7 +101,7 @@ impl Interval {
             }
         };
         let row = format!(
-            "{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{},{},{},{},{},{},{},{},{},{},{},{prov}\n",
             t,
             t * num_envs,
             f6(self.last_mean_return),
@@ -213,7 +215,7 @@ impl<E: Env> Run<'_, '_, E> {
         r.end()?;
         // timing.csv is not part of the state: keep what is on disk up to timestep k.
         let old = std::fs::read_to_string(self.dir.join("timing.csv")).unwrap_or_default();
-        let mut timing = format!("{TIMING_HEADER}\n");
+        let mut timing = format!("{TIMING_HEADER},{PROVENANCE_HEADER}\n");
         for line in old.lines().skip(1) {
             if let Some(t) = line.split(',').next().and_then(|u| u.parse::<u64>().ok()) {
                 if t <= k {
@@ -298,6 +300,7 @@ pub fn train_sac<E: Env>(
         });
     };
     let n = cfg.num_envs as usize;
+    let prov = crate::io::provenance(&opts.spec_hash);
     let mut learner = SacLearner::new(cfg, env.obs_dim(), env.act_dim(), seed);
     learner.set_threads(opts.threads);
     let mut run = Run {
@@ -309,9 +312,9 @@ pub fn train_sac<E: Env>(
             ..Interval::default()
         },
         texts: Texts {
-            train: format!("{TRAIN_HEADER}\n"),
+            train: format!("{TRAIN_HEADER},{PROVENANCE_HEADER}\n"),
             checkpoints: String::new(),
-            timing: format!("{TIMING_HEADER}\n"),
+            timing: format!("{TIMING_HEADER},{PROVENANCE_HEADER}\n"),
         },
         dir,
     };
@@ -350,11 +353,11 @@ pub fn train_sac<E: Env>(
         int_steps += 1;
         int_grads += s.grads.len() as u64;
         if t % cfg.log_interval == 0 || t == cfg.timesteps {
-            let row = run.interval.row(t, n as u64, &run.learner);
+            let row = run.interval.row(t, n as u64, &run.learner, &prov);
             run.texts.train.push_str(&row);
             let secs = t_int.elapsed().as_secs_f64().max(1e-9);
             run.texts.timing.push_str(&format!(
-                "{},{},{},{},{}\n",
+                "{},{},{},{},{},{prov}\n",
                 t,
                 t * n as u64,
                 f6(secs),

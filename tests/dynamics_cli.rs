@@ -82,15 +82,20 @@ fn output_has_the_documented_header_and_one_row_per_step_plus_t0() {
     let lines: Vec<&str> = text.lines().collect();
     assert_eq!(
         lines[0],
-        "t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3"
+        "t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3,spec_hash,crate_version"
     );
     assert_eq!(lines.len(), 1 + 201);
     assert!(lines[1].starts_with("0.0000000000000000e0,0.0000000000000000e0,"));
-    assert!(lines.iter().skip(1).all(|l| l.split(',').count() == 18));
+    assert!(lines.iter().skip(1).all(|l| l.split(',').count() == 20));
+    // Every row ends with the spec's hash and the crate version (SPEC §2).
+    let spec = ductbench::spec::Spec::load(&data("euler.toml")).unwrap();
+    let tail = format!(",{},{}", spec.hash(), env!("CARGO_PKG_VERSION"));
+    assert!(lines.iter().skip(1).all(|l| l.ends_with(&tail)));
     // Row 5's action (1.5, -1.2, 0, 1) is clipped: rotors at 1.8, 0.2, 1.0, 1.8 ω_hover.
     let rpm: Vec<f64> = lines[6]
         .split(',')
         .skip(14)
+        .take(4)
         .map(|x| x.parse().unwrap())
         .collect();
     let hover = 14468.429183500699;
@@ -119,7 +124,7 @@ fn an_output_row_round_trips_as_init_state() {
         &init,
         format!(
             "x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3\n{}\n",
-            row[1..].join(",")
+            row[1..18].join(",")
         ),
     )
     .unwrap();

@@ -12,10 +12,12 @@
 //! - walls (optional, used only with `dynamics.wall_effect = true`): header
 //!   `px,py,pz,nx,ny,nz`, one plane per row (a point and the normal pointing into free space),
 //!   held fixed for the whole replay.
-//! - output: header `t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3`; the first row
-//!   is the initial state at t = 0, then one row after each control step (N actions → N + 1
-//!   rows). Every number is printed as `{:.16e}` (17 significant digits, so every f64
-//!   round-trips exactly: a row can be fed back as an init state), `-0` as `0`.
+//! - output: header `t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3,spec_hash,
+//!   crate_version`; the first row is the initial state at t = 0, then one row after each
+//!   control step (N actions → N + 1 rows). Every number is printed as `{:.16e}` (17
+//!   significant digits, so every f64 round-trips exactly: a row's state columns can be fed
+//!   back as an init state), `-0` as `0`; the last two columns name what produced the file
+//!   (SPEC §2).
 
 use crate::dynamics::{Model, State, WallPlane};
 use crate::error::{Error, Result};
@@ -29,7 +31,8 @@ use std::path::{Path, PathBuf};
 #[command(
     after_help = "Output columns: t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3 \
 (SI units, world frame with z up for position and velocity, body frame for angular velocity, \
-quaternion w first rotating body vectors into the world frame, rotor speeds in rpm). The first \
+quaternion w first rotating body vectors into the world frame, rotor speeds in rpm), then \
+spec_hash,crate_version (the spec's content hash and the ductbench version). The first \
 row is the initial state at t = 0, then one row per action. Numbers are printed with 17 \
 significant digits ({:.16e}), so they round-trip exactly."
 )]
@@ -59,7 +62,8 @@ const INIT_COLS: [&str; 17] = [
     "rpm2", "rpm3",
 ];
 const WALL_COLS: [&str; 6] = ["px", "py", "pz", "nx", "ny", "nz"];
-const OUT_HEADER: &str = "t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3";
+const OUT_HEADER: &str =
+    "t,x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz,rpm0,rpm1,rpm2,rpm3,spec_hash,crate_version";
 
 /// Runs `ductbench dynamics`.
 pub fn run(args: DynamicsArgs) -> Result<()> {
@@ -78,10 +82,11 @@ pub fn run(args: DynamicsArgs) -> Result<()> {
     let mut out = String::with_capacity(64 + (actions.len() + 1) * 18 * 24);
     out.push_str(OUT_HEADER);
     out.push('\n');
-    write_row(&mut out, 0.0, &state);
+    let prov = crate::io::provenance(&spec.hash());
+    write_row(&mut out, 0.0, &state, &prov);
     for (k, a) in actions.iter().enumerate() {
         state = model.step(state, model.action_to_rpm(*a), &walls);
-        write_row(&mut out, (k + 1) as f64 * dt, &state);
+        write_row(&mut out, (k + 1) as f64 * dt, &state, &prov);
     }
     crate::io::write_atomic(&args.out, out.as_bytes())?;
     println!(
@@ -107,7 +112,7 @@ fn e16(out: &mut String, x: f64) {
     }
 }
 
-fn write_row(out: &mut String, t: f64, s: &State) {
+fn write_row(out: &mut String, t: f64, s: &State, prov: &str) {
     let vals = [
         t, s.p.x, s.p.y, s.p.z, s.q.w, s.q.x, s.q.y, s.q.z, s.v.x, s.v.y, s.v.z, s.w.x, s.w.y,
         s.w.z, s.rpm[0], s.rpm[1], s.rpm[2], s.rpm[3],
@@ -118,6 +123,8 @@ fn write_row(out: &mut String, t: f64, s: &State) {
         }
         e16(out, *v);
     }
+    out.push(',');
+    out.push_str(prov);
     out.push('\n');
 }
 

@@ -113,8 +113,9 @@ pub fn fly_to_dir(
     json.push('\n');
 
     let mut traj = traj_header();
+    let prov = crate::io::provenance(&hash);
     for r in &rows {
-        traj.push_str(&r.csv());
+        traj.push_str(&r.csv(&prov));
     }
     let svg = best_episode_svg(
         &env,

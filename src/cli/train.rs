@@ -68,6 +68,7 @@ pub fn train_spec(
     opts.threads = threads;
     opts.resume = resume;
     opts.progress = progress;
+    opts.spec_hash = spec.hash();
     match spec.algo {
         Algo::Ppo => {
             let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, seed);
