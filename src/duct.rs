@@ -128,6 +128,10 @@ impl DuctSpec {
 /// flags a drone whose centre has left the free space, so walls cannot be tunnelled through).
 pub const WALL_THICKNESS_M: f64 = 0.01;
 
+/// Margin of the generator's skip tests, m: a bound must clear its threshold by this much
+/// (≫ the ≈1e-15 m rounding of the bound) before the exact test is skipped.
+const SKIP_MARGIN_M: f64 = 1e-9;
+
 /// The open ends' slabs extend this many `side_m` beyond the end planes (virtual cap there).
 pub const END_EXTENSION_FACTOR: f64 = 1.0;
 
@@ -156,6 +160,8 @@ pub struct Segment {
 #[derive(Clone, Copy, Debug)]
 struct Geom {
     s: Vec3,
+    /// End point (`s + d·len`, the segment's waypoint, bit for bit).
+    e: Vec3,
     d: Vec3,
     u: Vec3,
     w: Vec3,
@@ -185,6 +191,18 @@ pub struct ClosestPoint {
     pub arc_m: f64,
     /// Index of the segment holding `point` (first one on ties).
     pub segment: usize,
+}
+
+/// What one env step asks of the duct at a point, computed in one pass over the segments
+/// ([`Duct::probe`]); each field equals the result of its own query bit for bit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Probe {
+    /// [`Duct::closest_centerline`].
+    pub closest: ClosestPoint,
+    /// [`Duct::signed_distance`], m.
+    pub signed_distance: f64,
+    /// `locate(p) == Location::BeforeEntrance`.
+    pub before_entrance: bool,
 }
 
 /// Where a point is relative to the duct.
@@ -315,11 +333,19 @@ impl Duct {
         let nseg = segments.len();
         let half = 0.5 * side_m;
         let ext = END_EXTENSION_FACTOR * side_m;
-        // (a) centerline separation of non-adjacent segments.
+        // (a) centerline separation of non-adjacent segments. A pair whose bounding spheres
+        // (centre at the midpoint, radius half the length) are farther apart than `min_sep`
+        // plus a margin far above the rounding error cannot be rejected: skip its exact
+        // distance (same decisions, fewer divisions).
         let min_sep = sep_factor * side_m;
         for i in 0..nseg {
             for j in i + 2..nseg {
                 let (a, b) = (&segments[i], &segments[j]);
+                let mid = |s: &Segment| (s.start + s.end) * 0.5;
+                let gap = (mid(a) - mid(b)).norm() - 0.5 * (a.length_m + b.length_m);
+                if gap > min_sep + SKIP_MARGIN_M {
+                    continue;
+                }
                 let dist = segment_distance(a.start, a.end, b.start, b.end);
                 if dist < min_sep {
                     return Err(format!(
@@ -352,6 +378,7 @@ impl Duct {
             };
             geom.push(Geom {
                 s: s.start,
+                e: s.end,
                 d: s.dir,
                 u: s.u,
                 w: s.w,
@@ -394,10 +421,12 @@ impl Duct {
         // Bounding spheres of both polytopes skip the separating-axis test for far pairs
         // (the test's answer is the same: disjoint spheres are separated).
         let free: Vec<Poly> = (0..nseg).map(|i| duct.poly(i, half, ext)).collect();
+        // The largest norm is the root of the largest squared norm (`sqrt` is correctly rounded
+        // and monotonic), so one root per polytope gives the same radius.
         let bound = |p: &Poly| {
             let c = p.v.iter().fold(Vec3::ZERO, |a, &v| a + v) * (1.0 / 8.0);
-            let r = p.v.iter().map(|&v| (v - c).norm()).fold(0.0, f64::max);
-            (c, r)
+            let r2 = p.v.iter().map(|&v| (v - c).norm2()).fold(0.0, f64::max);
+            (c, r2.sqrt())
         };
         let fb: Vec<(Vec3, f64)> = free.iter().map(bound).collect();
         let sb: Vec<(Vec3, f64)> = solid.iter().map(bound).collect();
@@ -421,8 +450,9 @@ impl Duct {
             .zip(&duct.segments)
             .map(|(sp, s)| {
                 sp.v.iter()
-                    .map(|&p| point_segment_distance(p, s.start, s.end))
+                    .map(|&p| point_segment_distance2(p, s.start, s.end))
                     .fold(0.0, f64::max)
+                    .sqrt()
             })
             .collect();
         Ok(duct)
@@ -438,10 +468,28 @@ impl Duct {
                 prefetch_line(p.wrapping_add(off));
             }
         }
+        // What a step reads (the probe, the target's frame and waypoint) is all in `geom`.
         lines(&self.geom);
-        lines(&self.segments);
-        lines(&self.waypoints);
-        lines(&self.wall_reach);
+    }
+
+    /// Segment `i`'s frame `(start, dir, u, w)` (the [`Segment`] fields, read from the
+    /// step-query data so a step touches one array).
+    #[inline]
+    pub fn frame(&self, i: usize) -> (Vec3, Vec3, Vec3, Vec3) {
+        let g = &self.geom[i];
+        (g.s, g.d, g.u, g.w)
+    }
+
+    /// Waypoint `i` (`waypoints()[i]`, from the step-query data).
+    #[inline]
+    pub fn waypoint(&self, i: usize) -> Vec3 {
+        self.geom[i].e
+    }
+
+    /// Number of segments (= waypoints).
+    #[inline]
+    pub fn num_segments(&self) -> usize {
+        self.geom.len()
     }
 
     /// Side of the square cross-section R_d, m.
@@ -552,6 +600,64 @@ impl Duct {
             distance: best.sqrt(),
             arc_m: g.arc0 + bt,
             segment: bi,
+        }
+    }
+
+    /// [`closest_centerline`](Self::closest_centerline), [`signed_distance`](Self::signed_distance)
+    /// and whether [`locate`](Self::locate) says `BeforeEntrance`, in one pass over the
+    /// segments (each dot product computed once, in the same expression as the single
+    /// queries, so each result is theirs bit for bit). `p` must be finite (for a non-finite
+    /// point `before_entrance` may differ from `locate`'s answer).
+    #[inline]
+    pub fn probe(&self, p: Vec3) -> Probe {
+        let mut best = f64::INFINITY;
+        let mut bi = 0usize;
+        let mut bt = 0.0;
+        let mut sd = f64::NEG_INFINITY;
+        let mut inside = false;
+        for (i, g) in self.geom.iter().enumerate() {
+            let r = p - g.s;
+            let t = fmin(fmax(r.dot(g.d), 0.0), g.len);
+            let q = r - g.d * t;
+            let d2 = q.norm2();
+            let better = d2 < best;
+            best = if better { d2 } else { best };
+            bi = if better { i } else { bi };
+            bt = if better { t } else { bt };
+            let a = r.dot(g.u).abs();
+            let b = r.dot(g.w).abs();
+            let f_in = r.dot(g.m_in);
+            let f_out = r.dot(g.m_out) - g.c_out;
+            let lat0 = self.half - fmax(a, b);
+            let lat = fmin(fmin(lat0, f_in + g.cap_in), g.cap_out - f_out);
+            let in_slab = (f_in + g.ext_in >= 0.0) & (f_out <= g.ext_out);
+            sd = fmax(sd, if in_slab { lat } else { f64::NEG_INFINITY });
+            inside |= (lat0 >= 0.0) & (f_in >= 0.0) & (f_out <= 0.0);
+        }
+        let g = &self.geom[bi];
+        let closest = ClosestPoint {
+            point: g.s + g.d * bt,
+            distance: best.sqrt(),
+            arc_m: g.arc0 + bt,
+            segment: bi,
+        };
+        let signed_distance = if sd == f64::NEG_INFINITY {
+            -closest.distance - f64::MIN_POSITIVE
+        } else {
+            sd
+        };
+        let before_entrance = !inside && {
+            let first = &self.geom[0];
+            let r = p - first.s;
+            let f = r.dot(first.d);
+            self.half - r.dot(first.u).abs().max(r.dot(first.w).abs()) >= 0.0
+                && f < 0.0
+                && f >= -first.ext_in
+        };
+        Probe {
+            closest,
+            signed_distance,
+            before_entrance,
         }
     }
 
@@ -779,6 +885,12 @@ fn draw(spec: &DuctSpec, rng: &mut Stream, n: Vec3, d0: Vec3) -> Vec<Segment> {
 
 /// Euclidean distance from `p` to segment `[a, b]`.
 pub(crate) fn point_segment_distance(p: Vec3, a: Vec3, b: Vec3) -> f64 {
+    point_segment_distance2(p, a, b).sqrt()
+}
+
+/// Squared Euclidean distance from `p` to segment `[a, b]` (its root is
+/// [`point_segment_distance`], bit for bit).
+fn point_segment_distance2(p: Vec3, a: Vec3, b: Vec3) -> f64 {
     let ab = b - a;
     let l2 = ab.norm2();
     let t = if l2 > 0.0 {
@@ -786,7 +898,7 @@ pub(crate) fn point_segment_distance(p: Vec3, a: Vec3, b: Vec3) -> f64 {
     } else {
         0.0
     };
-    (p - (a + ab * t)).norm()
+    (p - (a + ab * t)).norm2()
 }
 
 /// Euclidean distance between segments `[p1, q1]` and `[p2, q2]` (Ericson, RTCD §5.1.9).

@@ -12,7 +12,7 @@
 //! clipped), `ω^B` (3, body rates × `ang_obs_scale`, clipped), `a_{t−1}` (4).
 
 use crate::collision::DroneShape;
-use crate::duct::{Duct, Location};
+use crate::duct::Duct;
 use crate::dynamics::{Model, State as DynState, WallPlane};
 use crate::env::{CollisionMode, Env, EpisodeKey, Step};
 use crate::math::{Quat, Vec3};
@@ -128,6 +128,8 @@ pub struct DuctFlight {
     cos_max_tilt: f64,
     inv_side: f64,
     dt: f64,
+    /// `shape.bounding_radius()` (the sphere test's radius), m.
+    bounding_radius: f64,
 }
 
 impl DuctFlight {
@@ -145,6 +147,11 @@ impl DuctFlight {
             cos_max_tilt: libm::cos(spec.env.max_tilt_deg.to_radians()),
             inv_side: 1.0 / spec.duct.side_m,
             dt: spec.dynamics.dt_s,
+            bounding_radius: DroneShape {
+                radius_m: spec.vehicle.collision_radius_m,
+                length_m: spec.vehicle.collision_length_m,
+            }
+            .bounding_radius(),
         }
     }
 
@@ -198,8 +205,8 @@ impl DuctFlight {
     /// The current target waypoint of `s` (the last one once finished).
     #[inline]
     pub fn target_point(&self, s: &FlightState) -> Vec3 {
-        let wps = self.duct(s).waypoints();
-        wps[(s.target as usize).min(wps.len() - 1)]
+        let duct = self.duct(s);
+        duct.waypoint((s.target as usize).min(duct.num_segments() - 1))
     }
 
     /// One step with the full breakdown (the [`Env::step`] of this env).
@@ -242,16 +249,16 @@ impl DuctFlight {
             }
         });
         let cmd = self.model.action_to_rpm(a);
-        let seg_i = (s.target as usize).min(duct.segments().len() - 1);
-        let seg = duct.segments()[seg_i];
+        let seg_i = (s.target as usize).min(duct.num_segments() - 1);
+        let (seg_start, seg_dir, seg_u, seg_w) = duct.frame(seg_i);
         let walls;
         let wall_slice: &[WallPlane] = if self.spec.dynamics.wall_effect {
             let h = 0.5 * duct.side_m();
             walls = [
-                WallPlane::new(seg.start + seg.u * h, -seg.u),
-                WallPlane::new(seg.start - seg.u * h, seg.u),
-                WallPlane::new(seg.start + seg.w * h, -seg.w),
-                WallPlane::new(seg.start - seg.w * h, seg.w),
+                WallPlane::new(seg_start + seg_u * h, -seg_u),
+                WallPlane::new(seg_start - seg_u * h, seg_u),
+                WallPlane::new(seg_start + seg_w * h, -seg_w),
+                WallPlane::new(seg_start - seg_w * h, seg_w),
             ];
             &walls
         } else {
@@ -259,13 +266,16 @@ impl DuctFlight {
         };
         let d0 = s.dynamics;
         let d1 = self.model.step(d0, cmd, wall_slice);
-        let wp = duct.waypoints()[seg_i];
+        let wp = duct.waypoint(seg_i);
         let env = &self.spec.env;
         let w = &self.weights;
 
         let finite = d1.is_finite();
         let p = d1.p;
-        let closest = duct.closest_centerline(p);
+        // One pass over the segments for the deviation, the entrance check and the sphere
+        // collision test (each the single query's value bit for bit; see `Duct::probe`).
+        let probe = duct.probe(p);
+        let closest = probe.closest;
         let to_wp0 = wp - d0.p;
         let dist0 = to_wp0.norm();
         let dir0 = if dist0 > 0.0 {
@@ -283,7 +293,7 @@ impl DuctFlight {
         } else {
             Vec3::ZERO
         };
-        let v_err = d1.v - seg.dir * env.target_speed_m_s;
+        let v_err = d1.v - seg_dir * env.target_speed_m_s;
         let da = [0, 1, 2, 3].map(|i| (a[i] - s.prev_action[i]) as f64);
 
         let mut r = [0.0; NUM_TERMS];
@@ -298,12 +308,14 @@ impl DuctFlight {
         let mut target = s.target;
         let mut event = Event::None;
         let mut terminated = false;
-        let violation = !finite
-            || up.z < self.cos_max_tilt
-            || matches!(duct.locate(p), Location::BeforeEntrance);
+        let violation = !finite || up.z < self.cos_max_tilt || probe.before_entrance;
+        let collided = || match env.collision {
+            CollisionMode::Sphere => probe.signed_distance <= self.bounding_radius,
+            CollisionMode::Exact => duct.collides(p, d1.q, &self.shape, env.collision),
+        };
         if violation {
             event = Event::Violation;
-        } else if duct.collides(p, d1.q, &self.shape, env.collision) {
+        } else if collided() {
             event = Event::Collision;
         }
         if event != Event::None {
@@ -313,7 +325,7 @@ impl DuctFlight {
             r[6] = w[6];
             target += 1;
             event = Event::Waypoint;
-            if target as usize == duct.waypoints().len() {
+            if target as usize == duct.num_segments() {
                 r[7] = w[7];
                 event = Event::Finish;
                 terminated = true;

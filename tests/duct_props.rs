@@ -228,6 +228,33 @@ proptest! {
             prop_assert!(c.distance <= best + 1e-12 && c.distance >= best - h);
         }
     }
+
+    /// The env's one-pass probe equals the three single queries bit for bit, near the walls,
+    /// across them, and near and behind the open ends (where `BeforeEntrance` is decided); the
+    /// step-query accessors equal the segment fields.
+    #[test]
+    fn probe_equals_the_single_queries(spec in spec_strategy(), seed in any::<u64>(), pick in any::<u64>()) {
+        let duct = gen(&spec, seed, 0);
+        let mut rng = stream(pick, Component::Test, 2, 0);
+        let first = duct.segments()[0];
+        for k in 0..64 {
+            let base = if k % 4 == 0 {
+                first.start - first.dir * rng.range(0.0, 1.5 * spec.side_m)
+            } else {
+                duct.centerline_point(rng.range(-0.2, duct.length_m() + 0.2)).0
+            };
+            let p = base + Vec3::new(rng.normal(), rng.normal(), rng.normal()) * (0.4 * spec.side_m);
+            let pr = duct.probe(p);
+            prop_assert_eq!(pr.closest, duct.closest_centerline(p));
+            prop_assert_eq!(pr.signed_distance.to_bits(), duct.signed_distance(p).to_bits());
+            prop_assert_eq!(pr.before_entrance, duct.locate(p) == Location::BeforeEntrance);
+        }
+        for (i, s) in duct.segments().iter().enumerate() {
+            prop_assert_eq!(duct.frame(i), (s.start, s.dir, s.u, s.w));
+            prop_assert_eq!(duct.waypoint(i), duct.waypoints()[i]);
+        }
+        prop_assert_eq!(duct.num_segments(), duct.segments().len());
+    }
 }
 
 proptest! {
