@@ -160,8 +160,6 @@ pub struct Segment {
 #[derive(Clone, Copy, Debug)]
 struct Geom {
     s: Vec3,
-    /// End point (`s + d·len`, the segment's waypoint, bit for bit).
-    e: Vec3,
     d: Vec3,
     u: Vec3,
     w: Vec3,
@@ -172,12 +170,20 @@ struct Geom {
     c_out: f64,
     len: f64,
     arc0: f64,
-    /// Slab tests: `f_in + ext_in >= 0`, `f_out − ext_out <= 0` (ext = E at open ends, else 0).
-    ext_in: f64,
-    ext_out: f64,
-    /// Caps: `min(lat, f_in + cap_in, cap_out − f_out)`; +∞ except at the open ends (E).
-    cap_in: f64,
-    cap_out: f64,
+}
+
+/// The open-end terms of segment `i` of `n` (`ext` = E): slab tests `f_in + ext_in >= 0`,
+/// `f_out − ext_out <= 0` (E at the open ends, else 0) and caps `min(lat, f_in + cap_in,
+/// cap_out − f_out)` (E at the open ends, else +∞). Derived, not stored: a step reads less.
+#[inline(always)]
+fn end_terms(i: usize, n: usize, ext: f64) -> (f64, f64, f64, f64) {
+    let (first, last) = (i == 0, i + 1 == n);
+    (
+        if first { ext } else { 0.0 },
+        if last { ext } else { 0.0 },
+        if first { ext } else { f64::INFINITY },
+        if last { ext } else { f64::INFINITY },
+    )
 }
 
 /// The closest centerline point to a query point.
@@ -248,6 +254,8 @@ pub enum GenerateError {
 pub struct Duct {
     side_m: f64,
     half: f64,
+    /// `END_EXTENSION_FACTOR × side_m`, m.
+    ext: f64,
     segments: Vec<Segment>,
     geom: Vec<Geom>,
     waypoints: Vec<Vec3>,
@@ -263,6 +271,7 @@ impl Clone for Duct {
         Duct {
             side_m: self.side_m,
             half: self.half,
+            ext: self.ext,
             segments: self.segments.clone(),
             geom: self.geom.clone(),
             waypoints: self.waypoints.clone(),
@@ -366,19 +375,8 @@ impl Duct {
             } else {
                 (s.dir + segments[i + 1].dir).normalize()
             };
-            let (ext_in, cap_in) = if i == 0 {
-                (ext, ext)
-            } else {
-                (0.0, f64::INFINITY)
-            };
-            let (ext_out, cap_out) = if i + 1 == nseg {
-                (ext, ext)
-            } else {
-                (0.0, f64::INFINITY)
-            };
             geom.push(Geom {
                 s: s.start,
-                e: s.end,
                 d: s.dir,
                 u: s.u,
                 w: s.w,
@@ -387,16 +385,13 @@ impl Duct {
                 c_out: (s.end - s.start).dot(m_out),
                 len: s.length_m,
                 arc0: s.arc_start_m,
-                ext_in,
-                ext_out,
-                cap_in,
-                cap_out,
             });
         }
         let waypoints = segments.iter().map(|s| s.end).collect();
         let mut duct = Duct {
             side_m,
             half,
+            ext,
             segments,
             geom,
             waypoints,
@@ -462,14 +457,18 @@ impl Duct {
     /// on any result.
     #[inline]
     pub fn prefetch(&self) {
-        fn lines<T>(v: &[T]) {
-            let (p, n) = (v.as_ptr() as *const u8, std::mem::size_of_val(v));
-            for off in (0..n).step_by(64) {
-                prefetch_line(p.wrapping_add(off));
-            }
-        }
-        // What a step reads (the probe, the target's frame and waypoint) is all in `geom`.
-        lines(&self.geom);
+        let (p, n) = self.query_data();
+        prefetch_lines(p, n);
+    }
+
+    /// Address and size in bytes of the data a step reads (the probe, the target's frame and
+    /// waypoint: all in one array), for prefetch hints.
+    #[inline]
+    pub fn query_data(&self) -> (*const u8, usize) {
+        (
+            self.geom.as_ptr() as *const u8,
+            std::mem::size_of_val(&self.geom[..]),
+        )
     }
 
     /// Segment `i`'s frame `(start, dir, u, w)` (the [`Segment`] fields, read from the
@@ -483,7 +482,9 @@ impl Duct {
     /// Waypoint `i` (`waypoints()[i]`, from the step-query data).
     #[inline]
     pub fn waypoint(&self, i: usize) -> Vec3 {
-        self.geom[i].e
+        // The generator's `end = start + dir·len`, recomputed: the same bits.
+        let g = &self.geom[i];
+        g.s + g.d * g.len
     }
 
     /// Number of segments (= waypoints).
@@ -615,7 +616,9 @@ impl Duct {
         let mut bt = 0.0;
         let mut sd = f64::NEG_INFINITY;
         let mut inside = false;
+        let n = self.geom.len();
         for (i, g) in self.geom.iter().enumerate() {
+            let (ext_in, ext_out, cap_in, cap_out) = end_terms(i, n, self.ext);
             let r = p - g.s;
             let t = fmin(fmax(r.dot(g.d), 0.0), g.len);
             let q = r - g.d * t;
@@ -629,8 +632,8 @@ impl Duct {
             let f_in = r.dot(g.m_in);
             let f_out = r.dot(g.m_out) - g.c_out;
             let lat0 = self.half - fmax(a, b);
-            let lat = fmin(fmin(lat0, f_in + g.cap_in), g.cap_out - f_out);
-            let in_slab = (f_in + g.ext_in >= 0.0) & (f_out <= g.ext_out);
+            let lat = fmin(fmin(lat0, f_in + cap_in), cap_out - f_out);
+            let in_slab = (f_in + ext_in >= 0.0) & (f_out <= ext_out);
             sd = fmax(sd, if in_slab { lat } else { f64::NEG_INFINITY });
             inside |= (lat0 >= 0.0) & (f_in >= 0.0) & (f_out <= 0.0);
         }
@@ -652,7 +655,7 @@ impl Duct {
             let f = r.dot(first.d);
             self.half - r.dot(first.u).abs().max(r.dot(first.w).abs()) >= 0.0
                 && f < 0.0
-                && f >= -first.ext_in
+                && f >= -self.ext
         };
         Probe {
             closest,
@@ -669,17 +672,16 @@ impl Duct {
     #[inline]
     pub fn signed_distance(&self, p: Vec3) -> f64 {
         let mut best = f64::NEG_INFINITY;
-        for g in &self.geom {
+        let n = self.geom.len();
+        for (i, g) in self.geom.iter().enumerate() {
+            let (ext_in, ext_out, cap_in, cap_out) = end_terms(i, n, self.ext);
             let r = p - g.s;
             let a = r.dot(g.u).abs();
             let b = r.dot(g.w).abs();
             let f_in = r.dot(g.m_in);
             let f_out = r.dot(g.m_out) - g.c_out;
-            let lat = fmin(
-                fmin(self.half - fmax(a, b), f_in + g.cap_in),
-                g.cap_out - f_out,
-            );
-            let in_slab = (f_in + g.ext_in >= 0.0) & (f_out <= g.ext_out);
+            let lat = fmin(fmin(self.half - fmax(a, b), f_in + cap_in), cap_out - f_out);
+            let in_slab = (f_in + ext_in >= 0.0) & (f_out <= ext_out);
             let v = if in_slab { lat } else { f64::NEG_INFINITY };
             best = fmax(best, v);
         }
@@ -718,7 +720,7 @@ impl Duct {
         let f = r.dot(first.d);
         if self.half - r.dot(first.u).abs().max(r.dot(first.w).abs()) >= 0.0
             && f < 0.0
-            && f >= -first.ext_in
+            && f >= -self.ext
         {
             return Location::BeforeEntrance;
         }
@@ -727,7 +729,7 @@ impl Duct {
         let f = r.dot(last.m_out) - last.c_out;
         if self.half - r.dot(last.u).abs().max(r.dot(last.w).abs()) >= 0.0
             && f > 0.0
-            && f <= last.ext_out
+            && f <= self.ext
         {
             return Location::PastExit;
         }
@@ -783,6 +785,18 @@ impl Duct {
         }
         o.push('\n');
         o
+    }
+}
+
+/// Prefetches the cache lines of `len` bytes from `p` (a hint; never faults).
+#[inline(always)]
+pub(crate) fn prefetch_lines(p: *const u8, len: usize) {
+    let start = p as usize & !63;
+    let end = p as usize + len;
+    let mut a = start;
+    while a < end {
+        prefetch_line(a as *const u8);
+        a += 64;
     }
 }
 
@@ -850,7 +864,10 @@ fn draw(spec: &DuctSpec, rng: &mut Stream, n: Vec3, d0: Vec3) -> Vec<Segment> {
                     break t;
                 }
             };
-            let (d1, u1) = (d.rotate_about(k, turn), u.rotate_about(k, turn));
+            // `libm::sincos` returns `libm::sin`'s and `libm::cos`'s values (same reduction
+            // and kernels; tested), so this is Rodrigues' `rotate_about` bit for bit.
+            let (s, c) = libm::sincos(turn);
+            let d1 = d.rotate_about_sc(k, s, c);
             match spec.axis {
                 TurnAxis::Plane => {
                     // Re-project so planar ducts stay in their plane to rounding.
@@ -859,6 +876,7 @@ fn draw(spec: &DuctSpec, rng: &mut Stream, n: Vec3, d0: Vec3) -> Vec<Segment> {
                     u = w.cross(d);
                 }
                 TurnAxis::Random => {
+                    let u1 = u.rotate_about_sc(k, s, c);
                     d = d1.normalize();
                     u = (u1 - d * u1.dot(d)).normalize();
                     w = d.cross(u);

@@ -78,7 +78,12 @@ pub type Terms = [f64; NUM_TERMS];
 /// The per-episode duct, generated on first use from the state's key (so a deserialised
 /// state regenerates it) and shared by cheap `Arc` clones.
 #[derive(Clone, Debug, Default)]
-pub struct DuctCell(OnceLock<Arc<Duct>>);
+pub struct DuctCell {
+    duct: OnceLock<Arc<Duct>>,
+    /// Address and length in bytes of the duct's step-query data, so a batch can prefetch it
+    /// without first loading the duct (0: unknown, e.g. a deserialised state). A hint only.
+    hint: (usize, usize),
+}
 
 /// The state of one duct-flight episode.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -179,7 +184,7 @@ impl DuctFlight {
     /// The duct of state `s`.
     #[inline]
     pub fn duct<'a>(&self, s: &'a FlightState) -> &'a Arc<Duct> {
-        s.duct.0.get_or_init(|| Arc::new(self.duct_for(&s.key)))
+        s.duct.duct.get_or_init(|| Arc::new(self.duct_for(&s.key)))
     }
 
     /// The start state in duct `duct` for `key`: at rest on the centerline `start_offset_m`
@@ -190,8 +195,12 @@ impl DuctFlight {
         let yaw = libm::atan2(s0.dir.y, s0.dir.x);
         let mut d = DynState::at_rest(p, &self.spec.vehicle);
         d.q = Quat::from_axis_angle(Vec3::Z, yaw);
-        let cell = DuctCell::default();
-        let _ = cell.0.set(duct);
+        let (p, n) = duct.query_data();
+        let cell = DuctCell {
+            duct: OnceLock::new(),
+            hint: (p as usize, n),
+        };
+        let _ = cell.duct.set(duct);
         FlightState {
             key,
             dynamics: d,
@@ -424,12 +433,21 @@ impl Env for DuctFlight {
     }
 
     fn prefetch(&self, s: &FlightState, deep: bool) {
-        if let Some(d) = s.duct.0.get() {
-            if deep {
-                d.prefetch();
-            } else {
-                crate::duct::prefetch_line(Arc::as_ptr(d) as *const u8);
+        let (addr, len) = s.duct.hint;
+        match s.duct.duct.get() {
+            // Everything at once: the duct's header and (from the hint, no dependent load)
+            // its query data.
+            Some(d) if !deep && addr != 0 => {
+                let head = Arc::as_ptr(d) as *const u8;
+                crate::duct::prefetch_line(head);
+                crate::duct::prefetch_line(head.wrapping_add(64));
+                crate::duct::prefetch_lines(addr as *const u8, len);
             }
+            Some(_) if addr != 0 => {}
+            // No hint: the header first, then through it.
+            Some(d) if deep => d.prefetch(),
+            Some(d) => crate::duct::prefetch_line(Arc::as_ptr(d) as *const u8),
+            None => {}
         }
     }
 }

@@ -108,7 +108,12 @@ impl Vec3 {
     /// Rodrigues' rotation (paper Eq. 4) of `self` about unit axis `k` by `theta` radians:
     /// v cosθ + (k × v) sinθ + k (k·v)(1 − cosθ).
     pub fn rotate_about(self, k: Vec3, theta: f64) -> Vec3 {
-        let (s, c) = (libm::sin(theta), libm::cos(theta));
+        self.rotate_about_sc(k, libm::sin(theta), libm::cos(theta))
+    }
+    /// [`rotate_about`](Self::rotate_about) with `sin θ`, `cos θ` given (to rotate several
+    /// vectors by one angle with one evaluation of each).
+    #[inline]
+    pub fn rotate_about_sc(self, k: Vec3, s: f64, c: f64) -> Vec3 {
         self * c + k.cross(self) * s + k * (k.dot(self) * (1.0 - c))
     }
 }
@@ -277,5 +282,39 @@ mod tests {
         assert!(r.norm() < 1e-15);
         let back = q.inverse_rotate(q.rotate(v)) - v;
         assert!(back.norm() < 1e-15);
+    }
+
+    /// The duct generator and the attitude map rely on `libm::sincos` giving `libm::sin`'s and
+    /// `libm::cos`'s bits: checked over turn-sized angles, a wide range, and the special values.
+    #[test]
+    fn sincos_is_sin_and_cos_bit_for_bit() {
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let check = |t: f64| {
+            let (s, c) = libm::sincos(t);
+            assert_eq!(s.to_bits(), libm::sin(t).to_bits(), "sin {t:e}");
+            assert_eq!(c.to_bits(), libm::cos(t).to_bits(), "cos {t:e}");
+        };
+        for i in 0..200_000u32 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let u = (x >> 11) as f64 / (1u64 << 53) as f64;
+            let scale = [1.6, 3.2, 100.0, 1e-8][i as usize % 4];
+            check((2.0 * u - 1.0) * scale);
+        }
+        for t in [
+            0.0,
+            -0.0,
+            1e-300,
+            f64::MIN_POSITIVE,
+            std::f64::consts::FRAC_PI_4,
+            1e22,
+            f64::MAX,
+        ] {
+            check(t);
+            check(-t);
+        }
+        let (s, c) = libm::sincos(f64::NAN);
+        assert!(s.is_nan() && c.is_nan() && libm::sin(f64::NAN).is_nan());
     }
 }
