@@ -4,13 +4,15 @@
 //! Threads only ever split *independent* outputs (rows of a product, or output features of a
 //! weight gradient), so the team size never changes a number.
 
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 
-/// A reusable barrier for a fixed number of threads: spins briefly, then yields.
+/// A reusable barrier for a fixed number of threads: spins briefly, then yields. Poisoned when
+/// a team thread panics, so the others panic out of `wait` instead of waiting forever.
 pub(crate) struct SpinBarrier {
     n: usize,
     count: AtomicUsize,
     generation: AtomicUsize,
+    poisoned: AtomicBool,
 }
 
 impl SpinBarrier {
@@ -19,10 +21,14 @@ impl SpinBarrier {
             n,
             count: AtomicUsize::new(0),
             generation: AtomicUsize::new(0),
+            poisoned: AtomicBool::new(false),
         }
     }
 
     /// Blocks until all `n` threads have called `wait` (for this generation).
+    ///
+    /// # Panics
+    /// If another thread of the team panicked (it will never arrive).
     pub(crate) fn wait(&self) {
         if self.n <= 1 {
             return;
@@ -34,6 +40,9 @@ impl SpinBarrier {
         } else {
             let mut spins = 0u32;
             while self.generation.load(Ordering::Acquire) == gen {
+                if self.poisoned.load(Ordering::Acquire) {
+                    panic!("another thread of this NN team panicked");
+                }
                 if spins < 2000 {
                     std::hint::spin_loop();
                     spins += 1;
@@ -60,7 +69,19 @@ where
         f(0, &barrier);
         return;
     }
-    let job = |tid: usize| f(tid, &barrier);
+    /// Poisons the barrier when its thread unwinds.
+    struct PoisonOnPanic<'b>(&'b SpinBarrier);
+    impl Drop for PoisonOnPanic<'_> {
+        fn drop(&mut self) {
+            if std::thread::panicking() {
+                self.0.poisoned.store(true, Ordering::Release);
+            }
+        }
+    }
+    let job = |tid: usize| {
+        let _guard = PoisonOnPanic(&barrier);
+        f(tid, &barrier)
+    };
     if pool::run(threads, &job) {
         return;
     }
@@ -259,5 +280,40 @@ mod tests {
             n.fetch_add(1, Ordering::SeqCst);
         });
         assert_eq!(n.load(Ordering::SeqCst), 2);
+    }
+
+    /// A thread that panics before a barrier the others wait at fails the team (the caller
+    /// panics) instead of hanging it; on the pool and on scoped threads, whichever thread
+    /// fails. The team runs on a helper thread so a regression fails here by timeout.
+    #[test]
+    fn a_panic_before_a_barrier_does_not_hang_the_team() {
+        for failing in 0..3usize {
+            let (tx, rx) = std::sync::mpsc::channel();
+            std::thread::spawn(move || {
+                let r = std::panic::catch_unwind(|| {
+                    team(3, |tid, bar| {
+                        if tid == failing {
+                            panic!("job {tid} fails before the barrier");
+                        }
+                        bar.wait();
+                        bar.wait();
+                    })
+                });
+                let _ = tx.send(r.is_err());
+            });
+            let got = rx.recv_timeout(std::time::Duration::from_secs(20));
+            assert_eq!(
+                got,
+                Ok(true),
+                "failing tid {failing}: the team hung or did not fail"
+            );
+        }
+        // The pool still works afterwards.
+        let n = AtomicU64::new(0);
+        team(3, |_, bar| {
+            bar.wait();
+            n.fetch_add(1, Ordering::SeqCst);
+        });
+        assert_eq!(n.load(Ordering::SeqCst), 3);
     }
 }
