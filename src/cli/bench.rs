@@ -1,6 +1,7 @@
 //! `ductbench bench env|nn|ppo|sac`: speed figures measured in the same run as their baselines.
 
 use crate::batch::VecEnv;
+use crate::env::Env;
 use crate::error::Result;
 use crate::flight::DuctFlight;
 use crate::seed::{stream, Component};
@@ -19,7 +20,8 @@ pub struct BenchArgs {
 /// The benchmarks.
 #[derive(Debug, clap::Subcommand)]
 pub enum BenchWhat {
-    /// Env steps per second of the batch env (random actions, no network), 1 and 2 threads.
+    /// Env steps per second of the batch env (random actions, no network), 1 and 2 threads;
+    /// also the mean episode length and what one reset (a new duct) costs.
     Env {
         /// Spec whose env is stepped.
         #[arg(long, default_value = "bench-spec/paper-ppo.toml")]
@@ -27,7 +29,7 @@ pub enum BenchWhat {
         /// Number of envs.
         #[arg(long, default_value_t = 4096)]
         envs: usize,
-        /// Batch steps timed per thread count.
+        /// Batch steps timed per thread count (≥ 1).
         #[arg(long, default_value_t = 500)]
         steps: usize,
         /// Print one JSON object instead of a table.
@@ -99,19 +101,31 @@ fn bench_env(spec: &std::path::Path, n: usize, steps: usize, json: bool) -> Resu
             "--envs {n}: allowed 1..=65535"
         )));
     }
+    if steps == 0 {
+        return Err(crate::error::Error::Usage(
+            "--steps 0: allowed 1 or more".into(),
+        ));
+    }
     let spec = Spec::load(spec)?;
     let env = DuctFlight::new(&spec);
     let mut rng = stream(1, Component::RandomAction, 0, 0);
     let pool: Vec<f32> = (0..n * 4 * 16).map(|_| rng.range_f32(-1.0, 1.0)).collect();
     let mut rows = Vec::new();
+    let mut ends = 0u64;
     for threads in [1usize, 2] {
         let mut v = VecEnv::new(&env, n, 1, threads);
         for k in 0..20 {
             v.step(&pool[(k % 16) * n * 4..(k % 16 + 1) * n * 4]);
         }
+        ends = 0;
         let t0 = Instant::now();
         for k in 0..steps {
             v.step(&pool[(k % 16) * n * 4..(k % 16 + 1) * n * 4]);
+            ends += v
+                .steps()
+                .iter()
+                .filter(|s| s.terminated || s.truncated)
+                .count() as u64;
         }
         let secs = t0.elapsed().as_secs_f64();
         let sps = (n * steps) as f64 / secs;
@@ -121,13 +135,25 @@ fn bench_env(spec: &std::path::Path, n: usize, steps: usize, json: bool) -> Resu
             secs * 1e9 / (n * steps) as f64 * threads as f64,
         ));
     }
+    // Episodes end (and reset, drawing a new duct) this often; one reset's cost, timed alone
+    // on fresh episode keys, says how much of a step that is.
+    let episode_steps = (n * steps) as f64 / ends.max(1) as f64;
+    let resets = 4096u32;
+    let t0 = Instant::now();
+    let mut sink = 0.0;
+    for i in 0..resets {
+        let key = crate::env::EpisodeKey::train(1, i % n as u32, 1_000_000 + (i / n as u32) as u64);
+        sink += env.reset(&key).dynamics.p.x;
+    }
+    let reset_ns = t0.elapsed().as_secs_f64() * 1e9 / resets as f64;
+    std::hint::black_box(sink);
     if json {
         let cases: Vec<String> = rows
             .iter()
             .map(|(t, s, ns)| format!("{{\"threads\":{t},\"env_steps_per_s\":{s:.0},\"ns_per_env_step_per_thread\":{ns:.1}}}"))
             .collect();
         println!(
-            "{{\"envs\":{n},\"steps\":{steps},\"cases\":[{}]}}",
+            "{{\"envs\":{n},\"steps\":{steps},\"mean_episode_steps\":{episode_steps:.1},\"reset_ns\":{reset_ns:.0},\"cases\":[{}]}}",
             cases.join(",")
         );
     } else {
@@ -143,6 +169,11 @@ fn bench_env(spec: &std::path::Path, n: usize, steps: usize, json: bool) -> Resu
             println!("{t:>8} {:>16.0} {ns:>22.1}", s);
         }
         println!("2-thread / 1-thread: {:.2}x", rows[1].1 / rows[0].1);
+        println!(
+            "episodes last {episode_steps:.1} steps on average; each reset (a new duct) costs \
+             {reset_ns:.0} ns on one thread, ≈{:.0} ns per env step",
+            reset_ns / episode_steps
+        );
     }
     Ok(())
 }

@@ -1,0 +1,49 @@
+//! `ductbench bench env`: the JSON report's shape and sanity (never its speed), bad input.
+
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ductbench"))
+}
+
+#[test]
+fn bench_env_json_reports_both_thread_counts_episode_length_and_reset_cost() {
+    let out = bin()
+        .args([
+            "bench", "env", "--envs", "64", "--steps", "40", "--format", "json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["envs"], 64);
+    assert_eq!(v["steps"], 40);
+    let cases = v["cases"].as_array().unwrap();
+    let threads: Vec<u64> = cases
+        .iter()
+        .map(|c| c["threads"].as_u64().unwrap())
+        .collect();
+    assert_eq!(threads, [1, 2]);
+    for c in cases {
+        assert!(c["env_steps_per_s"].as_f64().unwrap() > 0.0);
+        assert!(c["ns_per_env_step_per_thread"].as_f64().unwrap() > 0.0);
+    }
+    // Random actions crash a drone within a few dozen steps (the time limit is 2000).
+    let len = v["mean_episode_steps"].as_f64().unwrap();
+    assert!((2.0..200.0).contains(&len), "mean episode length {len}");
+    assert!(v["reset_ns"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn bench_env_refuses_zero_steps_and_envs() {
+    for args in [["--steps", "0"], ["--envs", "0"]] {
+        let out = bin().args(["bench", "env"]).args(args).output().unwrap();
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(err.contains(args[0]), "{args:?}: {err}");
+    }
+}
