@@ -412,34 +412,7 @@ impl Duct {
                 }
             }
         }
-        // (c) free space of each segment (open ends extended) stays off non-adjacent walls.
-        // Bounding spheres of both polytopes skip the separating-axis test for far pairs
-        // (the test's answer is the same: disjoint spheres are separated).
-        let free: Vec<Poly> = (0..nseg).map(|i| duct.poly(i, half, ext)).collect();
-        // The largest norm is the root of the largest squared norm (`sqrt` is correctly rounded
-        // and monotonic), so one root per polytope gives the same radius.
-        let bound = |p: &Poly| {
-            let c = p.v.iter().fold(Vec3::ZERO, |a, &v| a + v) * (1.0 / 8.0);
-            let r2 = p.v.iter().map(|&v| (v - c).norm2()).fold(0.0, f64::max);
-            (c, r2.sqrt())
-        };
-        let fb: Vec<(Vec3, f64)> = free.iter().map(bound).collect();
-        let sb: Vec<(Vec3, f64)> = solid.iter().map(bound).collect();
-        for i in 0..nseg {
-            for j in 0..nseg {
-                if i.abs_diff(j) < 2 {
-                    continue;
-                }
-                if (fb[i].0 - sb[j].0).norm() > fb[i].1 + sb[j].1 {
-                    continue;
-                }
-                if !sat_separated(&free[i], &solid[j]) {
-                    return Err(format!(
-                        "segment {i}'s free space touches segment {j}'s walls"
-                    ));
-                }
-            }
-        }
+        // The broad-phase bound of the exact collision test, also used by (c).
         duct.wall_reach = solid
             .iter()
             .zip(&duct.segments)
@@ -450,6 +423,50 @@ impl Duct {
                     .sqrt()
             })
             .collect();
+        // (c) free space of each segment (open ends extended) stays off non-adjacent walls.
+        // Two bounds skip the separating-axis test for far pairs, each with the test's own
+        // answer (disjoint bounds are separated, by far more than rounding): first, without
+        // the free-space polytope, the centerline segments' bounding spheres against the reach
+        // of both prisms (free space i lies within `wall_reach[i]` of its centerline, plus E
+        // at an open end: it is inside the wall solid's prism but for the extension); then the
+        // two polytopes' bounding spheres. A free-space polytope is built only when needed.
+        let mut free: Vec<Option<(Poly, (Vec3, f64))>> = (0..nseg).map(|_| None).collect();
+        // The largest norm is the root of the largest squared norm (`sqrt` is correctly rounded
+        // and monotonic), so one root per polytope gives the same radius.
+        let bound = |p: &Poly| {
+            let c = p.v.iter().fold(Vec3::ZERO, |a, &v| a + v) * (1.0 / 8.0);
+            let r2 = p.v.iter().map(|&v| (v - c).norm2()).fold(0.0, f64::max);
+            (c, r2.sqrt())
+        };
+        let mut sb: Vec<Option<(Vec3, f64)>> = vec![None; nseg];
+        let mid = |s: &Segment| (s.start + s.end) * 0.5;
+        for (i, free_i) in free.iter_mut().enumerate() {
+            let end_ext = if i == 0 || i + 1 == nseg { ext } else { 0.0 };
+            for j in 0..nseg {
+                if i.abs_diff(j) < 2 {
+                    continue;
+                }
+                let (a, b) = (&duct.segments[i], &duct.segments[j]);
+                let gap = (mid(a) - mid(b)).norm() - 0.5 * (a.length_m + b.length_m);
+                if gap > duct.wall_reach[i] + end_ext + duct.wall_reach[j] + SKIP_MARGIN_M {
+                    continue;
+                }
+                let (fp, fb) = free_i.get_or_insert_with(|| {
+                    let p = duct.poly(i, half, ext);
+                    let b = bound(&p);
+                    (p, b)
+                });
+                let sbj = *sb[j].get_or_insert_with(|| bound(&solid[j]));
+                if (fb.0 - sbj.0).norm() > fb.1 + sbj.1 {
+                    continue;
+                }
+                if !sat_separated(fp, &solid[j]) {
+                    return Err(format!(
+                        "segment {i}'s free space touches segment {j}'s walls"
+                    ));
+                }
+            }
+        }
         Ok(duct)
     }
 
