@@ -150,19 +150,32 @@ impl<'a, E: Env> VecEnv<'a, E> {
             );
             return;
         }
-        std::thread::scope(|scope| {
-            let it = self
-                .states
-                .chunks_mut(chunk)
-                .zip(self.episodes.chunks_mut(chunk))
-                .zip(self.obs.chunks_mut(chunk * od))
-                .zip(self.final_obs.chunks_mut(chunk * od))
-                .zip(self.steps.chunks_mut(chunk))
-                .enumerate();
-            for (c, ((((s, e), o), f), st)) in it {
-                let work = &work;
-                scope.spawn(move || work(c * chunk, s, e, o, f, st));
-            }
+        // One contiguous chunk per thread, run on the NN engine's persistent worker team (no
+        // thread spawned per step); each chunk's slices sit behind their own lock.
+        type Chunk<'c, S> = (
+            usize,
+            &'c mut [S],
+            &'c mut [u64],
+            &'c mut [f32],
+            &'c mut [f32],
+            &'c mut [Step],
+        );
+        let chunks: Vec<std::sync::Mutex<Chunk<'_, E::State>>> = self
+            .states
+            .chunks_mut(chunk)
+            .zip(self.episodes.chunks_mut(chunk))
+            .zip(self.obs.chunks_mut(chunk * od))
+            .zip(self.final_obs.chunks_mut(chunk * od))
+            .zip(self.steps.chunks_mut(chunk))
+            .enumerate()
+            .map(|(c, ((((s, e), o), f), st))| std::sync::Mutex::new((c * chunk, s, e, o, f, st)))
+            .collect();
+        crate::nn::par::team(chunks.len(), |tid, _| {
+            let mut guard = chunks[tid]
+                .lock()
+                .expect("a chunk is locked by its thread only");
+            let (base, s, e, o, f, st) = &mut *guard;
+            work(*base, s, e, o, f, st);
         });
     }
 }

@@ -23,7 +23,7 @@ pub mod bench;
 pub mod io;
 pub mod kernels;
 pub mod mlp;
-mod par;
+pub(crate) mod par;
 
 pub use adam::{clip_grad_norm, polyak_update, Adam};
 pub use mlp::{Mlp, Workspace, DEFAULT_CHUNK_ROWS};
