@@ -410,6 +410,34 @@ unsafe impl Sync for Init {}
 pub(crate) struct Scratch {
     a: Vec<f32>,
     b: Vec<f32>,
+    /// While set, the B operand of the calls is constant memory (a layer's weights during a
+    /// pass): its packed panels are kept in `packed_b` and reused by later calls with the same
+    /// operand. Packing is a copy, so this never changes a number.
+    pub(crate) b_is_constant: bool,
+    /// Packed B panels by (source address, strides, K block, columns, panel width); `None`:
+    /// forgotten, its buffer kept for reuse.
+    packed_b: Vec<(Option<PackKey>, Vec<f32>)>,
+}
+
+/// What determines a packed B block's content, given constant memory.
+#[derive(Clone, Copy, PartialEq, Eq)]
+struct PackKey {
+    ptr: usize,
+    rs: usize,
+    cs: usize,
+    kc: usize,
+    nc: usize,
+    nr: usize,
+}
+
+impl Scratch {
+    /// Forgets every kept packed B block (call when the memory they came from may change,
+    /// e.g. at the start of each pass over updated weights).
+    pub(crate) fn forget_packed(&mut self) {
+        for e in &mut self.packed_b {
+            e.0 = None;
+        }
+    }
 }
 
 /// Packs `A[0..mc, 0..kc]` into panels of `mr_t` rows: panel `p`, then `k`, then row in panel.
@@ -606,8 +634,43 @@ unsafe fn gemm_with<T: Tile>(
             let kc = KC.min(k - pc);
             let first = pc == 0;
             let last_elu = elu && pc + kc == k;
+            // The packed panels of this block: packed now, or kept from an earlier call.
+            let mut bbuf = s.b.as_ptr();
             if nc_direct < nc {
-                pack_b::<T>(kc, nc - nc_direct, b.at(pc, jc + nc_direct), &mut s.b);
+                let src = b.at(pc, jc + nc_direct);
+                if s.b_is_constant {
+                    let key = PackKey {
+                        ptr: src.ptr as usize,
+                        rs: src.rs,
+                        cs: src.cs,
+                        kc,
+                        nc: nc - nc_direct,
+                        nr: nr_t,
+                    };
+                    let at = match s.packed_b.iter().position(|(k, _)| *k == Some(key)) {
+                        Some(at) => at,
+                        None => {
+                            let at = match s.packed_b.iter().position(|(k, _)| k.is_none()) {
+                                Some(at) => at,
+                                None => {
+                                    s.packed_b.push((None, Vec::new()));
+                                    s.packed_b.len() - 1
+                                }
+                            };
+                            let need = (nc - nc_direct).div_ceil(nr_t) * nr_t * kc;
+                            let buf = &mut s.packed_b[at].1;
+                            if buf.len() < need {
+                                buf.resize(need, 0.0);
+                            }
+                            pack_b::<T>(kc, nc - nc_direct, src, buf);
+                            s.packed_b[at].0 = Some(key);
+                            at
+                        }
+                    };
+                    bbuf = s.packed_b[at].1.as_ptr();
+                } else {
+                    pack_b::<T>(kc, nc - nc_direct, src, &mut s.b);
+                }
             }
             let mut ic = 0;
             while ic < m {
@@ -622,7 +685,7 @@ unsafe fn gemm_with<T: Tile>(
                     let (bp, b_rs) = if jr < nc_direct {
                         (b.at(pc, jc + jr).ptr, b.rs)
                     } else {
-                        (s.b.as_ptr().add((jr - nc_direct) * kc), nr_t)
+                        (bbuf.add((jr - nc_direct) * kc), nr_t)
                     };
                     let mut ir = 0;
                     while ir < mc {
@@ -831,6 +894,60 @@ mod tests {
             }
         }
         assert_eq!(cases, 8 * 8 * 6);
+    }
+
+    /// Packed B kept across calls (`b_is_constant`) gives the bytes of packing every call, for
+    /// several operands and layouts in turn; after `forget_packed`, a changed operand at the
+    /// same address is packed anew (its new result, not the stale one).
+    #[test]
+    fn kept_packed_b_gives_the_same_bytes_and_is_forgotten() {
+        let (m, k) = (100, 300);
+        let mut fresh = Scratch::default();
+        let mut kept = Scratch {
+            b_is_constant: true,
+            ..Scratch::default()
+        };
+        let a = data(m * k, 1);
+        let mut b = data(k * 260, 2);
+        let run = |s: &mut Scratch, b: &[f32], n: usize, lay: usize| {
+            let mut c = vec![0.0f32; m * n];
+            let bv = if lay == 0 {
+                View {
+                    ptr: b.as_ptr(),
+                    rs: n,
+                    cs: 1,
+                }
+            } else {
+                View {
+                    ptr: b.as_ptr(),
+                    rs: 1,
+                    cs: k,
+                }
+            };
+            let av = View {
+                ptr: a.as_ptr(),
+                rs: k,
+                cs: 1,
+            };
+            // SAFETY: the views cover the buffers.
+            unsafe { gemm_elu(m, n, k, av, bv, out(&mut c, n, 1), Init::Zero, s) };
+            c.iter().map(|x| x.to_bits()).collect::<Vec<u32>>()
+        };
+        for round in 0..3 {
+            for (n, lay) in [(260, 0), (130, 1), (260, 1), (7, 0)] {
+                assert_eq!(
+                    run(&mut kept, &b, n, lay),
+                    run(&mut fresh, &b, n, lay),
+                    "{round} {n} {lay}"
+                );
+            }
+        }
+        let before = run(&mut kept, &b, 260, 0);
+        b.iter_mut().for_each(|x| *x = -*x);
+        kept.forget_packed();
+        let after = run(&mut kept, &b, 260, 0);
+        assert_ne!(after, before);
+        assert_eq!(after, run(&mut fresh, &b, 260, 0));
     }
 
     fn out(c: &mut [f32], rs: usize, cs: usize) -> ViewMut {

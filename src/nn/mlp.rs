@@ -160,6 +160,10 @@ impl Mlp {
         io: &dyn Fn(usize, usize) -> (*const f32, *mut f32),
     ) {
         let l_count = self.num_layers();
+        // The weights are constant during the pass: each layer's packed B is reused by every
+        // chunk (and forgotten first: the weights may have changed since the last pass).
+        s.forget_packed();
+        s.b_is_constant = true;
         let mut c0 = r0;
         while c0 < r1 {
             let rows = chunk.min(r1 - c0);
@@ -196,6 +200,7 @@ impl Mlp {
             }
             c0 += rows;
         }
+        s.b_is_constant = false;
     }
 
     /// Forward pass of `batch` rows `x` (`[batch × in]` row-major) keeping the activations in
@@ -345,6 +350,8 @@ impl Mlp {
         let wp = Ptr(self.params.as_ptr() as *mut f32);
         team(threads, |tid, bar| {
             let mut s = scratch[tid].lock().unwrap();
+            // Phase C's B operand (the weights) is constant during the pass; see forward_rows.
+            s.forget_packed();
             let mut c0 = 0;
             while c0 < batch {
                 let rows = chunk.min(batch - c0);
@@ -444,6 +451,7 @@ impl Mlp {
                                 } else {
                                     dx.get().add(c0 * k_in)
                                 };
+                                s.b_is_constant = true;
                                 gemm(
                                     i1 - i0,
                                     k_in,
@@ -466,6 +474,7 @@ impl Mlp {
                                     Init::Zero,
                                     &mut s,
                                 );
+                                s.b_is_constant = false;
                                 if l > 0 {
                                     let g = std::slice::from_raw_parts_mut(
                                         dst.add(i0 * k_in),
