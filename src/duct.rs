@@ -172,6 +172,14 @@ struct Geom {
     arc0: f64,
 }
 
+/// Segment `g`'s closest point to `p` (`r = p − s`): squared distance and position `t` along it.
+#[inline(always)]
+fn centerline_candidate(g: &Geom, r: Vec3) -> (f64, f64) {
+    let t = fmin(fmax(r.dot(g.d), 0.0), g.len);
+    let q = r - g.d * t;
+    (q.norm2(), t)
+}
+
 /// The open-end terms of segment `i` of `n` (`ext` = E): slab tests `f_in + ext_in >= 0`,
 /// `f_out − ext_out <= 0` (E at the open ends, else 0) and caps `min(lat, f_in + cap_in,
 /// cap_out − f_out)` (E at the open ends, else +∞). Derived, not stored: a step reads less.
@@ -602,23 +610,42 @@ impl Duct {
         let mut bi = 0usize;
         let mut bt = 0.0;
         for (i, g) in self.geom.iter().enumerate() {
-            let r = p - g.s;
-            let t = fmin(fmax(r.dot(g.d), 0.0), g.len);
-            let q = r - g.d * t;
-            let d2 = q.norm2();
+            let (d2, t) = centerline_candidate(g, p - g.s);
             // selects, not a branch (the winner is data-dependent)
             let better = d2 < best;
             best = if better { d2 } else { best };
             bi = if better { i } else { bi };
             bt = if better { t } else { bt };
         }
-        let g = &self.geom[bi];
+        self.closest_point(bi, bt, best)
+    }
+
+    /// The [`ClosestPoint`] on segment `i` at `t` along it, squared distance `d2`.
+    #[inline(always)]
+    fn closest_point(&self, i: usize, t: f64, d2: f64) -> ClosestPoint {
+        let g = &self.geom[i];
         ClosestPoint {
-            point: g.s + g.d * bt,
-            distance: best.sqrt(),
-            arc_m: g.arc0 + bt,
-            segment: bi,
+            point: g.s + g.d * t,
+            distance: d2.sqrt(),
+            arc_m: g.arc0 + t,
+            segment: i,
         }
+    }
+
+    /// Segment `i`'s term of [`signed_distance`](Self::signed_distance) at `r = p − s_i`
+    /// (−∞ outside its slab) and whether `p` is inside its real prism (as [`locate`](Self::locate) tests it).
+    #[inline(always)]
+    fn slab_term(&self, i: usize, g: &Geom, r: Vec3) -> (f64, bool) {
+        let (ext_in, ext_out, cap_in, cap_out) = end_terms(i, self.geom.len(), self.ext);
+        let a = r.dot(g.u).abs();
+        let b = r.dot(g.w).abs();
+        let f_in = r.dot(g.m_in);
+        let f_out = r.dot(g.m_out) - g.c_out;
+        let lat0 = self.half - fmax(a, b);
+        let lat = fmin(fmin(lat0, f_in + cap_in), cap_out - f_out);
+        let in_slab = (f_in + ext_in >= 0.0) & (f_out <= ext_out);
+        let inside = (lat0 >= 0.0) & (f_in >= 0.0) & (f_out <= 0.0);
+        (if in_slab { lat } else { f64::NEG_INFINITY }, inside)
     }
 
     /// [`closest_centerline`](Self::closest_centerline), [`signed_distance`](Self::signed_distance)
@@ -633,34 +660,18 @@ impl Duct {
         let mut bt = 0.0;
         let mut sd = f64::NEG_INFINITY;
         let mut inside = false;
-        let n = self.geom.len();
         for (i, g) in self.geom.iter().enumerate() {
-            let (ext_in, ext_out, cap_in, cap_out) = end_terms(i, n, self.ext);
             let r = p - g.s;
-            let t = fmin(fmax(r.dot(g.d), 0.0), g.len);
-            let q = r - g.d * t;
-            let d2 = q.norm2();
+            let (d2, t) = centerline_candidate(g, r);
             let better = d2 < best;
             best = if better { d2 } else { best };
             bi = if better { i } else { bi };
             bt = if better { t } else { bt };
-            let a = r.dot(g.u).abs();
-            let b = r.dot(g.w).abs();
-            let f_in = r.dot(g.m_in);
-            let f_out = r.dot(g.m_out) - g.c_out;
-            let lat0 = self.half - fmax(a, b);
-            let lat = fmin(fmin(lat0, f_in + cap_in), cap_out - f_out);
-            let in_slab = (f_in + ext_in >= 0.0) & (f_out <= ext_out);
-            sd = fmax(sd, if in_slab { lat } else { f64::NEG_INFINITY });
-            inside |= (lat0 >= 0.0) & (f_in >= 0.0) & (f_out <= 0.0);
+            let (v, inside_i) = self.slab_term(i, g, r);
+            sd = fmax(sd, v);
+            inside |= inside_i;
         }
-        let g = &self.geom[bi];
-        let closest = ClosestPoint {
-            point: g.s + g.d * bt,
-            distance: best.sqrt(),
-            arc_m: g.arc0 + bt,
-            segment: bi,
-        };
+        let closest = self.closest_point(bi, bt, best);
         let signed_distance = if sd == f64::NEG_INFINITY {
             -closest.distance - f64::MIN_POSITIVE
         } else {
@@ -689,18 +700,8 @@ impl Duct {
     #[inline]
     pub fn signed_distance(&self, p: Vec3) -> f64 {
         let mut best = f64::NEG_INFINITY;
-        let n = self.geom.len();
         for (i, g) in self.geom.iter().enumerate() {
-            let (ext_in, ext_out, cap_in, cap_out) = end_terms(i, n, self.ext);
-            let r = p - g.s;
-            let a = r.dot(g.u).abs();
-            let b = r.dot(g.w).abs();
-            let f_in = r.dot(g.m_in);
-            let f_out = r.dot(g.m_out) - g.c_out;
-            let lat = fmin(fmin(self.half - fmax(a, b), f_in + cap_in), cap_out - f_out);
-            let in_slab = (f_in + ext_in >= 0.0) & (f_out <= ext_out);
-            let v = if in_slab { lat } else { f64::NEG_INFINITY };
-            best = fmax(best, v);
+            best = fmax(best, self.slab_term(i, g, p - g.s).0);
         }
         if best == f64::NEG_INFINITY {
             // In no slab at all (far from the duct): outside.
