@@ -355,12 +355,20 @@ impl Duct {
         // plus a margin far above the rounding error cannot be rejected: skip its exact
         // distance (same decisions, fewer divisions).
         let min_sep = sep_factor * side_m;
+        // Centre and radius of each centerline segment's bounding sphere; a pair is "far" when
+        // the centres are more than `clearance` plus both radii apart (compared squared).
+        let spheres: Vec<(Vec3, f64)> = segments
+            .iter()
+            .map(|s| ((s.start + s.end) * 0.5, 0.5 * s.length_m))
+            .collect();
+        let far = |i: usize, j: usize, clearance: f64| {
+            let reach = clearance + spheres[i].1 + spheres[j].1 + SKIP_MARGIN_M;
+            (spheres[i].0 - spheres[j].0).norm2() > reach * reach
+        };
         for i in 0..nseg {
             for j in i + 2..nseg {
                 let (a, b) = (&segments[i], &segments[j]);
-                let mid = |s: &Segment| (s.start + s.end) * 0.5;
-                let gap = (mid(a) - mid(b)).norm() - 0.5 * (a.length_m + b.length_m);
-                if gap > min_sep + SKIP_MARGIN_M {
+                if far(i, j, min_sep) {
                     continue;
                 }
                 let dist = segment_distance(a.start, a.end, b.start, b.end);
@@ -447,16 +455,13 @@ impl Duct {
             (c, r2.sqrt())
         };
         let mut sb: Vec<Option<(Vec3, f64)>> = vec![None; nseg];
-        let mid = |s: &Segment| (s.start + s.end) * 0.5;
         for (i, free_i) in free.iter_mut().enumerate() {
             let end_ext = if i == 0 || i + 1 == nseg { ext } else { 0.0 };
             for j in 0..nseg {
                 if i.abs_diff(j) < 2 {
                     continue;
                 }
-                let (a, b) = (&duct.segments[i], &duct.segments[j]);
-                let gap = (mid(a) - mid(b)).norm() - 0.5 * (a.length_m + b.length_m);
-                if gap > duct.wall_reach[i] + end_ext + duct.wall_reach[j] + SKIP_MARGIN_M {
+                if far(i, j, duct.wall_reach[i] + end_ext + duct.wall_reach[j]) {
                     continue;
                 }
                 let (fp, fb) = free_i.get_or_insert_with(|| {
