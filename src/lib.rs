@@ -11,7 +11,7 @@
 //! nothing that produces numbers dispatches on CPU features.
 //!
 //! Layout: [`duct`] and [`collision`] (pure geometry), [`dynamics`] (pure function of state,
-//! action, params), [`env`] (the trait) and [`flight`] (the duct-flight MDP), [`batch`] (the
+//! action, params), [`env`](mod@env) (the trait) and [`flight`] (the duct-flight MDP), [`batch`] (the
 //! vectorised env), [`pilot`] (scripted controller), [`eval`] (metrics), [`nn`] (deterministic
 //! MLP engine), [`ppo`] and [`sac`] (learners), [`spec`] (bench-spec files).
 #![warn(missing_docs)]

@@ -2,8 +2,8 @@
 //! machine's FMA peak and the same matrix products through faer 0.24.4 (a fast,
 //! runtime-dispatching, not-guaranteed-deterministic library) as a reference.
 //!
-//! FLOPs per case = 2 · batch · (Σ in·out [forward] + Σ in·out [weight gradients] +
-//! Σ over layers after the first of in·out [input gradients]) — perf.md §5.3; biases, ELU and
+//! FLOPs per case = 2 · batch · (Σ in·out (forward) + Σ in·out (weight gradients) +
+//! Σ over layers after the first of in·out (input gradients)) — perf.md §5.3; biases, ELU and
 //! packing are done but not counted. The faer reference does the same whole step: its
 //! matmul (`Par::Seq`; for 2 threads the rows, or the weight-gradient output columns, are
 //! split over two scoped threads) for the products, and this crate's own element-wise code

@@ -1,12 +1,12 @@
 //! Fixed-order matrix-product and activation kernels.
 //!
-//! Every output element of [`gemm`] is computed by the same sequence of IEEE operations,
+//! Every output element of `gemm` is computed by the same sequence of IEEE operations,
 //! whatever the tiling, the thread split or the SIMD width:
 //!
 //! `c = c0; for each K block [p, p + KC) in order: c = c + s_block`, where
 //! `s_block = fma(a[k_last], b[k_last], … fma(a[p+1], b[p+1], fma(a[p], b[p], 0.0)))` is one
 //! fused-multiply-add chain over the block in increasing `k`, and `c0` is 0, the existing value
-//! of `c`, or a bias (see [`Init`]). Block boundaries are at multiples of [`KC`] of the `k`
+//! of `c`, or a bias (see `Init`). Block boundaries are at multiples of [`KC`] of the `k`
 //! index of the call. Lanes of a vector hold *different* output elements, never partial sums of
 //! one element, so the lane width the compiler picks (8 on AVX2, 16 on AVX-512) cannot change a
 //! bit. Padding is only ever added in the M and N directions (never in K).

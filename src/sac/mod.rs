@@ -5,7 +5,7 @@
 //! twin critics `Q(s, a)` and their targets, the optimisers and the entropy coefficient, and
 //! runs skrl's gradient step (critics → actor → entropy → polyak → schedulers);
 //! [`ReplayBuffer`] is skrl's `RandomMemory(replacement=True)`; [`crate::train_sac`] drives a
-//! whole run with checkpoints and resume; [`bench`] measures gradient steps per second.
+//! whole run with checkpoints and resume; [`bench`](mod@bench) measures gradient steps per second.
 //!
 //! Deliberate divergences from skrl 1.4.3 (each documented where it is made): per-sample
 //! reductions (losses, log-probabilities, targets) in f64 where skrl uses f32 tensors; the
