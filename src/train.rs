@@ -224,6 +224,12 @@ fn load_state<E: Env>(
     }
     venv.restore(states, episodes);
     let (train, checkpoints) = (r.string()?, r.string()?);
+    if train.lines().next() != Some(format!("{TRAIN_HEADER},{PROVENANCE_HEADER}").as_str()) {
+        return Err(r.err(
+            "its train.csv has other columns than this version writes (an older ductbench \
+             wrote it): start the run again in a new folder",
+        ));
+    }
     r.end()?;
     // timing.csv is not part of the state (it differs between runs): keep what is on disk up
     // to update k.

@@ -212,6 +212,12 @@ impl<E: Env> Run<'_, '_, E> {
         self.venv.restore(states, episodes);
         self.interval = Interval::get(&mut r)?;
         let (train, checkpoints) = (r.string()?, r.string()?);
+        if train.lines().next() != Some(format!("{TRAIN_HEADER},{PROVENANCE_HEADER}").as_str()) {
+            return Err(r.err(
+                "its train.csv has other columns than this version writes (an older ductbench \
+                 wrote it): start the run again in a new folder",
+            ));
+        }
         r.end()?;
         // timing.csv is not part of the state: keep what is on disk up to timestep k.
         let old = std::fs::read_to_string(self.dir.join("timing.csv")).unwrap_or_default();

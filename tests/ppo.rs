@@ -543,3 +543,45 @@ fn loss_chunking_does_not_change_bytes() {
         "the gradient must not be all zero"
     );
 }
+
+/// A run folder whose stored train.csv has other columns (as one written by an older
+/// version without the provenance columns) is refused on resume with a message, instead of
+/// continuing a file under a header that no longer matches its rows. Also: every row carries
+/// the spec hash given in the options and the crate version.
+#[test]
+fn resume_refuses_a_state_with_other_train_columns() {
+    let cfg = tiny_cfg();
+    let d = tempfile::tempdir().unwrap();
+    run_tiny(d.path(), &cfg, 1, false, Some(5));
+    let train = std::fs::read_to_string(d.path().join("train.csv")).unwrap();
+    let tail = format!(",none,{}", env!("CARGO_PKG_VERSION"));
+    assert!(train
+        .lines()
+        .next()
+        .unwrap()
+        .ends_with(",spec_hash,crate_version"));
+    assert!(train.lines().skip(1).all(|l| l.ends_with(&tail)), "{train}");
+    // Rename one column inside the state's stored copy of train.csv (same length).
+    let st = checkpoint_path(d.path(), 3, "state");
+    let mut bytes = std::fs::read(&st).unwrap();
+    let pat = b"spec_hash,crate_version";
+    let at = bytes
+        .windows(pat.len())
+        .position(|w| w == pat)
+        .expect("the stored train.csv header");
+    bytes[at..at + pat.len()].copy_from_slice(b"spec_hash,crate_versioX");
+    // The file ends with the FNV-1a 64 of everything before it: recompute it.
+    let body = bytes.len() - 8;
+    let h = ductbench::hash::fnv1a64(&bytes[..body]);
+    bytes[body..].copy_from_slice(&h.to_le_bytes());
+    std::fs::write(&st, &bytes).unwrap();
+    let env = PointMass::default();
+    let opts = TrainOptions {
+        resume: true,
+        ..TrainOptions::new(d.path())
+    };
+    let err = train_ppo(&env, &cfg, 5, &opts, &mut |_: &MeanPolicy, _| vec![])
+        .expect_err("a state with other train.csv columns must be refused")
+        .to_string();
+    assert!(err.contains("other columns"), "{err}");
+}

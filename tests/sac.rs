@@ -484,3 +484,43 @@ fn train_spec() {
         std::fs::read_to_string(Path::new(&out).join("checkpoints.csv")).unwrap()
     );
 }
+
+/// As PPO's: a state whose stored train.csv has other columns (an older version's) is refused
+/// on resume; the rows carry the spec hash given in the options and the crate version.
+#[test]
+fn resume_refuses_a_state_with_other_train_columns() {
+    let spec = ci_spec();
+    let k = spec.sac.checkpoints[1];
+    let d = tempfile::tempdir().unwrap();
+    let env = DuctFlight::new(&spec);
+    let opts = TrainOptions {
+        stop_after_update: Some(k as u32 + 1),
+        spec_hash: spec.hash(),
+        ..TrainOptions::new(d.path())
+    };
+    let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, 3);
+    train_sac(&env, &spec.sac, 3, &opts, &mut ev).unwrap();
+    let train = std::fs::read_to_string(d.path().join("train.csv")).unwrap();
+    let tail = format!(",{},{}", spec.hash(), env!("CARGO_PKG_VERSION"));
+    assert!(train.lines().skip(1).all(|l| l.ends_with(&tail)), "{train}");
+    let st = checkpoint_path(d.path(), k as u32, "state");
+    let mut bytes = std::fs::read(&st).unwrap();
+    let pat = b"spec_hash,crate_version";
+    let at = bytes
+        .windows(pat.len())
+        .position(|w| w == pat)
+        .expect("the stored train.csv header");
+    bytes[at..at + pat.len()].copy_from_slice(b"spec_hash,crate_versioX");
+    let body = bytes.len() - 8;
+    let h = ductbench::hash::fnv1a64(&bytes[..body]);
+    bytes[body..].copy_from_slice(&h.to_le_bytes());
+    std::fs::write(&st, &bytes).unwrap();
+    let opts = TrainOptions {
+        resume: true,
+        ..TrainOptions::new(d.path())
+    };
+    let err = train_sac(&env, &spec.sac, 3, &opts, &mut ev)
+        .expect_err("a state with other train.csv columns must be refused")
+        .to_string();
+    assert!(err.contains("other columns"), "{err}");
+}
