@@ -1,6 +1,7 @@
 //! PPO tests: hand-computed pieces, the loss gradient against finite differences, learning the
 //! toy tasks, and the determinism / resume contract of the training driver.
 
+mod common;
 use ductbench::batch::VecEnv;
 use ductbench::env::{Env, EpisodeKey, Step};
 use ductbench::io::f6;
@@ -561,20 +562,8 @@ fn resume_refuses_a_state_with_other_train_columns() {
         .unwrap()
         .ends_with(",spec_hash,crate_version"));
     assert!(train.lines().skip(1).all(|l| l.ends_with(&tail)), "{train}");
-    // Rename one column inside the state's stored copy of train.csv (same length).
     let st = checkpoint_path(d.path(), 3, "state");
-    let mut bytes = std::fs::read(&st).unwrap();
-    let pat = b"spec_hash,crate_version";
-    let at = bytes
-        .windows(pat.len())
-        .position(|w| w == pat)
-        .expect("the stored train.csv header");
-    bytes[at..at + pat.len()].copy_from_slice(b"spec_hash,crate_versioX");
-    // The file ends with the FNV-1a 64 of everything before it: recompute it.
-    let body = bytes.len() - 8;
-    let h = ductbench::hash::fnv1a64(&bytes[..body]);
-    bytes[body..].copy_from_slice(&h.to_le_bytes());
-    std::fs::write(&st, &bytes).unwrap();
+    common::rename_stored_train_column(&st);
     let env = PointMass::default();
     let opts = TrainOptions {
         resume: true,

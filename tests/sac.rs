@@ -4,6 +4,7 @@
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the hand-written formulas
 
+mod common;
 use ductbench::cli::train::eval_columns;
 use ductbench::flight::DuctFlight;
 use ductbench::io::f6;
@@ -504,17 +505,7 @@ fn resume_refuses_a_state_with_other_train_columns() {
     let tail = format!(",{},{}", spec.hash(), env!("CARGO_PKG_VERSION"));
     assert!(train.lines().skip(1).all(|l| l.ends_with(&tail)), "{train}");
     let st = checkpoint_path(d.path(), k as u32, "state");
-    let mut bytes = std::fs::read(&st).unwrap();
-    let pat = b"spec_hash,crate_version";
-    let at = bytes
-        .windows(pat.len())
-        .position(|w| w == pat)
-        .expect("the stored train.csv header");
-    bytes[at..at + pat.len()].copy_from_slice(b"spec_hash,crate_versioX");
-    let body = bytes.len() - 8;
-    let h = ductbench::hash::fnv1a64(&bytes[..body]);
-    bytes[body..].copy_from_slice(&h.to_le_bytes());
-    std::fs::write(&st, &bytes).unwrap();
+    common::rename_stored_train_column(&st);
     let opts = TrainOptions {
         resume: true,
         ..TrainOptions::new(d.path())
