@@ -8,6 +8,8 @@
 
 use crate::env::{Env, EpisodeKey, Step};
 
+/// Envs handed to [`Env::step_many`] at once (the duct-flight env's SIMD lanes).
+const BLOCK: usize = 4;
 /// How many envs ahead [`VecEnv::step`] asks for the first level of an env's data.
 const PREFETCH_FAR: usize = 8;
 /// How many envs ahead it asks for the second level.
@@ -118,25 +120,36 @@ impl<'a, E: Env> VecEnv<'a, E> {
                     fobs: &mut [f32],
                     steps: &mut [Step]| {
             let len = states.len();
-            for j in 0..len {
+            let mut j = 0;
+            while j < len {
+                let b = BLOCK.min(len - j);
                 // Out-of-line env data (a duct per env) is fetched ahead: the batch is
                 // otherwise bound by the latency of those cache misses.
-                if j + PREFETCH_FAR < len {
-                    env.prefetch(&states[j + PREFETCH_FAR], false);
+                for q in j..j + b {
+                    if q + PREFETCH_FAR < len {
+                        env.prefetch(&states[q + PREFETCH_FAR], false);
+                    }
+                    if q + PREFETCH_NEAR < len {
+                        env.prefetch(&states[q + PREFETCH_NEAR], true);
+                    }
                 }
-                if j + PREFETCH_NEAR < len {
-                    env.prefetch(&states[j + PREFETCH_NEAR], true);
+                let i0 = base + j;
+                env.step_many(
+                    &mut states[j..j + b],
+                    &actions[i0 * ad..(i0 + b) * ad],
+                    &mut steps[j..j + b],
+                );
+                for q in j..j + b {
+                    let st = steps[q];
+                    if st.terminated || st.truncated {
+                        let i = base + q;
+                        env.observe(&states[q], &mut fobs[q * od..(q + 1) * od]);
+                        episodes[q] += 1;
+                        states[q] = env.reset(&EpisodeKey::train(master, i as u32, episodes[q]));
+                    }
                 }
-                let i = base + j;
-                let st = env.step_mut(&mut states[j], &actions[i * ad..(i + 1) * ad]);
-                let o = &mut obs[j * od..(j + 1) * od];
-                if st.terminated || st.truncated {
-                    env.observe(&states[j], &mut fobs[j * od..(j + 1) * od]);
-                    episodes[j] += 1;
-                    states[j] = env.reset(&EpisodeKey::train(master, i as u32, episodes[j]));
-                }
-                env.observe(&states[j], o);
-                steps[j] = st;
+                env.observe_many(&states[j..j + b], &mut obs[j * od..(j + b) * od]);
+                j += b;
             }
         };
         if self.threads == 1 || n < 2 {

@@ -32,6 +32,7 @@
 //! `E`, so a drone straddling an end plane is not "in a wall"; whether a point has left through
 //! an end is reported by [`Duct::locate`].
 
+use crate::lanes::{F4, LANES, M4, V3};
 use crate::math::Vec3;
 use crate::seed::Stream;
 use crate::spec::Validator;
@@ -156,6 +157,46 @@ pub struct Segment {
     pub arc_start_m: f64,
 }
 
+/// [`Geom`] of four consecutive segments, one per lane (the probe's data: it tests four
+/// segments at once). Lanes past the last segment hold NaN.
+#[derive(Clone, Copy, Debug, Default)]
+#[repr(C, align(64))]
+struct GeomLanes {
+    s: V3,
+    d: V3,
+    u: V3,
+    w: V3,
+    m_in: V3,
+    m_out: V3,
+    c_out: F4,
+    len: F4,
+    arc0: F4,
+}
+
+impl GeomLanes {
+    /// The lanes of `geom[4 b .. 4 b + 4]`.
+    fn block(geom: &[Geom], b: usize) -> GeomLanes {
+        let at = |k: usize| geom.get(LANES * b + k);
+        let f = |get: fn(&Geom) -> f64| F4::from_fn(|k| at(k).map_or(f64::NAN, get));
+        let v = |get: fn(&Geom) -> Vec3| {
+            V3::gather(std::array::from_fn(|k| {
+                at(k).map_or(Vec3::new(f64::NAN, f64::NAN, f64::NAN), get)
+            }))
+        };
+        GeomLanes {
+            s: v(|g| g.s),
+            d: v(|g| g.d),
+            u: v(|g| g.u),
+            w: v(|g| g.w),
+            m_in: v(|g| g.m_in),
+            m_out: v(|g| g.m_out),
+            c_out: f(|g| g.c_out),
+            len: f(|g| g.len),
+            arc0: f(|g| g.arc0),
+        }
+    }
+}
+
 /// Precomputed per-segment data of the hot queries (all unit normals point "forward").
 #[derive(Clone, Copy, Debug)]
 struct Geom {
@@ -266,6 +307,8 @@ pub struct Duct {
     ext: f64,
     segments: Vec<Segment>,
     geom: Vec<Geom>,
+    /// `geom` four segments a block, in lanes: all a step reads ([`Duct::query_data`]).
+    lanes: Vec<GeomLanes>,
     waypoints: Vec<Vec3>,
     redraws: u32,
     /// Broad-phase bound per segment: max distance of its wall solids from its centerline, m.
@@ -282,6 +325,7 @@ impl Clone for Duct {
             ext: self.ext,
             segments: self.segments.clone(),
             geom: self.geom.clone(),
+            lanes: self.lanes.clone(),
             waypoints: self.waypoints.clone(),
             redraws: self.redraws,
             wall_reach: self.wall_reach.clone(),
@@ -410,6 +454,7 @@ impl Duct {
             ext,
             segments,
             geom,
+            lanes: Vec::new(),
             waypoints,
             redraws,
             wall_reach: Vec::new(),
@@ -480,6 +525,9 @@ impl Duct {
                 }
             }
         }
+        duct.lanes = (0..nseg.div_ceil(LANES))
+            .map(|b| GeomLanes::block(&duct.geom, b))
+            .collect();
         Ok(duct)
     }
 
@@ -496,25 +544,32 @@ impl Duct {
     #[inline]
     pub fn query_data(&self) -> (*const u8, usize) {
         (
-            self.geom.as_ptr() as *const u8,
-            std::mem::size_of_val(&self.geom[..]),
+            self.lanes.as_ptr() as *const u8,
+            std::mem::size_of_val(&self.lanes[..]),
         )
+    }
+
+    /// Block and lane of segment `i` in `lanes`.
+    #[inline(always)]
+    fn lane_of(&self, i: usize) -> (&GeomLanes, usize) {
+        assert!(i < self.geom.len(), "segment {i} out of range");
+        (&self.lanes[i / LANES], i % LANES)
     }
 
     /// Segment `i`'s frame `(start, dir, u, w)` (the [`Segment`] fields, read from the
     /// step-query data so a step touches one array).
     #[inline]
     pub fn frame(&self, i: usize) -> (Vec3, Vec3, Vec3, Vec3) {
-        let g = &self.geom[i];
-        (g.s, g.d, g.u, g.w)
+        let (g, k) = self.lane_of(i);
+        (g.s.lane(k), g.d.lane(k), g.u.lane(k), g.w.lane(k))
     }
 
     /// Waypoint `i` (`waypoints()[i]`, from the step-query data).
     #[inline]
     pub fn waypoint(&self, i: usize) -> Vec3 {
         // The generator's `end = start + dir·len`, recomputed: the same bits.
-        let g = &self.geom[i];
-        g.s + g.d * g.len
+        let (g, k) = self.lane_of(i);
+        g.s.lane(k) + g.d.lane(k) * g.len.0[k]
     }
 
     /// Number of segments (= waypoints).
@@ -660,6 +715,106 @@ impl Duct {
     /// point `before_entrance` may differ from `locate`'s answer).
     #[inline]
     pub fn probe(&self, p: Vec3) -> Probe {
+        // Moderate points (every product and sum below finite, no NaN) take the lanes: there
+        // the per-segment values are the sequential loop's, the maximum of the slab terms does
+        // not depend on the order (no NaN, no −0), and the closest segment is the first of the
+        // smallest squared distances, as the loop picks it.
+        const MODERATE_M: f64 = 1e100;
+        if p.x.abs() < MODERATE_M && p.y.abs() < MODERATE_M && p.z.abs() < MODERATE_M {
+            self.probe_lanes(p)
+        } else {
+            self.probe_seq(p)
+        }
+    }
+
+    /// [`probe`](Self::probe), four segments at a time.
+    #[inline(always)]
+    fn probe_lanes(&self, p: Vec3) -> Probe {
+        let n = self.geom.len();
+        let sp = F4::splat;
+        let pv = V3::splat(p);
+        let (inf, ninf, zero) = (sp(f64::INFINITY), sp(f64::NEG_INFINITY), sp(0.0));
+        let (half, ext) = (sp(self.half), sp(self.ext));
+        let mut best = inf;
+        let mut bt = zero;
+        // Segment indices as f64 (exact): the lanes' own, the winners'.
+        let mut idx = F4([0.0, 1.0, 2.0, 3.0]);
+        let mut bi = zero;
+        let mut sd = ninf;
+        let mut inside = M4::from_bools([false; LANES]);
+        let (zero_i, last_i, n_f) = (zero, sp((n - 1) as f64), sp(n as f64));
+        for g in self.lanes.iter() {
+            let valid = idx.lt(n_f);
+            let first = idx.le(zero_i);
+            let last = idx.ge(last_i);
+            let r = pv - g.s;
+            // centerline_candidate
+            let t = r.dot(g.d).fmax(zero).fmin(g.len);
+            let q = r - g.d.scale(t);
+            let d2 = F4::select(valid, q.norm2(), inf);
+            let better = d2.lt(best);
+            best = F4::select(better, d2, best);
+            bt = F4::select(better, t, bt);
+            bi = F4::select(better, idx, bi);
+            // slab_term
+            let (ext_in, ext_out) = (F4::select(first, ext, zero), F4::select(last, ext, zero));
+            let (cap_in, cap_out) = (F4::select(first, ext, inf), F4::select(last, ext, inf));
+            let a = r.dot(g.u).abs();
+            let bb = r.dot(g.w).abs();
+            let f_in = r.dot(g.m_in);
+            let f_out = r.dot(g.m_out) - g.c_out;
+            let lat0 = half - a.fmax(bb);
+            let lat = lat0.fmin(f_in + cap_in).fmin(cap_out - f_out);
+            let in_slab = (f_in + ext_in).ge(zero).and(f_out.le(ext_out));
+            let inside_i = lat0.ge(zero).and(f_in.ge(zero)).and(f_out.le(zero));
+            sd = sd.fmax(F4::select(in_slab, lat, ninf));
+            inside = inside.or(inside_i);
+            idx = idx + sp(LANES as f64);
+        }
+        // The first of the smallest: lanes hold disjoint index sets, each its own first.
+        let mut k_best = 0;
+        for k in 1..LANES {
+            let (d, e) = (best.0[k], best.0[k_best]);
+            if d < e || (d == e && bi.0[k] < bi.0[k_best]) {
+                k_best = k;
+            }
+        }
+        let (best, bi, bt) = if best.0[k_best] < f64::INFINITY {
+            (best.0[k_best], bi.0[k_best] as usize, bt.0[k_best])
+        } else {
+            (f64::INFINITY, 0, 0.0)
+        };
+        let sd = fmax(fmax(sd.0[0], sd.0[1]), fmax(sd.0[2], sd.0[3]));
+        let inside = inside.any();
+        let (g, k) = self.lane_of(bi);
+        let closest = ClosestPoint {
+            point: g.s.lane(k) + g.d.lane(k) * bt,
+            distance: best.sqrt(),
+            arc_m: g.arc0.0[k] + bt,
+            segment: bi,
+        };
+        let signed_distance = if sd == f64::NEG_INFINITY {
+            -closest.distance - f64::MIN_POSITIVE
+        } else {
+            sd
+        };
+        let before_entrance = !inside && {
+            let g = &self.lanes[0];
+            let r = p - g.s.lane(0);
+            let f = r.dot(g.d.lane(0));
+            self.half - r.dot(g.u.lane(0)).abs().max(r.dot(g.w.lane(0)).abs()) >= 0.0
+                && f < 0.0
+                && f >= -self.ext
+        };
+        Probe {
+            closest,
+            signed_distance,
+            before_entrance,
+        }
+    }
+
+    /// [`probe`](Self::probe), one segment after the other (any point).
+    fn probe_seq(&self, p: Vec3) -> Probe {
         let mut best = f64::INFINITY;
         let mut bi = 0usize;
         let mut bt = 0.0;

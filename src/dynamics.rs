@@ -24,6 +24,7 @@
 // Per-rotor loops index several parallel [_; 4] arrays; `for i in 0..4` is the clearest form.
 #![allow(clippy::needless_range_loop)]
 
+use crate::lanes::{F4, LANES, Q4, V3};
 use crate::math::{Quat, Vec3};
 use crate::spec::Validator;
 use serde::{Deserialize, Serialize};
@@ -619,6 +620,121 @@ pub fn exp_map(theta: Vec3) -> Quat {
         (cs, sn / t)
     };
     Quat::new(c, theta.x * s, theta.y * s, theta.z * s)
+}
+
+/// Four vehicle states, one per lane ([`Model::step4`]). The rotor speeds are not carried: the
+/// lane step applies only with motor lag off, where they equal the command.
+#[derive(Clone, Copy, Debug, Default)]
+pub(crate) struct State4 {
+    pub p: V3,
+    pub v: V3,
+    pub q: Q4,
+    pub w: V3,
+}
+
+impl State4 {
+    /// From four states.
+    #[inline(always)]
+    pub fn gather(s: [&State; LANES]) -> State4 {
+        State4 {
+            p: V3::gather(s.map(|x| x.p)),
+            v: V3::gather(s.map(|x| x.v)),
+            q: Q4::gather(s.map(|x| x.q)),
+            w: V3::gather(s.map(|x| x.w)),
+        }
+    }
+    /// Lane `k` as a state with rotor speeds `rpm`.
+    #[inline(always)]
+    pub fn lane(&self, k: usize, rpm: [f64; 4]) -> State {
+        State {
+            p: self.p.lane(k),
+            v: self.v.lane(k),
+            q: self.q.lane(k),
+            w: self.w.lane(k),
+            rpm,
+        }
+    }
+}
+
+impl Model {
+    /// Whether [`step4`](Self::step4) applies to this model: Euler, motor lag and wall effect
+    /// off (the defaults).
+    pub(crate) fn lanes_apply(&self) -> bool {
+        self.integrator == Integrator::Euler && !self.motor_lag && !self.wall_effect
+    }
+
+    /// [`step`](Self::step) of four states at once (commands `cmd[k]` for lane `k`, no walls):
+    /// lane `k` of the result equals `step(lane k, cmd[k], &[])` bit for bit (same operations
+    /// in the same order). Only where [`lanes_apply`](Self::lanes_apply).
+    #[inline(always)]
+    pub(crate) fn step4(&self, s: &mut State4, cmd: &[[f64; 4]; LANES]) {
+        debug_assert!(self.lanes_apply());
+        let c = |i: usize| F4::from_fn(|k| cmd[k][i]);
+        let (c0, c1, c2, c3) = (c(0), c(1), c(2), c(3));
+        let kf = F4::splat(self.kf);
+        let f = [kf * c0 * c0, kf * c1 * c1, kf * c2 * c2, kf * c3 * c3];
+        let thrust = f[0] + f[1] + f[2] + f[3];
+        let r = &self.rotor;
+        let sp = F4::splat;
+        let torque = V3 {
+            x: sp(r[0].y) * f[0] + sp(r[1].y) * f[1] + sp(r[2].y) * f[2] + sp(r[3].y) * f[3],
+            y: -(sp(r[0].x) * f[0] + sp(r[1].x) * f[1] + sp(r[2].x) * f[2] + sp(r[3].x) * f[3]),
+            z: sp(self.yaw[0]) * c0 * c0
+                + sp(self.yaw[1]) * c1 * c1
+                + sp(self.yaw[2]) * c2 * c2
+                + sp(self.yaw[3]) * c3 * c3,
+        };
+        let drag_sum = c0 + c1 + c2 + c3;
+        let h = self.h;
+        let weight = sp(self.mass * self.g);
+        let dv = self.inv_mass * h;
+        for _ in 0..self.substeps {
+            let mut force = s.q.body_z().scale(thrust);
+            force.z = force.z - weight;
+            if self.drag {
+                force = force - s.v.mul_elem(self.drag_k).scale(drag_sum);
+            }
+            // euler_update
+            let jw = s.w.mul_elem(self.inertia);
+            let w_dot = (torque - s.w.cross(jw)).mul_elem(self.inv_inertia);
+            s.v = s.v + force * dv;
+            s.w = s.w + w_dot * h;
+            s.p = s.p + s.v * h;
+            s.q = s.q.mul(exp_map4(s.w * h)).normalize();
+        }
+    }
+}
+
+/// [`exp_map`] per lane: the series for every lane, `libm::sincos` for the lanes off it.
+#[inline(always)]
+fn exp_map4(theta: V3) -> Q4 {
+    let t2 = theta.norm2();
+    let x = F4::splat(0.25) * t2;
+    let sp = F4::splat;
+    let one = sp(1.0);
+    let mut c = one
+        + x * (sp(-0.5) + x * (sp(1.0 / 24.0) + x * (sp(-1.0 / 720.0) + x * sp(1.0 / 40320.0))));
+    let mut s = sp(0.5)
+        * (one
+            + x * (sp(-1.0 / 6.0)
+                + x * (sp(1.0 / 120.0) + x * (sp(-1.0 / 5040.0) + x * sp(1.0 / 362880.0)))));
+    let series = t2.lt(sp(0.01));
+    if !series.all() {
+        for k in 0..LANES {
+            if !series.get(k) {
+                let t = t2.0[k].sqrt();
+                let (sn, cs) = libm::sincos(0.5 * t);
+                c.0[k] = cs;
+                s.0[k] = sn / t;
+            }
+        }
+    }
+    Q4 {
+        w: c,
+        x: theta.x * s,
+        y: theta.y * s,
+        z: theta.z * s,
+    }
 }
 
 /// [`Model::action_to_rpm`] without a prebuilt model.

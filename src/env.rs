@@ -86,6 +86,23 @@ pub trait Env: Sync {
     /// `deep = true`: what that level points to, closer). Never changes a result. Default:
     /// nothing.
     fn prefetch(&self, _s: &Self::State, _deep: bool) {}
+    /// [`step_mut`](Env::step_mut) of each of `states` with its action (`actions` is
+    /// `[len × act_dim]`), results into `out` (same length): the same results as stepping them
+    /// one by one. An env may step several at once (SIMD lanes). Default: one by one.
+    fn step_many(&self, states: &mut [Self::State], actions: &[f32], out: &mut [Step]) {
+        let ad = self.act_dim();
+        for (k, (s, o)) in states.iter_mut().zip(out.iter_mut()).enumerate() {
+            *o = self.step_mut(s, &actions[k * ad..(k + 1) * ad]);
+        }
+    }
+    /// [`observe`](Env::observe) of each of `states` into `obs` (`[len × obs_dim]`): the same
+    /// values as one by one. Default: one by one.
+    fn observe_many(&self, states: &[Self::State], obs: &mut [f32]) {
+        let od = self.obs_dim();
+        for (s, o) in states.iter().zip(obs.chunks_exact_mut(od)) {
+            self.observe(s, o);
+        }
+    }
 }
 
 /// How the drone's collision with the walls is tested.

@@ -12,9 +12,10 @@
 //! clipped), `ω^B` (3, body rates × `ang_obs_scale`, clipped), `a_{t−1}` (4).
 
 use crate::collision::DroneShape;
-use crate::duct::Duct;
-use crate::dynamics::{Model, State as DynState, WallPlane};
+use crate::duct::{Duct, Probe};
+use crate::dynamics::{Model, State as DynState, State4, WallPlane};
 use crate::env::{CollisionMode, Env, EpisodeKey, Step};
+use crate::lanes::{F4, LANES, V3};
 use crate::math::{Quat, Vec3};
 use crate::seed::Component;
 use crate::spec::Spec;
@@ -249,14 +250,7 @@ impl DuctFlight {
         action: &[f32],
     ) -> (DynState, u32, [f32; ACT_DIM], StepInfo) {
         let duct = self.duct(s);
-        let a = [0, 1, 2, 3].map(|i| {
-            let x = action[i];
-            if x.is_nan() {
-                0.0
-            } else {
-                x.clamp(-1.0, 1.0)
-            }
-        });
+        let a = clip_action(action);
         let cmd = self.model.action_to_rpm(a);
         let seg_i = (s.target as usize).min(duct.num_segments() - 1);
         let (seg_start, seg_dir, seg_u, seg_w) = duct.frame(seg_i);
@@ -279,12 +273,10 @@ impl DuctFlight {
         let env = &self.spec.env;
         let w = &self.weights;
 
-        let finite = d1.is_finite();
         let p = d1.p;
         // One pass over the segments for the deviation, the entrance check and the sphere
         // collision test (each the single query's value bit for bit; see `Duct::probe`).
         let probe = duct.probe(p);
-        let closest = probe.closest;
         let to_wp0 = wp - d0.p;
         let dist0 = to_wp0.norm();
         let dir0 = if dist0 > 0.0 {
@@ -303,24 +295,106 @@ impl DuctFlight {
             Vec3::ZERO
         };
         let v_err = d1.v - seg_dir * env.target_speed_m_s;
-        let da = [0, 1, 2, 3].map(|i| (a[i] - s.prev_action[i]) as f64);
 
         let mut r = [0.0; NUM_TERMS];
         r[0] = w[0] * (p - d0.p).dot(dir0);
-        r[1] = -w[1] * closest.distance * self.inv_side;
         r[2] = w[2] * libm::exp(-env.beta_v * v_err.norm());
         r[3] = w[3] * (env.alpha_yaw * fwd.dot(d_h) + env.alpha_level * up.z)
             / (env.alpha_yaw + env.alpha_level);
         r[4] = -w[4] * d1.w.norm2();
+        let (target, info) = self.conclude(s, duct, &a, &d1, &probe, r, to_wp.norm2(), up.z);
+        (d1, target, a, info)
+    }
+
+    /// [`advance`](Self::advance) of four states at once (`actions` is `[4 × ACT_DIM]`): the
+    /// vehicle, the geometry of the reward and the terms in SIMD lanes, each lane's result
+    /// equal to `advance` of that state bit for bit. Only where `model.lanes_apply()`.
+    fn advance4(
+        &self,
+        st: &[FlightState],
+        actions: &[f32],
+    ) -> [(DynState, u32, [f32; ACT_DIM], StepInfo); LANES] {
+        let ducts: [&Arc<Duct>; LANES] = std::array::from_fn(|k| self.duct(&st[k]));
+        let a: [[f32; ACT_DIM]; LANES] =
+            std::array::from_fn(|k| clip_action(&actions[k * ACT_DIM..(k + 1) * ACT_DIM]));
+        let cmd = a.map(|ak| self.model.action_to_rpm(ak));
+        let seg_i: [usize; LANES] =
+            std::array::from_fn(|k| (st[k].target as usize).min(ducts[k].num_segments() - 1));
+        let seg_dir = V3::gather(std::array::from_fn(|k| ducts[k].frame(seg_i[k]).1));
+        let wp = V3::gather(std::array::from_fn(|k| ducts[k].waypoint(seg_i[k])));
+        let d0 = State4::gather(std::array::from_fn(|k| &st[k].dynamics));
+        let mut d1 = d0;
+        self.model.step4(&mut d1, &cmd);
+        let env = &self.spec.env;
+        let w = &self.weights;
+        let sp = F4::splat;
+        let zero = sp(0.0);
+
+        let to_wp0 = wp - d0.p;
+        let dist0 = to_wp0.norm();
+        let dir0 = V3::select(dist0.gt(zero), to_wp0.scale(sp(1.0) / dist0), V3::default());
+        let to_wp = wp - d1.p;
+        let up = d1.q.body_z();
+        let fwd = d1.q.body_x();
+        let horiz = V3 {
+            x: to_wp.x,
+            y: to_wp.y,
+            z: zero,
+        };
+        let hn = horiz.norm();
+        let d_h = V3::select(hn.gt(zero), horiz.scale(sp(1.0) / hn), V3::default());
+        let v_err = d1.v - seg_dir * env.target_speed_m_s;
+        let v_arg = sp(-env.beta_v) * v_err.norm();
+        let r0 = sp(w[0]) * (d1.p - d0.p).dot(dir0);
+        let r3 = sp(w[3]) * (sp(env.alpha_yaw) * fwd.dot(d_h) + sp(env.alpha_level) * up.z)
+            / sp(env.alpha_yaw + env.alpha_level);
+        let r4 = sp(-w[4]) * d1.w.norm2();
+        let wp2 = to_wp.norm2();
+        std::array::from_fn(|k| {
+            let dk = d1.lane(k, cmd[k]);
+            let probe = ducts[k].probe(dk.p);
+            let mut r = [0.0; NUM_TERMS];
+            r[0] = r0.0[k];
+            r[2] = w[2] * libm::exp(v_arg.0[k]);
+            r[3] = r3.0[k];
+            r[4] = r4.0[k];
+            let (target, info) =
+                self.conclude(&st[k], ducts[k], &a[k], &dk, &probe, r, wp2.0[k], up.z.0[k]);
+            (dk, target, a[k], info)
+        })
+    }
+
+    /// The rest of a step after the vehicle moved: the terms that need the probe or the
+    /// actions (`r[1]`, `r[5]`), violation, collision, waypoint pass, finish and time limit.
+    /// `r` holds terms 0, 2, 3, 4; `to_wp2` = ‖target − p‖², `up_z` the body z axis' world z.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn conclude(
+        &self,
+        s: &FlightState,
+        duct: &Duct,
+        a: &[f32; ACT_DIM],
+        d1: &DynState,
+        probe: &Probe,
+        mut r: Terms,
+        to_wp2: f64,
+        up_z: f64,
+    ) -> (u32, StepInfo) {
+        let env = &self.spec.env;
+        let w = &self.weights;
+        let finite = d1.is_finite();
+        let closest = probe.closest;
+        let da = [0, 1, 2, 3].map(|i| (a[i] - s.prev_action[i]) as f64);
+        r[1] = -w[1] * closest.distance * self.inv_side;
         r[5] = -w[5] * (da[0] * da[0] + da[1] * da[1] + da[2] * da[2] + da[3] * da[3]);
 
         let mut target = s.target;
         let mut event = Event::None;
         let mut terminated = false;
-        let violation = !finite || up.z < self.cos_max_tilt || probe.before_entrance;
+        let violation = !finite || up_z < self.cos_max_tilt || probe.before_entrance;
         let collided = || match env.collision {
             CollisionMode::Sphere => probe.signed_distance <= self.bounding_radius,
-            CollisionMode::Exact => duct.collides(p, d1.q, &self.shape, env.collision),
+            CollisionMode::Exact => duct.collides(d1.p, d1.q, &self.shape, env.collision),
         };
         if violation {
             event = Event::Violation;
@@ -330,7 +404,7 @@ impl DuctFlight {
         if event != Event::None {
             r[8] = -w[8];
             terminated = true;
-        } else if to_wp.norm2() < self.wp_radius2 {
+        } else if to_wp2 < self.wp_radius2 {
             r[6] = w[6];
             target += 1;
             event = Event::Waypoint;
@@ -360,7 +434,31 @@ impl DuctFlight {
             event,
             deviation_m: if finite { closest.distance } else { f64::NAN },
         };
-        (d1, target, a, info)
+        (target, info)
+    }
+}
+
+/// The executed action: each value clipped to [−1, 1], NaN read as 0.
+#[inline(always)]
+fn clip_action(action: &[f32]) -> [f32; ACT_DIM] {
+    [0, 1, 2, 3].map(|i| {
+        let x = action[i];
+        if x.is_nan() {
+            0.0
+        } else {
+            x.clamp(-1.0, 1.0)
+        }
+    })
+}
+
+/// Writes an observation row, non-finite values as 0.
+#[inline(always)]
+fn write_obs(o: &[f32; OBS_DIM], obs: &mut [f32]) {
+    obs[..OBS_DIM].copy_from_slice(o);
+    if !o.iter().all(|x| x.is_finite()) {
+        obs[..OBS_DIM]
+            .iter_mut()
+            .for_each(|x| *x = if x.is_finite() { *x } else { 0.0 });
     }
 }
 
@@ -415,12 +513,7 @@ impl Env for DuctFlight {
             s.prev_action[2],
             s.prev_action[3],
         ];
-        obs[..OBS_DIM].copy_from_slice(&o);
-        if !o.iter().all(|x| x.is_finite()) {
-            obs[..OBS_DIM]
-                .iter_mut()
-                .for_each(|x| *x = if x.is_finite() { *x } else { 0.0 });
-        }
+        write_obs(&o, obs);
     }
 
     fn step(&self, s: &FlightState, action: &[f32]) -> (FlightState, Step) {
@@ -430,6 +523,37 @@ impl Env for DuctFlight {
 
     fn step_mut(&self, s: &mut FlightState, action: &[f32]) -> Step {
         self.step_info_mut(s, action).step
+    }
+
+    fn step_many(&self, states: &mut [FlightState], actions: &[f32], out: &mut [Step]) {
+        if states.len() == LANES && self.model.lanes_apply() {
+            let next = self.advance4(states, actions);
+            for ((s, o), (dynamics, target, prev_action, info)) in
+                states.iter_mut().zip(out.iter_mut()).zip(next)
+            {
+                s.dynamics = dynamics;
+                s.target = target;
+                s.steps += 1;
+                s.prev_action = prev_action;
+                *o = info.step;
+            }
+            return;
+        }
+        for (k, (s, o)) in states.iter_mut().zip(out.iter_mut()).enumerate() {
+            *o = self
+                .step_info_mut(s, &actions[k * ACT_DIM..(k + 1) * ACT_DIM])
+                .step;
+        }
+    }
+
+    fn observe_many(&self, states: &[FlightState], obs: &mut [f32]) {
+        if states.len() == LANES {
+            self.observe4(states, obs);
+            return;
+        }
+        for (s, o) in states.iter().zip(obs.chunks_exact_mut(OBS_DIM)) {
+            self.observe(s, o);
+        }
     }
 
     fn prefetch(&self, s: &FlightState, deep: bool) {
@@ -453,6 +577,47 @@ impl Env for DuctFlight {
 }
 
 impl DuctFlight {
+    /// [`Env::observe`] of four states into `obs` (`[4 × OBS_DIM]`), the geometry in SIMD
+    /// lanes; each row equals `observe` of its state bit for bit.
+    fn observe4(&self, st: &[FlightState], obs: &mut [f32]) {
+        let env = &self.spec.env;
+        let tp = V3::gather(std::array::from_fn(|k| self.target_point(&st[k])));
+        let d = State4::gather(std::array::from_fn(|k| &st[k].dynamics));
+        let rel = tp - d.p;
+        let n = rel.norm();
+        let zero = F4::splat(0.0);
+        let unit = V3::select(n.gt(zero), rel.scale(F4::splat(1.0) / n), V3::default());
+        let rel_b = d.q.inverse_rotate(unit);
+        let v_b = d.q.inverse_rotate(d.v);
+        let (ps, vs, ws) = (env.pos_obs_scale, env.vel_obs_scale, env.ang_obs_scale);
+        let (rel, v_b, w) = (rel * ps, v_b * vs, d.w * ws);
+        for (k, s) in st.iter().enumerate() {
+            let o: [f32; OBS_DIM] = [
+                clip1(rel.x.0[k]),
+                clip1(rel.y.0[k]),
+                clip1(rel.z.0[k]),
+                rel_b.x.0[k] as f32,
+                rel_b.y.0[k] as f32,
+                rel_b.z.0[k] as f32,
+                d.q.w.0[k] as f32,
+                d.q.x.0[k] as f32,
+                d.q.y.0[k] as f32,
+                d.q.z.0[k] as f32,
+                clip1(v_b.x.0[k]),
+                clip1(v_b.y.0[k]),
+                clip1(v_b.z.0[k]),
+                clip1(w.x.0[k]),
+                clip1(w.y.0[k]),
+                clip1(w.z.0[k]),
+                s.prev_action[0],
+                s.prev_action[1],
+                s.prev_action[2],
+                s.prev_action[3],
+            ];
+            write_obs(&o, &mut obs[k * OBS_DIM..(k + 1) * OBS_DIM]);
+        }
+    }
+
     /// Control step length, s.
     pub fn dt(&self) -> f64 {
         self.dt
@@ -460,5 +625,102 @@ impl DuctFlight {
     /// The collision mode in use.
     pub fn collision_mode(&self) -> CollisionMode {
         self.spec.env.collision
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::seed::stream;
+    use std::path::Path;
+
+    fn bits(d: &DynState) -> Vec<u64> {
+        let mut v: Vec<f64> = [d.p, d.v, d.w].iter().flat_map(|x| x.to_array()).collect();
+        v.extend(d.q.to_array());
+        v.extend(d.rpm);
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// States around the duct: moving, spinning fast (the `sincos` side of the exponential
+    /// map) and slowly (its series), tilted, off the centerline, at every target, near the
+    /// time limit, some non-finite; actions in and out of range and NaN.
+    fn cases(env: &DuctFlight, n: usize) -> (Vec<FlightState>, Vec<f32>) {
+        let mut rng = stream(5, Component::RandomAction, 1, 2);
+        let mut u = |lo: f32, hi: f32| rng.range_f32(lo, hi) as f64;
+        let mut states = Vec::new();
+        let mut actions = Vec::new();
+        for i in 0..n {
+            let mut s = env.reset(&EpisodeKey::train(3, (i % 64) as u32, (i / 64) as u64));
+            let duct = env.duct(&s).clone();
+            let seg = i % (duct.num_segments() + 1);
+            s.target = seg as u32;
+            let (start, dir, _, _) = duct.frame(seg.min(duct.num_segments() - 1));
+            let spin = if i % 3 == 0 { 60.0 } else { 4.0 };
+            let d = &mut s.dynamics;
+            d.p = start + dir * u(0.0, 2.0) + Vec3::new(u(-0.3, 0.3), u(-0.3, 0.3), u(-0.3, 0.3));
+            d.v = Vec3::new(u(-2.0, 2.0), u(-2.0, 2.0), u(-2.0, 2.0));
+            d.w = Vec3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)) * spin;
+            d.q = Quat::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)).normalize();
+            if i % 5 == 0 {
+                d.q = Quat::IDENTITY;
+            }
+            if i % 97 == 13 {
+                d.v.x = f64::NAN;
+            }
+            if i % 89 == 7 {
+                d.p.y = f64::INFINITY;
+            }
+            s.steps = if i % 7 == 0 { 1999 } else { (i % 50) as u32 };
+            s.prev_action = [0, 1, 2, 3].map(|_| u(-1.0, 1.0) as f32);
+            states.push(s);
+            for k in 0..ACT_DIM {
+                actions.push(match (i + k) % 11 {
+                    0 => f32::NAN,
+                    1 => 3.0,
+                    _ => u(-1.2, 1.2) as f32,
+                });
+            }
+        }
+        (states, actions)
+    }
+
+    #[test]
+    fn lanes_step_and_observe_equal_the_scalar_ones_bit_for_bit() {
+        let spec = Spec::load(Path::new("bench-spec/paper-ppo.toml")).unwrap();
+        let env = DuctFlight::new(&spec);
+        assert!(env.model.lanes_apply());
+        let n = 4000;
+        let (states, actions) = cases(&env, n);
+        let mut events = [0usize; 6];
+        for b in 0..n / LANES {
+            let group = &states[b * LANES..(b + 1) * LANES];
+            let acts = &actions[b * LANES * ACT_DIM..(b + 1) * LANES * ACT_DIM];
+            let lanes = env.advance4(group, acts);
+            let mut obs4 = [0.0f32; LANES * OBS_DIM];
+            env.observe4(group, &mut obs4);
+            for k in 0..LANES {
+                let (d, t, a, info) = env.advance(&group[k], &acts[k * ACT_DIM..]);
+                let (ld, lt, la, linfo) = &lanes[k];
+                assert_eq!(bits(ld), bits(&d), "group {b} lane {k}: dynamics");
+                assert_eq!((*lt, la.map(f32::to_bits)), (t, a.map(f32::to_bits)));
+                assert_eq!(linfo.terms.map(f64::to_bits), info.terms.map(f64::to_bits));
+                assert_eq!(linfo.step.reward.to_bits(), info.step.reward.to_bits());
+                assert_eq!(linfo.deviation_m.to_bits(), info.deviation_m.to_bits());
+                assert_eq!(
+                    (linfo.event, linfo.step.terminated, linfo.step.truncated),
+                    (info.event, info.step.terminated, info.step.truncated)
+                );
+                events[info.event as usize] += 1;
+                let mut o = [0.0f32; OBS_DIM];
+                env.observe(&group[k], &mut o);
+                let row = &obs4[k * OBS_DIM..(k + 1) * OBS_DIM];
+                assert_eq!(
+                    row.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                    o.map(f32::to_bits)
+                );
+            }
+        }
+        // The cases reach every outcome.
+        assert!(events.iter().all(|&c| c > 0), "events {events:?}");
     }
 }

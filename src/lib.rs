@@ -28,6 +28,7 @@ pub mod flight;
 pub mod golden;
 pub mod hash;
 pub mod io;
+pub(crate) mod lanes;
 pub mod math;
 pub mod nn;
 pub mod pilot;

@@ -1,0 +1,537 @@
+//! Four f64 lanes: the vector and quaternion math of [`crate::math`], one independent value per
+//! lane, for stepping four envs at once.
+//!
+//! Every operation is the scalar operation of [`crate::math`] applied lane by lane, in the same
+//! order (no fused multiply-add, no reassociation), so lane `k` of a result equals, bit for
+//! bit, the scalar code run on lane `k`'s inputs. The compiler turns the lane loops into SIMD
+//! of whatever width the build targets; the bits do not depend on it.
+
+use crate::math::{Quat, Vec3};
+use std::ops::{Add, Div, Mul, Neg, Sub};
+
+/// Number of lanes.
+pub(crate) const LANES: usize = 4;
+
+/// Four f64 values.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[repr(C, align(32))]
+pub(crate) struct F4(pub [f64; LANES]);
+
+/// A per-lane condition: each lane all ones (true) or all zeros (false), as an f64 bit pattern.
+#[derive(Clone, Copy, Debug)]
+#[repr(C, align(32))]
+pub(crate) struct M4([u64; LANES]);
+
+impl M4 {
+    /// From four booleans.
+    #[inline(always)]
+    pub fn from_bools(b: [bool; LANES]) -> M4 {
+        M4(b.map(|x| if x { u64::MAX } else { 0 }))
+    }
+    /// Lane `k`.
+    #[inline(always)]
+    pub fn get(self, k: usize) -> bool {
+        self.0[k] != 0
+    }
+    /// Every lane true.
+    #[inline(always)]
+    pub fn all(self) -> bool {
+        self.0.iter().all(|&x| x != 0)
+    }
+    /// Any lane true.
+    #[inline(always)]
+    pub fn any(self) -> bool {
+        self.0.iter().any(|&x| x != 0)
+    }
+    /// `a & b` per lane.
+    #[inline(always)]
+    pub fn and(self, o: M4) -> M4 {
+        M4(std::array::from_fn(|k| self.0[k] & o.0[k]))
+    }
+    /// `a | b` per lane.
+    #[inline(always)]
+    pub fn or(self, o: M4) -> M4 {
+        M4(std::array::from_fn(|k| self.0[k] | o.0[k]))
+    }
+}
+
+/// The lane operations: AVX instructions where the build targets AVX (the default build does;
+/// chosen when compiling, never at run time), plain per-lane code otherwise. Both are the IEEE
+/// operations of each lane: `vmaxpd a, b` is `if a > b { a } else { b }` and `vminpd`
+/// `if a < b { a } else { b }` (the duct queries' `fmax`/`fmin`), the compares are the
+/// ordered quiet ones (false on NaN, as Rust's `<`).
+#[cfg(target_feature = "avx")]
+mod imp {
+    use super::{F4, M4};
+    use std::arch::x86_64::*;
+
+    #[inline(always)]
+    pub fn ld(a: &F4) -> __m256d {
+        // SAFETY: `F4` is 32-byte aligned and holds four f64.
+        unsafe { _mm256_load_pd(a.0.as_ptr()) }
+    }
+    #[inline(always)]
+    pub fn st(v: __m256d) -> F4 {
+        let mut r = F4([0.0; 4]);
+        // SAFETY: as in `ld`.
+        unsafe { _mm256_store_pd(r.0.as_mut_ptr(), v) };
+        r
+    }
+    #[inline(always)]
+    fn ldm(m: &M4) -> __m256d {
+        // SAFETY: `M4` is 32-byte aligned and holds four u64.
+        unsafe { _mm256_load_pd(m.0.as_ptr() as *const f64) }
+    }
+    #[inline(always)]
+    fn stm(v: __m256d) -> M4 {
+        let mut r = M4([0; 4]);
+        // SAFETY: as in `ldm`.
+        unsafe { _mm256_store_pd(r.0.as_mut_ptr() as *mut f64, v) };
+        r
+    }
+    macro_rules! bin {
+        ($name:ident, $op:ident) => {
+            #[inline(always)]
+            pub fn $name(a: F4, b: F4) -> F4 {
+                st(unsafe { $op(ld(&a), ld(&b)) })
+            }
+        };
+    }
+    bin!(add, _mm256_add_pd);
+    bin!(sub, _mm256_sub_pd);
+    bin!(mul, _mm256_mul_pd);
+    bin!(div, _mm256_div_pd);
+    bin!(fmax, _mm256_max_pd);
+    bin!(fmin, _mm256_min_pd);
+    #[inline(always)]
+    pub fn sqrt(a: F4) -> F4 {
+        st(unsafe { _mm256_sqrt_pd(ld(&a)) })
+    }
+    #[inline(always)]
+    pub fn abs(a: F4) -> F4 {
+        st(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), ld(&a)) })
+    }
+    #[inline(always)]
+    pub fn neg(a: F4) -> F4 {
+        st(unsafe { _mm256_xor_pd(_mm256_set1_pd(-0.0), ld(&a)) })
+    }
+    macro_rules! cmp {
+        ($name:ident, $pred:ident) => {
+            #[inline(always)]
+            pub fn $name(a: F4, b: F4) -> M4 {
+                stm(unsafe { _mm256_cmp_pd::<$pred>(ld(&a), ld(&b)) })
+            }
+        };
+    }
+    cmp!(lt, _CMP_LT_OQ);
+    cmp!(gt, _CMP_GT_OQ);
+    cmp!(le, _CMP_LE_OQ);
+    cmp!(ge, _CMP_GE_OQ);
+    #[inline(always)]
+    pub fn select(m: M4, a: F4, b: F4) -> F4 {
+        st(unsafe { _mm256_blendv_pd(ld(&b), ld(&a), ldm(&m)) })
+    }
+}
+
+#[cfg(not(target_feature = "avx"))]
+mod imp {
+    use super::{F4, M4};
+    #[inline(always)]
+    fn zip(a: F4, b: F4, f: impl Fn(f64, f64) -> f64) -> F4 {
+        F4(std::array::from_fn(|k| f(a.0[k], b.0[k])))
+    }
+    #[inline(always)]
+    fn cmpf(a: F4, b: F4, f: impl Fn(f64, f64) -> bool) -> M4 {
+        M4::from_bools(std::array::from_fn(|k| f(a.0[k], b.0[k])))
+    }
+    pub fn add(a: F4, b: F4) -> F4 {
+        zip(a, b, |x, y| x + y)
+    }
+    pub fn sub(a: F4, b: F4) -> F4 {
+        zip(a, b, |x, y| x - y)
+    }
+    pub fn mul(a: F4, b: F4) -> F4 {
+        zip(a, b, |x, y| x * y)
+    }
+    pub fn div(a: F4, b: F4) -> F4 {
+        zip(a, b, |x, y| x / y)
+    }
+    pub fn fmax(a: F4, b: F4) -> F4 {
+        zip(a, b, |x, y| if x > y { x } else { y })
+    }
+    pub fn fmin(a: F4, b: F4) -> F4 {
+        zip(a, b, |x, y| if x < y { x } else { y })
+    }
+    pub fn sqrt(a: F4) -> F4 {
+        F4(a.0.map(f64::sqrt))
+    }
+    pub fn abs(a: F4) -> F4 {
+        F4(a.0.map(f64::abs))
+    }
+    pub fn neg(a: F4) -> F4 {
+        F4(a.0.map(|x| -x))
+    }
+    pub fn lt(a: F4, b: F4) -> M4 {
+        cmpf(a, b, |x, y| x < y)
+    }
+    pub fn gt(a: F4, b: F4) -> M4 {
+        cmpf(a, b, |x, y| x > y)
+    }
+    pub fn le(a: F4, b: F4) -> M4 {
+        cmpf(a, b, |x, y| x <= y)
+    }
+    pub fn ge(a: F4, b: F4) -> M4 {
+        cmpf(a, b, |x, y| x >= y)
+    }
+    pub fn select(m: M4, a: F4, b: F4) -> F4 {
+        F4(std::array::from_fn(
+            |k| if m.get(k) { a.0[k] } else { b.0[k] },
+        ))
+    }
+}
+
+impl F4 {
+    /// All lanes `x`.
+    #[inline(always)]
+    pub fn splat(x: f64) -> F4 {
+        F4([x; LANES])
+    }
+    /// Lane `k` from `f(k)`.
+    #[inline(always)]
+    pub fn from_fn(f: impl FnMut(usize) -> f64) -> F4 {
+        F4(std::array::from_fn(f))
+    }
+    /// IEEE square root per lane.
+    #[inline(always)]
+    pub fn sqrt(self) -> F4 {
+        imp::sqrt(self)
+    }
+    /// `|x|` per lane.
+    #[inline(always)]
+    pub fn abs(self) -> F4 {
+        imp::abs(self)
+    }
+    /// `if a > b { a } else { b }` per lane (the duct queries' `fmax`).
+    #[inline(always)]
+    pub fn fmax(self, o: F4) -> F4 {
+        imp::fmax(self, o)
+    }
+    /// `if a < b { a } else { b }` per lane (the duct queries' `fmin`).
+    #[inline(always)]
+    pub fn fmin(self, o: F4) -> F4 {
+        imp::fmin(self, o)
+    }
+    /// `self < o` per lane.
+    #[inline(always)]
+    pub fn lt(self, o: F4) -> M4 {
+        imp::lt(self, o)
+    }
+    /// `self > o` per lane.
+    #[inline(always)]
+    pub fn gt(self, o: F4) -> M4 {
+        imp::gt(self, o)
+    }
+    /// `self <= o` per lane.
+    #[inline(always)]
+    pub fn le(self, o: F4) -> M4 {
+        imp::le(self, o)
+    }
+    /// `self >= o` per lane.
+    #[inline(always)]
+    pub fn ge(self, o: F4) -> M4 {
+        imp::ge(self, o)
+    }
+    /// `if m { a } else { b }` per lane.
+    #[inline(always)]
+    pub fn select(m: M4, a: F4, b: F4) -> F4 {
+        imp::select(m, a, b)
+    }
+}
+
+impl Add for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn add(self, o: F4) -> F4 {
+        imp::add(self, o)
+    }
+}
+impl Sub for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn sub(self, o: F4) -> F4 {
+        imp::sub(self, o)
+    }
+}
+impl Mul for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn mul(self, o: F4) -> F4 {
+        imp::mul(self, o)
+    }
+}
+impl Mul<f64> for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn mul(self, s: f64) -> F4 {
+        imp::mul(self, F4::splat(s))
+    }
+}
+impl Div for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn div(self, o: F4) -> F4 {
+        imp::div(self, o)
+    }
+}
+impl Neg for F4 {
+    type Output = F4;
+    #[inline(always)]
+    fn neg(self) -> F4 {
+        imp::neg(self)
+    }
+}
+
+/// Four [`Vec3`]s, one per lane.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct V3 {
+    pub x: F4,
+    pub y: F4,
+    pub z: F4,
+}
+
+impl V3 {
+    /// From four vectors.
+    #[inline(always)]
+    pub fn gather(v: [Vec3; LANES]) -> V3 {
+        V3 {
+            x: F4::from_fn(|k| v[k].x),
+            y: F4::from_fn(|k| v[k].y),
+            z: F4::from_fn(|k| v[k].z),
+        }
+    }
+    /// All lanes `v`.
+    #[inline(always)]
+    pub fn splat(v: Vec3) -> V3 {
+        V3 {
+            x: F4::splat(v.x),
+            y: F4::splat(v.y),
+            z: F4::splat(v.z),
+        }
+    }
+    /// Lane `k`.
+    #[inline(always)]
+    pub fn lane(&self, k: usize) -> Vec3 {
+        Vec3::new(self.x.0[k], self.y.0[k], self.z.0[k])
+    }
+    /// [`Vec3::dot`].
+    #[inline(always)]
+    pub fn dot(self, o: V3) -> F4 {
+        self.x * o.x + self.y * o.y + self.z * o.z
+    }
+    /// [`Vec3::cross`].
+    #[inline(always)]
+    pub fn cross(self, o: V3) -> V3 {
+        V3 {
+            x: self.y * o.z - self.z * o.y,
+            y: self.z * o.x - self.x * o.z,
+            z: self.x * o.y - self.y * o.x,
+        }
+    }
+    /// [`Vec3::norm2`].
+    #[inline(always)]
+    pub fn norm2(self) -> F4 {
+        self.dot(self)
+    }
+    /// [`Vec3::norm`].
+    #[inline(always)]
+    pub fn norm(self) -> F4 {
+        self.norm2().sqrt()
+    }
+    /// [`Vec3::mul_elem`] by one vector for all lanes.
+    #[inline(always)]
+    pub fn mul_elem(self, o: Vec3) -> V3 {
+        V3 {
+            x: self.x * o.x,
+            y: self.y * o.y,
+            z: self.z * o.z,
+        }
+    }
+    /// `v * s` with a per-lane scalar.
+    #[inline(always)]
+    pub fn scale(self, s: F4) -> V3 {
+        V3 {
+            x: self.x * s,
+            y: self.y * s,
+            z: self.z * s,
+        }
+    }
+    /// `if m { a } else { b }` per lane.
+    #[inline(always)]
+    pub fn select(m: M4, a: V3, b: V3) -> V3 {
+        V3 {
+            x: F4::select(m, a.x, b.x),
+            y: F4::select(m, a.y, b.y),
+            z: F4::select(m, a.z, b.z),
+        }
+    }
+}
+
+impl Add for V3 {
+    type Output = V3;
+    #[inline(always)]
+    fn add(self, o: V3) -> V3 {
+        V3 {
+            x: self.x + o.x,
+            y: self.y + o.y,
+            z: self.z + o.z,
+        }
+    }
+}
+impl Sub for V3 {
+    type Output = V3;
+    #[inline(always)]
+    fn sub(self, o: V3) -> V3 {
+        V3 {
+            x: self.x - o.x,
+            y: self.y - o.y,
+            z: self.z - o.z,
+        }
+    }
+}
+impl Mul<f64> for V3 {
+    type Output = V3;
+    #[inline(always)]
+    fn mul(self, s: f64) -> V3 {
+        V3 {
+            x: self.x * s,
+            y: self.y * s,
+            z: self.z * s,
+        }
+    }
+}
+
+/// Four [`Quat`]s, one per lane.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Q4 {
+    pub w: F4,
+    pub x: F4,
+    pub y: F4,
+    pub z: F4,
+}
+
+impl Q4 {
+    /// From four quaternions.
+    #[inline(always)]
+    pub fn gather(q: [Quat; LANES]) -> Q4 {
+        Q4 {
+            w: F4::from_fn(|k| q[k].w),
+            x: F4::from_fn(|k| q[k].x),
+            y: F4::from_fn(|k| q[k].y),
+            z: F4::from_fn(|k| q[k].z),
+        }
+    }
+    /// Lane `k`.
+    #[inline(always)]
+    pub fn lane(&self, k: usize) -> Quat {
+        Quat::new(self.w.0[k], self.x.0[k], self.y.0[k], self.z.0[k])
+    }
+    /// [`Quat::mul`].
+    #[inline(always)]
+    pub fn mul(self, o: Q4) -> Q4 {
+        Q4 {
+            w: self.w * o.w - self.x * o.x - self.y * o.y - self.z * o.z,
+            x: self.w * o.x + self.x * o.w + self.y * o.z - self.z * o.y,
+            y: self.w * o.y - self.x * o.z + self.y * o.w + self.z * o.x,
+            z: self.w * o.z + self.x * o.y - self.y * o.x + self.z * o.w,
+        }
+    }
+    /// [`Quat::normalize`].
+    #[inline(always)]
+    pub fn normalize(self) -> Q4 {
+        let n = (self.w * self.w + self.x * self.x + self.y * self.y + self.z * self.z).sqrt();
+        let s = F4::splat(1.0) / n;
+        Q4 {
+            w: self.w * s,
+            x: self.x * s,
+            y: self.y * s,
+            z: self.z * s,
+        }
+    }
+    /// [`Quat::inverse_rotate`].
+    #[inline(always)]
+    pub fn inverse_rotate(self, v: V3) -> V3 {
+        // conj().rotate(v)
+        let u = V3 {
+            x: -self.x,
+            y: -self.y,
+            z: -self.z,
+        };
+        let t = u.cross(v) * 2.0;
+        v + t.scale(self.w) + u.cross(t)
+    }
+    /// [`Quat::body_z`].
+    #[inline(always)]
+    pub fn body_z(self) -> V3 {
+        let two = F4::splat(2.0);
+        V3 {
+            x: two * (self.x * self.z + self.w * self.y),
+            y: two * (self.y * self.z - self.w * self.x),
+            z: F4::splat(1.0) - two * (self.x * self.x + self.y * self.y),
+        }
+    }
+    /// [`Quat::body_x`].
+    #[inline(always)]
+    pub fn body_x(self) -> V3 {
+        let two = F4::splat(2.0);
+        V3 {
+            x: F4::splat(1.0) - two * (self.y * self.y + self.z * self.z),
+            y: two * (self.x * self.y + self.w * self.z),
+            z: two * (self.x * self.z - self.w * self.y),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn quats() -> [Quat; LANES] {
+        [
+            Quat::new(0.9, 0.1, -0.3, 0.2).normalize(),
+            Quat::new(-0.2, 0.7, 0.1, 0.5).normalize(),
+            Quat::IDENTITY,
+            Quat::new(0.3, -0.3, 0.8, -0.1).normalize(),
+        ]
+    }
+
+    #[test]
+    fn lanes_equal_the_scalar_math_bit_for_bit() {
+        let q = quats();
+        let v = [
+            Vec3::new(0.3, -1.7, 2.2),
+            Vec3::new(1e-3, 4.0, -0.25),
+            Vec3::ZERO,
+            Vec3::new(-7.5, 0.125, 3.3),
+        ];
+        let (q4, v4) = (Q4::gather(q), V3::gather(v));
+        let w4 = V3::gather([v[3], v[0], v[1], v[2]]);
+        let bits = |a: Vec3| a.to_array().map(f64::to_bits);
+        for k in 0..LANES {
+            let w = w4.lane(k);
+            assert_eq!(
+                bits(q4.inverse_rotate(v4).lane(k)),
+                bits(q[k].inverse_rotate(v[k]))
+            );
+            assert_eq!(bits(q4.body_z().lane(k)), bits(q[k].body_z()));
+            assert_eq!(bits(q4.body_x().lane(k)), bits(q[k].body_x()));
+            assert_eq!(bits(v4.cross(w4).lane(k)), bits(v[k].cross(w)));
+            assert_eq!(v4.norm().0[k].to_bits(), v[k].norm().to_bits());
+            let m = q4.mul(Q4::gather(quats().map(|x| x.conj()))).normalize();
+            let s = q[k].mul(quats()[k].conj()).normalize();
+            assert_eq!(
+                m.lane(k).to_array().map(f64::to_bits),
+                s.to_array().map(f64::to_bits)
+            );
+        }
+    }
+}
