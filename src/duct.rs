@@ -133,6 +133,9 @@ pub const WALL_THICKNESS_M: f64 = 0.01;
 /// (≫ the ≈1e-15 m rounding of the bound) before the exact test is skipped.
 const SKIP_MARGIN_M: f64 = 1e-9;
 
+/// Margin of the probe's block bounds, m (≫ their rounding, ≈1e-15 m).
+const BOUND_SLACK_M: f64 = 1e-6;
+
 /// The open ends' slabs extend this many `side_m` beyond the end planes (virtual cap there).
 pub const END_EXTENSION_FACTOR: f64 = 1.0;
 
@@ -162,6 +165,9 @@ pub struct Segment {
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(64))]
 struct GeomLanes {
+    /// A sphere `(centre x, y, z, radius)` holding each segment's slab region within the
+    /// cross-section (the prism, open ends extended by E): the probe skips a block by it.
+    bound: [f64; 4],
     s: V3,
     d: V3,
     u: V3,
@@ -184,6 +190,7 @@ impl GeomLanes {
             }))
         };
         GeomLanes {
+            bound: [0.0; 4],
             s: v(|g| g.s),
             d: v(|g| g.d),
             u: v(|g| g.u),
@@ -196,6 +203,10 @@ impl GeomLanes {
         }
     }
 }
+
+/// Bytes of one block of four segments in the probe data ([`Duct::query_data`] is a whole
+/// number of them).
+pub(crate) const PROBE_BLOCK_BYTES: usize = std::mem::size_of::<GeomLanes>();
 
 /// Precomputed per-segment data of the hot queries (all unit normals point "forward").
 #[derive(Clone, Copy, Debug)]
@@ -526,7 +537,18 @@ impl Duct {
             }
         }
         duct.lanes = (0..nseg.div_ceil(LANES))
-            .map(|b| GeomLanes::block(&duct.geom, b))
+            .map(|b| {
+                let mut g = GeomLanes::block(&duct.geom, b);
+                let corners: Vec<Vec3> = (LANES * b..(LANES * (b + 1)).min(nseg))
+                    .flat_map(|i| duct.prism_vertices(i, half, ext))
+                    .collect();
+                let c =
+                    corners.iter().fold(Vec3::ZERO, |a, &v| a + v) * (1.0 / corners.len() as f64);
+                let r = corners.iter().map(|&v| (v - c).norm()).fold(0.0, f64::max);
+                // Rounding of the corners and of `r` is ≪ this slack.
+                g.bound = [c.x, c.y, c.z, r * (1.0 + 1e-12) + BOUND_SLACK_M];
+                g
+            })
             .collect();
         Ok(duct)
     }
@@ -715,13 +737,23 @@ impl Duct {
     /// point `before_entrance` may differ from `locate`'s answer).
     #[inline]
     pub fn probe(&self, p: Vec3) -> Probe {
+        self.probe_near(p, 0)
+    }
+
+    /// [`probe`](Self::probe) with a guess of the segment `p` is in or near (the env's target
+    /// segment): the same result for any guess (a guess out of range counts as 0); a good one
+    /// lets the probe skip, by their bounding spheres, blocks of segments that cannot hold the
+    /// closest point nor the largest slab term, so a step reads less of the duct.
+    #[inline]
+    pub fn probe_near(&self, p: Vec3, segment: usize) -> Probe {
         // Moderate points (every product and sum below finite, no NaN) take the lanes: there
         // the per-segment values are the sequential loop's, the maximum of the slab terms does
         // not depend on the order (no NaN, no −0), and the closest segment is the first of the
         // smallest squared distances, as the loop picks it.
         const MODERATE_M: f64 = 1e100;
         if p.x.abs() < MODERATE_M && p.y.abs() < MODERATE_M && p.z.abs() < MODERATE_M {
-            self.probe_lanes(p)
+            let b = segment / LANES;
+            self.probe_lanes(p, if b < self.lanes.len() { b } else { 0 })
         } else {
             self.probe_seq(p)
         }
@@ -729,7 +761,7 @@ impl Duct {
 
     /// [`probe`](Self::probe), four segments at a time.
     #[inline(always)]
-    fn probe_lanes(&self, p: Vec3) -> Probe {
+    fn probe_lanes(&self, p: Vec3, first: usize) -> Probe {
         let n = self.geom.len();
         let sp = F4::splat;
         let pv = V3::splat(p);
@@ -737,13 +769,28 @@ impl Duct {
         let (half, ext) = (sp(self.half), sp(self.ext));
         let mut best = inf;
         let mut bt = zero;
-        // Segment indices as f64 (exact): the lanes' own, the winners'.
-        let mut idx = F4([0.0, 1.0, 2.0, 3.0]);
+        // Segment indices as f64 (exact): the winners'.
         let mut bi = zero;
         let mut sd = ninf;
         let mut inside = M4::from_bools([false; LANES]);
         let (zero_i, last_i, n_f) = (zero, sp((n - 1) as f64), sp(n as f64));
-        for g in self.lanes.iter() {
+        let order = std::iter::once(first).chain((0..self.lanes.len()).filter(|&b| b != first));
+        for (visited, b) in order.enumerate() {
+            let g = &self.lanes[b];
+            if visited > 0 {
+                // Skip a block whose sphere is clear of `p` by more than the closest point
+                // found so far (so none of its segments can be closer, ties included) while
+                // `p` is inside the free space (so its slab terms, all < 0, cannot be the
+                // largest, and `p` is in none of its prisms).
+                let sd_now = fmax(fmax(sd.0[0], sd.0[1]), fmax(sd.0[2], sd.0[3]));
+                let best_now = fmin(fmin(best.0[0], best.0[1]), fmin(best.0[2], best.0[3]));
+                let [cx, cy, cz, rb] = g.bound;
+                let clear = (p - Vec3::new(cx, cy, cz)).norm() - rb - BOUND_SLACK_M;
+                if sd_now > 0.0 && clear > 0.0 && clear * clear > best_now {
+                    continue;
+                }
+            }
+            let idx = F4::from_fn(|k| (LANES * b + k) as f64);
             let valid = idx.lt(n_f);
             let first = idx.le(zero_i);
             let last = idx.ge(last_i);
@@ -752,7 +799,8 @@ impl Duct {
             let t = r.dot(g.d).fmax(zero).fmin(g.len);
             let q = r - g.d.scale(t);
             let d2 = F4::select(valid, q.norm2(), inf);
-            let better = d2.lt(best);
+            // Equal distances: the lower index (blocks may come in any order).
+            let better = d2.lt(best).or(d2.le(best).and(idx.lt(bi)));
             best = F4::select(better, d2, best);
             bt = F4::select(better, t, bt);
             bi = F4::select(better, idx, bi);
@@ -769,7 +817,6 @@ impl Duct {
             let inside_i = lat0.ge(zero).and(f_in.ge(zero)).and(f_out.le(zero));
             sd = sd.fmax(F4::select(in_slab, lat, ninf));
             inside = inside.or(inside_i);
-            idx = idx + sp(LANES as f64);
         }
         // The first of the smallest: lanes hold disjoint index sets, each its own first.
         let mut k_best = 0;

@@ -276,7 +276,7 @@ impl DuctFlight {
         let p = d1.p;
         // One pass over the segments for the deviation, the entrance check and the sphere
         // collision test (each the single query's value bit for bit; see `Duct::probe`).
-        let probe = duct.probe(p);
+        let probe = duct.probe_near(p, seg_i);
         let to_wp0 = wp - d0.p;
         let dist0 = to_wp0.norm();
         let dir0 = if dist0 > 0.0 {
@@ -352,7 +352,7 @@ impl DuctFlight {
         let wp2 = to_wp.norm2();
         std::array::from_fn(|k| {
             let dk = d1.lane(k, cmd[k]);
-            let probe = ducts[k].probe(dk.p);
+            let probe = ducts[k].probe_near(dk.p, seg_i[k]);
             let mut r = [0.0; NUM_TERMS];
             r[0] = r0.0[k];
             r[2] = w[2] * libm::exp(v_arg.0[k]);
@@ -565,7 +565,12 @@ impl Env for DuctFlight {
                 let head = Arc::as_ptr(d) as *const u8;
                 crate::duct::prefetch_line(head);
                 crate::duct::prefetch_line(head.wrapping_add(64));
-                crate::duct::prefetch_lines(addr as *const u8, len);
+                // The target segment's block of the probe data: the one a step reads unless
+                // the drone is near another block (see `Duct::probe_near`).
+                let block = crate::duct::PROBE_BLOCK_BYTES;
+                let last = (len / block).saturating_sub(1);
+                let b = (s.target as usize / crate::lanes::LANES).min(last);
+                crate::duct::prefetch_lines((addr + b * block) as *const u8, block.min(len));
             }
             Some(_) if addr != 0 => {}
             // No hint: the header first, then through it.

@@ -248,6 +248,13 @@ proptest! {
             prop_assert_eq!(pr.closest, duct.closest_centerline(p));
             prop_assert_eq!(pr.signed_distance.to_bits(), duct.signed_distance(p).to_bits());
             prop_assert_eq!(pr.before_entrance, duct.locate(p) == Location::BeforeEntrance);
+            // Any segment guess (it only orders and skips blocks) gives the same bits.
+            for guess in [k % (duct.num_segments() + 2), duct.num_segments() - 1, usize::MAX] {
+                let pn = duct.probe_near(p, guess);
+                prop_assert_eq!(pn.closest, pr.closest);
+                prop_assert_eq!(pn.signed_distance.to_bits(), pr.signed_distance.to_bits());
+                prop_assert_eq!(pn.before_entrance, pr.before_entrance);
+            }
         }
         for (i, s) in duct.segments().iter().enumerate() {
             prop_assert_eq!(duct.frame(i), (s.start, s.dir, s.u, s.w));
