@@ -539,13 +539,24 @@ impl Duct {
         duct.lanes = (0..nseg.div_ceil(LANES))
             .map(|b| {
                 let mut g = GeomLanes::block(&duct.geom, b);
-                let corners: Vec<Vec3> = (LANES * b..(LANES * (b + 1)).min(nseg))
-                    .flat_map(|i| duct.prism_vertices(i, half, ext))
-                    .collect();
-                let c =
-                    corners.iter().fold(Vec3::ZERO, |a, &v| a + v) * (1.0 / corners.len() as f64);
-                let r = corners.iter().map(|&v| (v - c).norm()).fold(0.0, f64::max);
-                // Rounding of the corners and of `r` is ≪ this slack.
+                // Segment i's slab region within the cross-section lies within `wall_reach[i]`
+                // (+ E at an open end) of its centerline segment (the bound (c) uses), so
+                // within that much of the farther segment end from any centre.
+                let segs = LANES * b..(LANES * (b + 1)).min(nseg);
+                let (a, z) = (
+                    duct.segments[segs.start].start,
+                    duct.segments[segs.end - 1].end,
+                );
+                let c = (a + z) * 0.5;
+                let r = segs
+                    .map(|i| {
+                        let s = &duct.segments[i];
+                        let end_ext = if i == 0 || i + 1 == nseg { ext } else { 0.0 };
+                        let far = (s.start - c).norm().max((s.end - c).norm());
+                        far + duct.wall_reach[i] + end_ext
+                    })
+                    .fold(0.0, f64::max);
+                // Rounding of `r` is ≪ this slack.
                 g.bound = [c.x, c.y, c.z, r * (1.0 + 1e-12) + BOUND_SLACK_M];
                 g
             })
