@@ -145,7 +145,8 @@ impl<'a, E: Env> VecEnv<'a, E> {
                         let i = base + q;
                         env.observe(&states[q], &mut fobs[q * od..(q + 1) * od]);
                         episodes[q] += 1;
-                        states[q] = env.reset(&EpisodeKey::train(master, i as u32, episodes[q]));
+                        let key = EpisodeKey::train(master, i as u32, episodes[q]);
+                        env.reset_into(&key, &mut states[q]);
                     }
                 }
                 env.observe_many(&states[j..j + b], &mut obs[j * od..(j + b) * od]);

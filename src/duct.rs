@@ -358,6 +358,27 @@ impl Duct {
     ///
     /// Deterministic: the same spec and stream state give the same duct, bit for bit.
     pub fn generate(spec: &DuctSpec, rng: &mut Stream) -> Result<Duct, GenerateError> {
+        let mut duct = Duct {
+            side_m: 0.0,
+            half: 0.0,
+            ext: 0.0,
+            segments: Vec::new(),
+            geom: Vec::new(),
+            lanes: Vec::new(),
+            waypoints: Vec::new(),
+            redraws: 0,
+            wall_reach: Vec::new(),
+            walls: OnceLock::new(),
+        };
+        duct.regenerate(spec, rng)?;
+        Ok(duct)
+    }
+
+    /// [`generate`](Self::generate) into this duct, reusing its buffers (a batch env's reset
+    /// redraws its old duct in place: no allocation, memory the step just read). The same
+    /// duct, bit for bit, as `generate`. After an `Err` the duct is unusable.
+    pub fn regenerate(&mut self, spec: &DuctSpec, rng: &mut Stream) -> Result<(), GenerateError> {
+        self.walls = OnceLock::new();
         let n = Vec3::from_array(spec.plane_normal);
         if !n.is_finite() || n.norm2() <= 1e-18 {
             return Err(GenerateError::BadFrame(format!(
@@ -378,9 +399,9 @@ impl Duct {
         let attempts = 1 + spec.max_redraws as u64;
         let mut last = String::new();
         for attempt in 0..attempts {
-            let segs = draw(spec, rng, n, d0);
-            match Duct::build(spec.side_m, segs, attempt as u32, spec.separation_factor) {
-                Ok(d) => return Ok(d),
+            draw(spec, rng, n, d0, &mut self.segments);
+            match self.build(spec.side_m, attempt as u32, spec.separation_factor) {
+                Ok(()) => return Ok(()),
                 Err(why) => last = why,
             }
         }
@@ -396,12 +417,8 @@ impl Duct {
     }
 
     /// Validates drawn segments and precomputes query data; `Err` holds the rejection reason.
-    fn build(
-        side_m: f64,
-        segments: Vec<Segment>,
-        redraws: u32,
-        sep_factor: f64,
-    ) -> Result<Duct, String> {
+    fn build(&mut self, side_m: f64, redraws: u32, sep_factor: f64) -> Result<(), String> {
+        let segments = &self.segments;
         let nseg = segments.len();
         let half = 0.5 * side_m;
         let ext = END_EXTENSION_FACTOR * side_m;
@@ -434,7 +451,8 @@ impl Duct {
                 }
             }
         }
-        let mut geom = Vec::with_capacity(nseg);
+        let geom = &mut self.geom;
+        geom.clear();
         for (i, s) in segments.iter().enumerate() {
             let m_in = if i == 0 {
                 s.dir
@@ -458,19 +476,13 @@ impl Duct {
                 arc0: s.arc_start_m,
             });
         }
-        let waypoints = segments.iter().map(|s| s.end).collect();
-        let mut duct = Duct {
-            side_m,
-            half,
-            ext,
-            segments,
-            geom,
-            lanes: Vec::new(),
-            waypoints,
-            redraws,
-            wall_reach: Vec::new(),
-            walls: OnceLock::new(),
-        };
+        self.waypoints.clear();
+        self.waypoints.extend(segments.iter().map(|s| s.end));
+        self.side_m = side_m;
+        self.half = half;
+        self.ext = ext;
+        self.redraws = redraws;
+        let duct = self;
         // (b) non-degenerate prisms, at the outer face of the wall solids.
         let outer = half + WALL_THICKNESS_M;
         // The wall solids' prisms, used by (b), (c) and the broad-phase bound.
@@ -485,16 +497,15 @@ impl Duct {
             }
         }
         // The broad-phase bound of the exact collision test, also used by (c).
-        duct.wall_reach = solid
-            .iter()
-            .zip(&duct.segments)
-            .map(|(sp, s)| {
+        duct.wall_reach.clear();
+        for (sp, s) in solid.iter().zip(&duct.segments) {
+            let reach =
                 sp.v.iter()
                     .map(|&p| point_segment_distance2(p, s.start, s.end))
                     .fold(0.0, f64::max)
-                    .sqrt()
-            })
-            .collect();
+                    .sqrt();
+            duct.wall_reach.push(reach);
+        }
         // (c) free space of each segment (open ends extended) stays off non-adjacent walls.
         // Two bounds skip the separating-axis test for far pairs, each with the test's own
         // answer (disjoint bounds are separated, by far more than rounding): first, without
@@ -536,8 +547,9 @@ impl Duct {
                 }
             }
         }
-        duct.lanes = (0..nseg.div_ceil(LANES))
-            .map(|b| {
+        duct.lanes.clear();
+        for b in 0..nseg.div_ceil(LANES) {
+            let g = {
                 let mut g = GeomLanes::block(&duct.geom, b);
                 // Segment i's slab region within the cross-section lies within `wall_reach[i]`
                 // (+ E at an open end) of its centerline segment (the bound (c) uses), so
@@ -559,9 +571,10 @@ impl Duct {
                 // Rounding of `r` is ≪ this slack.
                 g.bound = [c.x, c.y, c.z, r * (1.0 + 1e-12) + BOUND_SLACK_M];
                 g
-            })
-            .collect();
-        Ok(duct)
+            };
+            duct.lanes.push(g);
+        }
+        Ok(())
     }
 
     /// Prefetches the query data (segments, geometry, waypoints) into cache: a hint, no effect
@@ -1075,7 +1088,7 @@ fn f(x: f64) -> String {
 }
 
 /// Draws one attempt's segments (see the module docs for the order of draws).
-fn draw(spec: &DuctSpec, rng: &mut Stream, n: Vec3, d0: Vec3) -> Vec<Segment> {
+fn draw(spec: &DuctSpec, rng: &mut Stream, n: Vec3, d0: Vec3, out: &mut Vec<Segment>) {
     let max = spec.max_turn_deg * (core::f64::consts::PI / 180.0);
     let [lo, hi] = spec.segment_length_m;
     let mut d = d0;
@@ -1083,7 +1096,7 @@ fn draw(spec: &DuctSpec, rng: &mut Stream, n: Vec3, d0: Vec3) -> Vec<Segment> {
     let mut u = w.cross(d);
     let mut start = Vec3::ZERO;
     let mut arc = 0.0;
-    let mut out = Vec::with_capacity(spec.segments as usize);
+    out.clear();
     for i in 0..spec.segments {
         let mut turn = 0.0;
         if i > 0 {
@@ -1134,7 +1147,6 @@ fn draw(spec: &DuctSpec, rng: &mut Stream, n: Vec3, d0: Vec3) -> Vec<Segment> {
         start = end;
         arc += len;
     }
-    out
 }
 
 /// Euclidean distance from `p` to segment `[a, b]`.

@@ -70,6 +70,11 @@ pub trait Env: Sync {
     fn act_dim(&self) -> usize;
     /// Initial state of the episode addressed by `key`.
     fn reset(&self, key: &EpisodeKey) -> Self::State;
+    /// [`reset`](Env::reset) into `*s`: the same state; an env may reuse what the old state
+    /// holds (a batch resets this way). Default: through `reset`.
+    fn reset_into(&self, key: &EpisodeKey, s: &mut Self::State) {
+        *s = self.reset(key);
+    }
     /// Writes the observation of `s` into `obs` (length `obs_dim`).
     fn observe(&self, s: &Self::State, obs: &mut [f32]);
     /// One control step from `s` under `action` (length `act_dim`).

@@ -482,6 +482,20 @@ impl Env for DuctFlight {
         self.start_state(*key, Arc::new(self.duct_for(key)))
     }
 
+    fn reset_into(&self, key: &EpisodeKey, s: &mut FlightState) {
+        // The old duct, when no one else holds it, is redrawn in place (`Duct::regenerate`:
+        // the same duct as `duct_for`, no allocation).
+        let mut old = s.duct.duct.take();
+        let Some(duct) = old.as_mut().and_then(Arc::get_mut) else {
+            *s = self.reset(key);
+            return;
+        };
+        let mut rng = key.stream(Component::DuctGen, Component::EvalDuct);
+        duct.regenerate(&self.spec.duct, &mut rng)
+            .unwrap_or_else(|e| panic!("duct generation failed: {e}"));
+        *s = self.start_state(*key, old.expect("checked above"));
+    }
+
     fn observe(&self, s: &FlightState, obs: &mut [f32]) {
         let env = &self.spec.env;
         let d = &s.dynamics;

@@ -469,3 +469,39 @@ fn bad_frames_are_errors() {
     let e = Duct::for_index(&spec, 1, 0).unwrap_err();
     assert!(e.to_string().contains("21 attempts"), "{e}");
 }
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    /// Redrawing a used duct in place (a batch env's reset) gives the duct `generate` draws,
+    /// whatever the old one held (other segment counts, built parry3d walls).
+    #[test]
+    fn regenerate_in_place_equals_generate(a in spec_strategy(), b in spec_strategy(), seed in any::<u64>()) {
+        let mut duct = gen(&a, seed, 0);
+        let shape = DroneShape { radius_m: 0.06, length_m: 0.025 };
+        let p0 = duct.segments()[0].start;
+        let _ = duct.collides(p0, Quat::IDENTITY, &shape, CollisionMode::Exact);
+        for (k, spec) in [&b, &a, &b].into_iter().enumerate() {
+            let mut rng = stream(seed, Component::DuctGen, k as u32 + 1, 0);
+            duct.regenerate(spec, &mut rng).expect("duct generates");
+            let fresh = Duct::for_index(spec, seed, k as u32 + 1).expect("duct generates");
+            let json = |d: &Duct| DuctRecord::new(d, "h", seed, 0).to_json();
+            prop_assert_eq!(json(&duct), json(&fresh));
+            prop_assert_eq!(duct.redraws(), fresh.redraws());
+            let mut prng = stream(seed, Component::Test, k as u32, 1);
+            for _ in 0..16 {
+                let p = fresh.centerline_point(prng.range(0.0, fresh.length_m())).0
+                    + Vec3::new(prng.normal(), prng.normal(), prng.normal()) * (0.3 * spec.side_m);
+                let (x, y) = (duct.probe(p), fresh.probe(p));
+                prop_assert_eq!(x.closest, y.closest);
+                prop_assert_eq!(x.signed_distance.to_bits(), y.signed_distance.to_bits());
+                prop_assert_eq!(x.before_entrance, y.before_entrance);
+                let q = Quat::new(prng.normal(), prng.normal(), prng.normal(), prng.normal()).normalize();
+                prop_assert_eq!(
+                    duct.collides(p, q, &shape, CollisionMode::Exact),
+                    fresh.collides(p, q, &shape, CollisionMode::Exact)
+                );
+            }
+        }
+    }
+}
