@@ -168,11 +168,13 @@ struct GeomLanes {
     /// A sphere `(centre x, y, z, radius)` holding each segment's slab region within the
     /// cross-section (the prism, open ends extended by E): the probe skips a block by it.
     bound: [f64; 4],
+    /// Lane 0's entry mitre normal; lane k > 0's is lane k − 1's exit normal (the generator
+    /// computes both from the same two directions, the same bits), so it is not stored.
+    m_in0: [f64; 3],
     s: V3,
     d: V3,
     u: V3,
     w: V3,
-    m_in: V3,
     m_out: V3,
     c_out: F4,
     len: F4,
@@ -180,6 +182,18 @@ struct GeomLanes {
 }
 
 impl GeomLanes {
+    /// The entry mitre normals of the four lanes.
+    #[inline(always)]
+    fn m_in(&self) -> V3 {
+        let (o, m) = (&self.m_out, &self.m_in0);
+        let shift = |first: f64, v: &F4| F4([first, v.0[0], v.0[1], v.0[2]]);
+        V3 {
+            x: shift(m[0], &o.x),
+            y: shift(m[1], &o.y),
+            z: shift(m[2], &o.z),
+        }
+    }
+
     /// The lanes of `geom[4 b .. 4 b + 4]`.
     fn block(geom: &[Geom], b: usize) -> GeomLanes {
         let at = |k: usize| geom.get(LANES * b + k);
@@ -189,13 +203,19 @@ impl GeomLanes {
                 at(k).map_or(Vec3::new(f64::NAN, f64::NAN, f64::NAN), get)
             }))
         };
+        for k in 1..LANES {
+            if let (Some(a), Some(b)) = (at(k - 1), at(k)) {
+                debug_assert_eq!(a.m_out, b.m_in, "mitre normals of a joint differ");
+            }
+        }
+        let m0 = at(0).expect("a block has a segment").m_in;
         GeomLanes {
             bound: [0.0; 4],
+            m_in0: [m0.x, m0.y, m0.z],
             s: v(|g| g.s),
             d: v(|g| g.d),
             u: v(|g| g.u),
             w: v(|g| g.w),
-            m_in: v(|g| g.m_in),
             m_out: v(|g| g.m_out),
             c_out: f(|g| g.c_out),
             len: f(|g| g.len),
@@ -833,7 +853,7 @@ impl Duct {
             let (cap_in, cap_out) = (F4::select(first, ext, inf), F4::select(last, ext, inf));
             let a = r.dot(g.u).abs();
             let bb = r.dot(g.w).abs();
-            let f_in = r.dot(g.m_in);
+            let f_in = r.dot(g.m_in());
             let f_out = r.dot(g.m_out) - g.c_out;
             let lat0 = half - a.fmax(bb);
             let lat = lat0.fmin(f_in + cap_in).fmin(cap_out - f_out);
