@@ -365,6 +365,20 @@ impl Clone for Duct {
     }
 }
 
+/// Buffers [`Duct::build`] reuses from one duct to the next (per thread: no allocation per
+/// duct; nothing carries over but capacity).
+#[derive(Default)]
+struct BuildScratch {
+    spheres: Vec<(Vec3, f64)>,
+    solid: Vec<Poly>,
+    free: Vec<Option<(Poly, (Vec3, f64))>>,
+    sb: Vec<Option<(Vec3, f64)>>,
+}
+
+thread_local! {
+    static SCRATCH: std::cell::RefCell<BuildScratch> = std::cell::RefCell::new(BuildScratch::default());
+}
+
 /// A convex polytope for the separating-axis test: 8 vertices, 4 face-normal directions, 5 edge
 /// directions.
 struct Poly {
@@ -438,6 +452,17 @@ impl Duct {
 
     /// Validates drawn segments and precomputes query data; `Err` holds the rejection reason.
     fn build(&mut self, side_m: f64, redraws: u32, sep_factor: f64) -> Result<(), String> {
+        SCRATCH.with(|sc| self.build_with(&mut sc.borrow_mut(), side_m, redraws, sep_factor))
+    }
+
+    /// [`build`](Self::build) with this thread's reusable buffers.
+    fn build_with(
+        &mut self,
+        sc: &mut BuildScratch,
+        side_m: f64,
+        redraws: u32,
+        sep_factor: f64,
+    ) -> Result<(), String> {
         let segments = &self.segments;
         let nseg = segments.len();
         let half = 0.5 * side_m;
@@ -449,10 +474,13 @@ impl Duct {
         let min_sep = sep_factor * side_m;
         // Centre and radius of each centerline segment's bounding sphere; a pair is "far" when
         // the centres are more than `clearance` plus both radii apart (compared squared).
-        let spheres: Vec<(Vec3, f64)> = segments
-            .iter()
-            .map(|s| ((s.start + s.end) * 0.5, 0.5 * s.length_m))
-            .collect();
+        sc.spheres.clear();
+        sc.spheres.extend(
+            segments
+                .iter()
+                .map(|s| ((s.start + s.end) * 0.5, 0.5 * s.length_m)),
+        );
+        let spheres = &sc.spheres;
         let far = |i: usize, j: usize, clearance: f64| {
             let reach = clearance + spheres[i].1 + spheres[j].1 + SKIP_MARGIN_M;
             (spheres[i].0 - spheres[j].0).norm2() > reach * reach
@@ -506,7 +534,9 @@ impl Duct {
         // (b) non-degenerate prisms, at the outer face of the wall solids.
         let outer = half + WALL_THICKNESS_M;
         // The wall solids' prisms, used by (b), (c) and the broad-phase bound.
-        let solid: Vec<Poly> = (0..nseg).map(|i| duct.poly(i, outer, 0.0)).collect();
+        sc.solid.clear();
+        sc.solid.extend((0..nseg).map(|i| duct.poly(i, outer, 0.0)));
+        let solid = &sc.solid;
         for (i, sp) in solid.iter().enumerate() {
             let v = sp.v;
             for k in 0..4 {
@@ -533,7 +563,9 @@ impl Duct {
         // of both prisms (free space i lies within `wall_reach[i]` of its centerline, plus E
         // at an open end: it is inside the wall solid's prism but for the extension); then the
         // two polytopes' bounding spheres. A free-space polytope is built only when needed.
-        let mut free: Vec<Option<(Poly, (Vec3, f64))>> = (0..nseg).map(|_| None).collect();
+        sc.free.clear();
+        sc.free.extend((0..nseg).map(|_| None));
+        let free = &mut sc.free;
         // The largest norm is the root of the largest squared norm (`sqrt` is correctly rounded
         // and monotonic), so one root per polytope gives the same radius.
         let bound = |p: &Poly| {
@@ -541,7 +573,9 @@ impl Duct {
             let r2 = p.v.iter().map(|&v| (v - c).norm2()).fold(0.0, f64::max);
             (c, r2.sqrt())
         };
-        let mut sb: Vec<Option<(Vec3, f64)>> = vec![None; nseg];
+        sc.sb.clear();
+        sc.sb.resize(nseg, None);
+        let sb = &mut sc.sb;
         for (i, free_i) in free.iter_mut().enumerate() {
             let end_ext = if i == 0 || i + 1 == nseg { ext } else { 0.0 };
             for j in 0..nseg {
