@@ -918,24 +918,7 @@ impl Duct {
             arc_m: g.arc0.0[k] + bt,
             segment: bi,
         };
-        let signed_distance = if sd == f64::NEG_INFINITY {
-            -closest.distance - f64::MIN_POSITIVE
-        } else {
-            sd
-        };
-        let before_entrance = !inside && {
-            let g = &self.lanes[0];
-            let r = p - g.s.lane(0);
-            let f = r.dot(g.d.lane(0));
-            self.half - r.dot(g.u.lane(0)).abs().max(r.dot(g.w.lane(0)).abs()) >= 0.0
-                && f < 0.0
-                && f >= -self.ext
-        };
-        Probe {
-            closest,
-            signed_distance,
-            before_entrance,
-        }
+        self.probe_result(p, closest, sd, inside)
     }
 
     /// [`probe`](Self::probe), one segment after the other (any point).
@@ -957,6 +940,13 @@ impl Duct {
             inside |= inside_i;
         }
         let closest = self.closest_point(bi, bt, best);
+        self.probe_result(p, closest, sd, inside)
+    }
+
+    /// The probe at `p` from the closest point, the largest slab term `sd` and whether `p` is
+    /// in some prism: the signed distance's fallback and the entrance test.
+    #[inline(always)]
+    fn probe_result(&self, p: Vec3, closest: ClosestPoint, sd: f64, inside: bool) -> Probe {
         let signed_distance = if sd == f64::NEG_INFINITY {
             -closest.distance - f64::MIN_POSITIVE
         } else {
