@@ -61,7 +61,7 @@ impl M4 {
 /// `if a < b { a } else { b }` (the duct queries' `fmax`/`fmin`), the compares are the
 /// ordered quiet ones (false on NaN, as Rust's `<`).
 #[cfg(target_feature = "avx")]
-mod imp {
+mod avx {
     use super::{F4, M4};
     use std::arch::x86_64::*;
 
@@ -133,8 +133,15 @@ mod imp {
     }
 }
 
+#[cfg(target_feature = "avx")]
+use avx as imp;
 #[cfg(not(target_feature = "avx"))]
-mod imp {
+use portable as imp;
+
+/// The per-lane reference: the build's lanes where it has no AVX, and what the tests hold the
+/// AVX lanes to.
+#[cfg_attr(target_feature = "avx", allow(dead_code))]
+mod portable {
     use super::{F4, M4};
     #[inline(always)]
     fn zip(a: F4, b: F4, f: impl Fn(f64, f64) -> f64) -> F4 {
@@ -494,6 +501,73 @@ impl Q4 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The AVX lanes equal the portable per-lane code on every operation, bit for bit, NaN,
+    /// ±0 and ±∞ included (so a build without AVX gives the same bytes).
+    #[cfg(target_feature = "avx")]
+    #[test]
+    fn avx_lanes_equal_the_portable_ones() {
+        let special = [
+            0.0,
+            -0.0,
+            1.0,
+            -1.5,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NAN,
+            1e-310,
+        ];
+        let mut x: u64 = 0x2545_f491_4f6c_dd1d;
+        let mut next = |i: usize| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            if i.is_multiple_of(3) {
+                special[(x % 8) as usize]
+            } else {
+                ((x >> 11) as f64 / (1u64 << 53) as f64 - 0.5) * 8.0
+            }
+        };
+        let bits = |v: F4| v.0.map(f64::to_bits);
+        let mbits = |m: M4| std::array::from_fn::<bool, LANES, _>(|k| m.get(k));
+        for i in 0..20_000 {
+            let a = F4::from_fn(|k| next(i + k));
+            let b = F4::from_fn(|k| next(i + 2 * k + 1));
+            for (f, g) in [
+                (
+                    avx::add as fn(F4, F4) -> F4,
+                    portable::add as fn(F4, F4) -> F4,
+                ),
+                (avx::sub, portable::sub),
+                (avx::mul, portable::mul),
+                (avx::div, portable::div),
+                (avx::fmax, portable::fmax),
+                (avx::fmin, portable::fmin),
+            ] {
+                assert_eq!(bits(f(a, b)), bits(g(a, b)), "{a:?} {b:?}");
+            }
+            for (f, g) in [
+                (avx::sqrt as fn(F4) -> F4, portable::sqrt as fn(F4) -> F4),
+                (avx::abs, portable::abs),
+                (avx::neg, portable::neg),
+            ] {
+                assert_eq!(bits(f(a)), bits(g(a)), "{a:?}");
+            }
+            for (f, g) in [
+                (
+                    avx::lt as fn(F4, F4) -> M4,
+                    portable::lt as fn(F4, F4) -> M4,
+                ),
+                (avx::gt, portable::gt),
+                (avx::le, portable::le),
+                (avx::ge, portable::ge),
+            ] {
+                assert_eq!(mbits(f(a, b)), mbits(g(a, b)), "{a:?} {b:?}");
+            }
+            let m = portable::lt(a, b);
+            assert_eq!(bits(avx::select(m, a, b)), bits(portable::select(m, a, b)));
+        }
+    }
 
     fn quats() -> [Quat; LANES] {
         [
