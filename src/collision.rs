@@ -70,6 +70,9 @@ impl Default for DroneShape {
 #[derive(Clone, Debug)]
 pub struct Walls {
     walls: Vec<[ConvexPolyhedron; 4]>,
+    /// Broad-phase bound per segment: the largest distance of its wall solid's corners from
+    /// its centerline segment, m.
+    reach: Vec<f64>,
 }
 
 impl Walls {
@@ -102,7 +105,20 @@ impl Walls {
                 ]
             })
             .collect();
-        Walls { walls }
+        // As the generator computed it before it switched to a cheaper bound: the same bits.
+        let reach = duct
+            .segments()
+            .iter()
+            .enumerate()
+            .map(|(i, s)| {
+                duct.prism_vertices(i, g, 0.0)
+                    .iter()
+                    .map(|&p| crate::duct::point_segment_distance2(p, s.start, s.end))
+                    .fold(0.0, f64::max)
+                    .sqrt()
+            })
+            .collect();
+        Walls { walls, reach }
     }
 }
 
@@ -173,7 +189,7 @@ impl Duct {
         let rot = Rotation::from_xyzw(qi.x as f32, qi.y as f32, qi.z as f32, qi.w as f32);
         let cyl = Cylinder::new((0.5 * shape.length_m) as f32, shape.radius_m as f32);
         for (i, s) in self.segments().iter().enumerate() {
-            if crate::duct::point_segment_distance(p, s.start, s.end) > self.wall_reach[i] + reach {
+            if crate::duct::point_segment_distance(p, s.start, s.end) > walls.reach[i] + reach {
                 continue;
             }
             // Pose of the wall frame (origin at the segment start) in the cylinder frame.

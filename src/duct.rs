@@ -342,8 +342,6 @@ pub struct Duct {
     lanes: Vec<GeomLanes>,
     waypoints: Vec<Vec3>,
     redraws: u32,
-    /// Broad-phase bound per segment: max distance of its wall solids from its centerline, m.
-    pub(crate) wall_reach: Vec<f64>,
     /// parry3d wall solids, built on first use by the exact collision test.
     pub(crate) walls: OnceLock<crate::collision::Walls>,
 }
@@ -359,7 +357,6 @@ impl Clone for Duct {
             lanes: self.lanes.clone(),
             waypoints: self.waypoints.clone(),
             redraws: self.redraws,
-            wall_reach: self.wall_reach.clone(),
             walls: OnceLock::new(),
         }
     }
@@ -373,6 +370,7 @@ struct BuildScratch {
     solid: Vec<Poly>,
     free: Vec<Option<(Poly, (Vec3, f64))>>,
     sb: Vec<Option<(Vec3, f64)>>,
+    reach: Vec<f64>,
 }
 
 thread_local! {
@@ -401,7 +399,6 @@ impl Duct {
             lanes: Vec::new(),
             waypoints: Vec::new(),
             redraws: 0,
-            wall_reach: Vec::new(),
             walls: OnceLock::new(),
         };
         duct.regenerate(spec, rng)?;
@@ -546,16 +543,22 @@ impl Duct {
                 }
             }
         }
-        // The broad-phase bound of the exact collision test, also used by (c).
-        duct.wall_reach.clear();
+        // An upper bound of each wall solid's distance from its centerline segment, used by
+        // (c) and the probe's block bounds: a corner at `off` (|off|² = 2·outer²) across and
+        // `t` along the axis is `√(|off|² + excess(t)²)` from the segment, excess the part
+        // of `t` outside [0, len]; the slack covers rounding (≈1e-15 m) many times over. (The
+        // exact maximum, which the exact collision test's broad phase uses, is computed with
+        // the parry3d walls.)
+        sc.reach.clear();
         for (sp, s) in solid.iter().zip(&duct.segments) {
-            let reach =
-                sp.v.iter()
-                    .map(|&p| point_segment_distance2(p, s.start, s.end))
-                    .fold(0.0, f64::max)
-                    .sqrt();
-            duct.wall_reach.push(reach);
+            let excess = sp.v.iter().fold(0.0, |m: f64, &p| {
+                let t = (p - s.start).dot(s.dir);
+                m.max(-t).max(t - s.length_m)
+            });
+            let r = (2.0 * outer * outer + excess * excess).sqrt();
+            sc.reach.push(r * (1.0 + 1e-9) + 1e-9);
         }
+        let wall_reach = &sc.reach;
         // (c) free space of each segment (open ends extended) stays off non-adjacent walls.
         // Two bounds skip the separating-axis test for far pairs, each with the test's own
         // answer (disjoint bounds are separated, by far more than rounding): first, without
@@ -582,7 +585,7 @@ impl Duct {
                 if i.abs_diff(j) < 2 {
                     continue;
                 }
-                if far(i, j, duct.wall_reach[i] + end_ext + duct.wall_reach[j]) {
+                if far(i, j, wall_reach[i] + end_ext + wall_reach[j]) {
                     continue;
                 }
                 let (fp, fb) = free_i.get_or_insert_with(|| {
@@ -619,7 +622,7 @@ impl Duct {
                         let s = &duct.segments[i];
                         let end_ext = if i == 0 || i + 1 == nseg { ext } else { 0.0 };
                         let far = (s.start - c).norm().max((s.end - c).norm());
-                        far + duct.wall_reach[i] + end_ext
+                        far + wall_reach[i] + end_ext
                     })
                     .fold(0.0, f64::max);
                 // Rounding of `r` is ≪ this slack.
@@ -1200,7 +1203,7 @@ pub(crate) fn point_segment_distance(p: Vec3, a: Vec3, b: Vec3) -> f64 {
 
 /// Squared Euclidean distance from `p` to segment `[a, b]` (its root is
 /// [`point_segment_distance`], bit for bit).
-fn point_segment_distance2(p: Vec3, a: Vec3, b: Vec3) -> f64 {
+pub(crate) fn point_segment_distance2(p: Vec3, a: Vec3, b: Vec3) -> f64 {
     let ab = b - a;
     let l2 = ab.norm2();
     let t = if l2 > 0.0 {
