@@ -104,6 +104,15 @@ pub struct FlightState {
 }
 
 impl FlightState {
+    /// Takes one step's result: the new vehicle state, target and executed action.
+    #[inline(always)]
+    fn apply(&mut self, dynamics: DynState, target: u32, prev_action: [f32; ACT_DIM]) {
+        self.dynamics = dynamics;
+        self.target = target;
+        self.steps += 1;
+        self.prev_action = prev_action;
+    }
+
     /// Waypoints passed so far.
     pub fn waypoints_passed(&self) -> u32 {
         self.target
@@ -236,10 +245,7 @@ impl DuctFlight {
     /// [`step_info`](Self::step_info) in place (no second state, no duct handle copied).
     pub fn step_info_mut(&self, s: &mut FlightState, action: &[f32]) -> StepInfo {
         let (dynamics, target, prev_action, info) = self.advance(s, action);
-        s.dynamics = dynamics;
-        s.target = target;
-        s.steps += 1;
-        s.prev_action = prev_action;
+        s.apply(dynamics, target, prev_action);
         info
     }
 
@@ -451,6 +457,42 @@ fn clip_action(action: &[f32]) -> [f32; ACT_DIM] {
     })
 }
 
+/// The observation row from the scaled relative position, the body-frame unit vector to the
+/// target, the attitude, the scaled body velocity and rates and the last action (clipping the
+/// scaled values to ±1).
+#[inline(always)]
+fn obs_row(
+    rel: Vec3,
+    rel_b: Vec3,
+    q: Quat,
+    v_b: Vec3,
+    w: Vec3,
+    prev_action: [f32; ACT_DIM],
+) -> [f32; OBS_DIM] {
+    [
+        clip1(rel.x),
+        clip1(rel.y),
+        clip1(rel.z),
+        rel_b.x as f32,
+        rel_b.y as f32,
+        rel_b.z as f32,
+        q.w as f32,
+        q.x as f32,
+        q.y as f32,
+        q.z as f32,
+        clip1(v_b.x),
+        clip1(v_b.y),
+        clip1(v_b.z),
+        clip1(w.x),
+        clip1(w.y),
+        clip1(w.z),
+        prev_action[0],
+        prev_action[1],
+        prev_action[2],
+        prev_action[3],
+    ]
+}
+
 /// Writes an observation row, non-finite values as 0.
 #[inline(always)]
 fn write_obs(o: &[f32; OBS_DIM], obs: &mut [f32]) {
@@ -505,28 +547,7 @@ impl Env for DuctFlight {
             d.q.inverse_rotate(if n > 0.0 { rel * (1.0 / n) } else { Vec3::ZERO });
         let v_b = d.q.inverse_rotate(d.v);
         let (ps, vs, ws) = (env.pos_obs_scale, env.vel_obs_scale, env.ang_obs_scale);
-        let o: [f32; OBS_DIM] = [
-            clip1(rel.x * ps),
-            clip1(rel.y * ps),
-            clip1(rel.z * ps),
-            rel_b.x as f32,
-            rel_b.y as f32,
-            rel_b.z as f32,
-            d.q.w as f32,
-            d.q.x as f32,
-            d.q.y as f32,
-            d.q.z as f32,
-            clip1(v_b.x * vs),
-            clip1(v_b.y * vs),
-            clip1(v_b.z * vs),
-            clip1(d.w.x * ws),
-            clip1(d.w.y * ws),
-            clip1(d.w.z * ws),
-            s.prev_action[0],
-            s.prev_action[1],
-            s.prev_action[2],
-            s.prev_action[3],
-        ];
+        let o = obs_row(rel * ps, rel_b, d.q, v_b * vs, d.w * ws, s.prev_action);
         write_obs(&o, obs);
     }
 
@@ -545,10 +566,7 @@ impl Env for DuctFlight {
             for ((s, o), (dynamics, target, prev_action, info)) in
                 states.iter_mut().zip(out.iter_mut()).zip(next)
             {
-                s.dynamics = dynamics;
-                s.target = target;
-                s.steps += 1;
-                s.prev_action = prev_action;
+                s.apply(dynamics, target, prev_action);
                 *o = info.step;
             }
             return;
@@ -611,28 +629,14 @@ impl DuctFlight {
         let (ps, vs, ws) = (env.pos_obs_scale, env.vel_obs_scale, env.ang_obs_scale);
         let (rel, v_b, w) = (rel * ps, v_b * vs, d.w * ws);
         for (k, s) in st.iter().enumerate() {
-            let o: [f32; OBS_DIM] = [
-                clip1(rel.x.0[k]),
-                clip1(rel.y.0[k]),
-                clip1(rel.z.0[k]),
-                rel_b.x.0[k] as f32,
-                rel_b.y.0[k] as f32,
-                rel_b.z.0[k] as f32,
-                d.q.w.0[k] as f32,
-                d.q.x.0[k] as f32,
-                d.q.y.0[k] as f32,
-                d.q.z.0[k] as f32,
-                clip1(v_b.x.0[k]),
-                clip1(v_b.y.0[k]),
-                clip1(v_b.z.0[k]),
-                clip1(w.x.0[k]),
-                clip1(w.y.0[k]),
-                clip1(w.z.0[k]),
-                s.prev_action[0],
-                s.prev_action[1],
-                s.prev_action[2],
-                s.prev_action[3],
-            ];
+            let o = obs_row(
+                rel.lane(k),
+                rel_b.lane(k),
+                d.q.lane(k),
+                v_b.lane(k),
+                w.lane(k),
+                s.prev_action,
+            );
             write_obs(&o, &mut obs[k * OBS_DIM..(k + 1) * OBS_DIM]);
         }
     }

@@ -255,39 +255,25 @@ impl F4 {
     }
 }
 
-impl Add for F4 {
-    type Output = F4;
-    #[inline(always)]
-    fn add(self, o: F4) -> F4 {
-        imp::add(self, o)
-    }
+/// `impl $Trait for F4` by the lane operation `imp::$f`.
+macro_rules! f4_op {
+    ($($Trait:ident $method:ident $f:ident),*) => {$(
+        impl $Trait for F4 {
+            type Output = F4;
+            #[inline(always)]
+            fn $method(self, o: F4) -> F4 {
+                imp::$f(self, o)
+            }
+        }
+    )*};
 }
-impl Sub for F4 {
-    type Output = F4;
-    #[inline(always)]
-    fn sub(self, o: F4) -> F4 {
-        imp::sub(self, o)
-    }
-}
-impl Mul for F4 {
-    type Output = F4;
-    #[inline(always)]
-    fn mul(self, o: F4) -> F4 {
-        imp::mul(self, o)
-    }
-}
+f4_op!(Add add add, Sub sub sub, Mul mul mul, Div div div);
+
 impl Mul<f64> for F4 {
     type Output = F4;
     #[inline(always)]
     fn mul(self, s: f64) -> F4 {
         imp::mul(self, F4::splat(s))
-    }
-}
-impl Div for F4 {
-    type Output = F4;
-    #[inline(always)]
-    fn div(self, o: F4) -> F4 {
-        imp::div(self, o)
     }
 }
 impl Neg for F4 {
