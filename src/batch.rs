@@ -7,6 +7,7 @@
 //! bytes as stepping the envs one by one.
 
 use crate::env::{Env, EpisodeKey, Step};
+use crate::hugepages::HugeRegions;
 
 /// Envs handed to [`Env::step_many`] at once (the duct-flight env's SIMD lanes).
 const BLOCK: usize = 4;
@@ -14,6 +15,10 @@ const BLOCK: usize = 4;
 const PREFETCH_FAR: usize = 8;
 /// How many envs ahead it asks for the second level.
 const PREFETCH_NEAR: usize = 4;
+
+/// Batches of at least this many envs ask for huge pages ([`crate::hugepages`]); smaller
+/// ones fit the TLB anyway.
+const HUGE_PAGE_MIN_ENVS: usize = 256;
 
 /// N envs stepped as a batch.
 pub struct VecEnv<'a, E: Env> {
@@ -44,7 +49,7 @@ impl<'a, E: Env> VecEnv<'a, E> {
         for (s, o) in states.iter().zip(obs.chunks_exact_mut(od)) {
             env.observe(s, o);
         }
-        VecEnv {
+        let v = VecEnv {
             env,
             master,
             states,
@@ -53,7 +58,27 @@ impl<'a, E: Env> VecEnv<'a, E> {
             steps: vec![Step::default(); n],
             final_obs: vec![0.0; n * od],
             threads: threads.max(1),
+        };
+        v.use_huge_pages();
+        v
+    }
+
+    /// Asks for huge pages under the batch's memory and what its states own (a hint; see
+    /// [`crate::hugepages`]), for batches of [`HUGE_PAGE_MIN_ENVS`] or more.
+    fn use_huge_pages(&self) {
+        if self.len() < HUGE_PAGE_MIN_ENVS {
+            return;
         }
+        let mut r = HugeRegions::default();
+        r.add_slice(&self.states);
+        r.add_slice(&self.episodes);
+        r.add_slice(&self.obs);
+        r.add_slice(&self.steps);
+        r.add_slice(&self.final_obs);
+        for s in &self.states {
+            self.env.state_memory(s, &mut |p, n| r.add(p, n));
+        }
+        r.collapse();
     }
 
     /// Number of envs.
@@ -103,6 +128,7 @@ impl<'a, E: Env> VecEnv<'a, E> {
         }
         self.states = states;
         self.episodes = episodes;
+        self.use_huge_pages();
     }
 
     /// Steps every env with `actions` (`[N × act_dim]`), auto-resetting finished ones.

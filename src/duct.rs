@@ -652,6 +652,26 @@ impl Duct {
         )
     }
 
+    /// Calls `f(address, bytes)` for each of this duct's heap arrays (for memory hints).
+    pub(crate) fn memory(&self, f: &mut dyn FnMut(*const u8, usize)) {
+        f(
+            self.segments.as_ptr() as *const u8,
+            std::mem::size_of_val(&self.segments[..]),
+        );
+        f(
+            self.geom.as_ptr() as *const u8,
+            std::mem::size_of_val(&self.geom[..]),
+        );
+        f(
+            self.lanes.as_ptr() as *const u8,
+            std::mem::size_of_val(&self.lanes[..]),
+        );
+        f(
+            self.waypoints.as_ptr() as *const u8,
+            std::mem::size_of_val(&self.waypoints[..]),
+        );
+    }
+
     /// Block and lane of segment `i` in `lanes`.
     #[inline(always)]
     fn lane_of(&self, i: usize) -> (&GeomLanes, usize) {

@@ -100,6 +100,10 @@ pub trait Env: Sync {
             *o = self.step_mut(s, &actions[k * ad..(k + 1) * ad]);
         }
     }
+    /// Calls `f(address, bytes)` for each heap block state `s` owns that a step reads (a batch
+    /// asks the OS to back them with huge pages). A hint with no effect on any result.
+    /// Default: none.
+    fn state_memory(&self, _s: &Self::State, _f: &mut dyn FnMut(*const u8, usize)) {}
     /// [`observe`](Env::observe) of each of `states` into `obs` (`[len × obs_dim]`): the same
     /// values as one by one. Default: one by one.
     fn observe_many(&self, states: &[Self::State], obs: &mut [f32]) {

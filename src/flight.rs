@@ -524,6 +524,12 @@ impl Env for DuctFlight {
         self.start_state(*key, Arc::new(self.duct_for(key)))
     }
 
+    fn state_memory(&self, s: &FlightState, f: &mut dyn FnMut(*const u8, usize)) {
+        let d = self.duct(s);
+        f(Arc::as_ptr(d) as *const u8, std::mem::size_of::<Duct>());
+        d.memory(f);
+    }
+
     fn reset_into(&self, key: &EpisodeKey, s: &mut FlightState) {
         // The old duct, when no one else holds it, is redrawn in place (`Duct::regenerate`:
         // the same duct as `duct_for`, no allocation).

@@ -27,6 +27,7 @@ pub mod eval;
 pub mod flight;
 pub mod golden;
 pub mod hash;
+pub(crate) mod hugepages;
 pub mod io;
 pub(crate) mod lanes;
 pub mod math;
