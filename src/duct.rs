@@ -528,36 +528,30 @@ impl Duct {
         self.ext = ext;
         self.redraws = redraws;
         let duct = self;
-        // (b) non-degenerate prisms, at the outer face of the wall solids.
+        // (b) non-degenerate prisms, at the outer face of the wall solids (used by (b), (c)
+        // and the broad-phase bound), and an upper bound of each wall solid's distance from
+        // its centerline segment, used by (c) and the probe's block bounds: a corner at `off`
+        // (|off|² = 2·outer²) across and `t` along the axis is `√(|off|² + excess(t)²)` from
+        // the segment, excess the part of `t` outside [0, len] (the corner's mitre offset
+        // t_in or t_out; `off ⟂ dir` to rounding). The slack covers rounding (≈1e-15 m) many
+        // times over. (The exact maximum, which the exact collision test's broad phase uses,
+        // is computed with the parry3d walls.)
         let outer = half + WALL_THICKNESS_M;
-        // The wall solids' prisms, used by (b), (c) and the broad-phase bound.
         sc.solid.clear();
-        sc.solid.extend((0..nseg).map(|i| duct.poly(i, outer, 0.0)));
-        let solid = &sc.solid;
-        for (i, sp) in solid.iter().enumerate() {
-            let v = sp.v;
-            for k in 0..4 {
-                let gap = (v[k + 4] - v[k]).dot(duct.segments[i].dir);
-                if gap.is_nan() || gap <= 0.0 {
-                    return Err(format!("segment {i} is too short for its mitred joints"));
-                }
-            }
-        }
-        // An upper bound of each wall solid's distance from its centerline segment, used by
-        // (c) and the probe's block bounds: a corner at `off` (|off|² = 2·outer²) across and
-        // `t` along the axis is `√(|off|² + excess(t)²)` from the segment, excess the part
-        // of `t` outside [0, len]; the slack covers rounding (≈1e-15 m) many times over. (The
-        // exact maximum, which the exact collision test's broad phase uses, is computed with
-        // the parry3d walls.)
         sc.reach.clear();
-        for (sp, s) in solid.iter().zip(&duct.segments) {
-            let excess = sp.v.iter().fold(0.0, |m: f64, &p| {
-                let t = (p - s.start).dot(s.dir);
-                m.max(-t).max(t - s.length_m)
-            });
-            let r = (2.0 * outer * outer + excess * excess).sqrt();
+        for i in 0..nseg {
+            let (vin, vout, excess) = duct.prism_lanes(i, outer, 0.0);
+            let gap = (vout - vin).dot(V3::splat(duct.segments[i].dir));
+            // `!(gap > 0)`: also rejects a NaN gap.
+            if !gap.gt(F4::splat(0.0)).all() {
+                return Err(format!("segment {i} is too short for its mitred joints"));
+            }
+            let x = excess.0.iter().fold(0.0, |m, &e| fmax(m, e));
+            let r = (2.0 * outer * outer + x * x).sqrt();
             sc.reach.push(r * (1.0 + 1e-9) + 1e-9);
+            sc.solid.push(duct.poly_of(i, vin, vout));
         }
+        let solid = &sc.solid;
         let wall_reach = &sc.reach;
         // (c) free space of each segment (open ends extended) stays off non-adjacent walls.
         // Two bounds skip the separating-axis test for far pairs, each with the test's own
@@ -754,27 +748,43 @@ impl Duct {
     /// `ext_m` moves the duct's open ends outward (0 for the real prism). Corner `k` of segment
     /// `i`'s exit equals corner `k` of segment `i + 1`'s entry (watertight mitre).
     pub fn prism_vertices(&self, i: usize, half_m: f64, ext_m: f64) -> [Vec3; 8] {
+        let (vin, vout, _) = self.prism_lanes(i, half_m, ext_m);
+        std::array::from_fn(|k| if k < 4 { vin.lane(k) } else { vout.lane(k - 4) })
+    }
+
+    /// [`prism_vertices`](Self::prism_vertices) as lanes, corner k in lane k: the entry
+    /// corners, the exit corners and the corners' axial positions
+    /// `max(−t_in, t_out, 0)` beyond the segment's ends (m). Each lane is the scalar formula's
+    /// operations in its order, so the vertices are the same bits.
+    #[inline]
+    fn prism_lanes(&self, i: usize, half_m: f64, ext_m: f64) -> (V3, V3, F4) {
+        const SIGNS: [(f64, f64); 4] = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)];
         let g = &self.geom[i];
         let nseg = self.geom.len();
-        let signs = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)];
-        let mut v = [Vec3::ZERO; 8];
         let e = g.s + g.d * g.len;
         let ein = if i == 0 { ext_m } else { 0.0 };
         let eout = if i + 1 == nseg { ext_m } else { 0.0 };
-        for (k, &(a, b)) in signs.iter().enumerate() {
-            let off = g.u * (a * half_m) + g.w * (b * half_m);
-            let t_in = -off.dot(g.m_in) / g.d.dot(g.m_in) - ein;
-            let t_out = -off.dot(g.m_out) / g.d.dot(g.m_out) + eout;
-            v[k] = g.s + off + g.d * t_in;
-            v[k + 4] = e + off + g.d * t_out;
-        }
-        v
+        let off = V3::splat(g.u).scale(F4::from_fn(|k| SIGNS[k].0 * half_m))
+            + V3::splat(g.w).scale(F4::from_fn(|k| SIGNS[k].1 * half_m));
+        let t_in = -off.dot(V3::splat(g.m_in)) / F4::splat(g.d.dot(g.m_in)) - F4::splat(ein);
+        let t_out = -off.dot(V3::splat(g.m_out)) / F4::splat(g.d.dot(g.m_out)) + F4::splat(eout);
+        let d = V3::splat(g.d);
+        let vin = V3::splat(g.s) + off + d.scale(t_in);
+        let vout = V3::splat(e) + off + d.scale(t_out);
+        let excess = (-t_in).fmax(t_out).fmax(F4::splat(0.0));
+        (vin, vout, excess)
     }
 
     fn poly(&self, i: usize, half_m: f64, ext_m: f64) -> Poly {
+        let (vin, vout, _) = self.prism_lanes(i, half_m, ext_m);
+        self.poly_of(i, vin, vout)
+    }
+
+    /// Segment `i`'s polytope with corners `vin`, `vout` (from [`prism_lanes`](Self::prism_lanes)).
+    fn poly_of(&self, i: usize, vin: V3, vout: V3) -> Poly {
         let g = &self.geom[i];
         Poly {
-            v: self.prism_vertices(i, half_m, ext_m),
+            v: std::array::from_fn(|k| if k < 4 { vin.lane(k) } else { vout.lane(k - 4) }),
             n: [g.u, g.w, g.m_in, g.m_out],
             e: [
                 g.d,

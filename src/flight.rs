@@ -350,7 +350,7 @@ impl DuctFlight {
         let hn = horiz.norm();
         let d_h = V3::select(hn.gt(zero), horiz.scale(sp(1.0) / hn), V3::default());
         let v_err = d1.v - seg_dir * env.target_speed_m_s;
-        let v_arg = sp(-env.beta_v) * v_err.norm();
+        let v_exp = (sp(-env.beta_v) * v_err.norm()).exp();
         let r0 = sp(w[0]) * (d1.p - d0.p).dot(dir0);
         let r3 = sp(w[3]) * (sp(env.alpha_yaw) * fwd.dot(d_h) + sp(env.alpha_level) * up.z)
             / sp(env.alpha_yaw + env.alpha_level);
@@ -361,7 +361,7 @@ impl DuctFlight {
             let probe = ducts[k].probe_near(dk.p, seg_i[k]);
             let mut r = [0.0; NUM_TERMS];
             r[0] = r0.0[k];
-            r[2] = w[2] * libm::exp(v_arg.0[k]);
+            r[2] = w[2] * v_exp.0[k];
             r[3] = r3.0[k];
             r[4] = r4.0[k];
             let (target, info) =

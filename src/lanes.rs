@@ -108,6 +108,10 @@ mod avx {
         st(unsafe { _mm256_sqrt_pd(ld(&a)) })
     }
     #[inline(always)]
+    pub fn trunc(a: F4) -> F4 {
+        st(unsafe { _mm256_round_pd::<{ _MM_FROUND_TO_ZERO | _MM_FROUND_NO_EXC }>(ld(&a)) })
+    }
+    #[inline(always)]
     pub fn abs(a: F4) -> F4 {
         st(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), ld(&a)) })
     }
@@ -175,6 +179,9 @@ mod portable {
     pub fn abs(a: F4) -> F4 {
         F4(a.0.map(f64::abs))
     }
+    pub fn trunc(a: F4) -> F4 {
+        F4(a.0.map(f64::trunc))
+    }
     pub fn neg(a: F4) -> F4 {
         F4(a.0.map(|x| -x))
     }
@@ -212,6 +219,53 @@ impl F4 {
     #[inline(always)]
     pub fn sqrt(self) -> F4 {
         imp::sqrt(self)
+    }
+    /// `libm::exp` of each lane, bit for bit: musl's argument reduction and polynomial as
+    /// lane operations in their order, its branches as selects (the high-word tests become
+    /// compares of |x| with the same thresholds), `scalbn` as the one product by 2^k it is for
+    /// these k. Lanes with |x| > 700 or NaN make all four take `libm::exp`.
+    #[inline]
+    pub fn exp(self) -> F4 {
+        // musl's constants, by their bits.
+        const LN2HI: f64 = f64::from_bits(0x3fe6_2e42_fee0_0000);
+        const LN2LO: f64 = f64::from_bits(0x3dea_39ef_3579_3c76);
+        const INVLN2: f64 = f64::from_bits(0x3ff7_1547_652b_82fe);
+        const P1: f64 = f64::from_bits(0x3fc5_5555_5555_553e);
+        const P2: f64 = f64::from_bits(0xbf66_c16c_16be_bd93);
+        const P3: f64 = f64::from_bits(0x3f11_566a_af25_de2c);
+        const P4: f64 = f64::from_bits(0xbebb_bd41_c5d2_6bf1);
+        const P5: f64 = f64::from_bits(0x3e66_3769_72be_a4d0);
+        let sp = F4::splat;
+        let ax = self.abs();
+        if !ax.le(sp(700.0)).all() {
+            return F4(self.0.map(libm::exp));
+        }
+        // musl: `hx <= 0x3e300000` (1 + x), `hx > 0x3fd62e42` (reduce), `hx >= 0x3ff0a2b2`.
+        let tiny = ax.lt(sp(f64::from_bits(0x3e30_0001_0000_0000)));
+        let reduce = ax.ge(sp(f64::from_bits(0x3fd6_2e43_0000_0000)));
+        let big = ax.ge(sp(f64::from_bits(0x3ff0_a2b2_0000_0000)));
+        let neg = self.lt(sp(0.0));
+        let kbig = (sp(INVLN2) * self + F4::select(neg, sp(-0.5), sp(0.5))).trunc();
+        let k = F4::select(
+            reduce,
+            F4::select(big, kbig, F4::select(neg, sp(-1.0), sp(1.0))),
+            sp(0.0),
+        );
+        // With k = 0 these are musl's `hi = x, lo = 0` and x unchanged, to the bit.
+        let hi = self - k * sp(LN2HI);
+        let lo = k * sp(LN2LO);
+        let x = hi - lo;
+        let xx = x * x;
+        let c = x - xx * (sp(P1) + xx * (sp(P2) + xx * (sp(P3) + xx * (sp(P4) + xx * sp(P5)))));
+        let y = sp(1.0) + (x * c / (sp(2.0) - c) - lo + hi);
+        // |k| ≤ 1010: 2^k is normal and so is y·2^k (scalbn's single product).
+        let scale = F4::from_fn(|i| f64::from_bits(((0x3ff + k.0[i] as i64) as u64) << 52));
+        F4::select(tiny, sp(1.0) + self, y * scale)
+    }
+    /// Rounds each lane toward zero (`f64::trunc`).
+    #[inline(always)]
+    pub fn trunc(self) -> F4 {
+        imp::trunc(self)
     }
     /// `|x|` per lane.
     #[inline(always)]
@@ -536,6 +590,7 @@ mod tests {
                 (avx::sqrt as fn(F4) -> F4, portable::sqrt as fn(F4) -> F4),
                 (avx::abs, portable::abs),
                 (avx::neg, portable::neg),
+                (avx::trunc, portable::trunc),
             ] {
                 assert_eq!(bits(f(a)), bits(g(a)), "{a:?}");
             }
@@ -552,6 +607,61 @@ mod tests {
             }
             let m = portable::lt(a, b);
             assert_eq!(bits(avx::select(m, a, b)), bits(portable::select(m, a, b)));
+        }
+    }
+
+    #[test]
+    fn exp_lanes_equal_libm_exp_bit_for_bit() {
+        let mut x: u64 = 0x9e37_79b9_7f4a_7c15;
+        let mut unit = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut vals = vec![
+            0.0,
+            -0.0,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            700.0,
+            -700.0,
+            700.000_000_000_1,
+            -745.2,
+            1e-300,
+        ];
+        // musl's branch thresholds (high words), a few ulps either side, both signs.
+        for hw in [
+            0x3e30_0000u64,
+            0x3e30_0001,
+            0x3fd6_2e42,
+            0x3fd6_2e43,
+            0x3ff0_a2b2,
+        ] {
+            for d in -3i64..=3 {
+                let b = ((hw << 32) as i64 + d) as u64;
+                vals.extend([f64::from_bits(b), -f64::from_bits(b)]);
+            }
+        }
+        for _ in 0..40_000 {
+            let u = unit();
+            vals.push((u - 0.5) * 1500.0);
+            vals.push((unit() - 0.5) * 6.0);
+            vals.push((unit() - 0.5) * 1e-7);
+            vals.push(-(unit() * 30.0));
+        }
+        for c in vals.chunks(LANES) {
+            let a = F4::from_fn(|k| c[k % c.len()]);
+            let e = a.exp();
+            for k in 0..LANES {
+                assert_eq!(
+                    e.0[k].to_bits(),
+                    libm::exp(a.0[k]).to_bits(),
+                    "exp({:e})",
+                    a.0[k]
+                );
+            }
         }
     }
 
