@@ -196,31 +196,44 @@ impl GeomLanes {
 
     /// The lanes of `geom[4 b .. 4 b + 4]`.
     fn block(geom: &[Geom], b: usize) -> GeomLanes {
-        let at = |k: usize| geom.get(LANES * b + k);
-        let f = |get: fn(&Geom) -> f64| F4::from_fn(|k| at(k).map_or(f64::NAN, get));
-        let v = |get: fn(&Geom) -> Vec3| {
-            V3::gather(std::array::from_fn(|k| {
-                at(k).map_or(Vec3::new(f64::NAN, f64::NAN, f64::NAN), get)
-            }))
+        let nan = F4::splat(f64::NAN);
+        let nan3 = V3 {
+            x: nan,
+            y: nan,
+            z: nan,
         };
-        for k in 1..LANES {
-            if let (Some(a), Some(b)) = (at(k - 1), at(k)) {
-                debug_assert_eq!(a.m_out, b.m_in, "mitre normals of a joint differ");
-            }
-        }
-        let m0 = at(0).expect("a block has a segment").m_in;
-        GeomLanes {
+        let segs = &geom[LANES * b..(LANES * (b + 1)).min(geom.len())];
+        let m0 = segs.first().expect("a block has a segment").m_in;
+        let mut l = GeomLanes {
             bound: [0.0; 4],
             m_in0: [m0.x, m0.y, m0.z],
-            s: v(|g| g.s),
-            d: v(|g| g.d),
-            u: v(|g| g.u),
-            w: v(|g| g.w),
-            m_out: v(|g| g.m_out),
-            c_out: f(|g| g.c_out),
-            len: f(|g| g.len),
-            arc0: f(|g| g.arc0),
+            s: nan3,
+            d: nan3,
+            u: nan3,
+            w: nan3,
+            m_out: nan3,
+            c_out: nan,
+            len: nan,
+            arc0: nan,
+        };
+        let set = |v: &mut V3, k: usize, x: Vec3| {
+            (v.x.0[k], v.y.0[k], v.z.0[k]) = (x.x, x.y, x.z);
+        };
+        for (k, g) in segs.iter().enumerate() {
+            debug_assert!(
+                k == 0 || segs[k - 1].m_out == g.m_in,
+                "mitre normals of a joint differ"
+            );
+            set(&mut l.s, k, g.s);
+            set(&mut l.d, k, g.d);
+            set(&mut l.u, k, g.u);
+            set(&mut l.w, k, g.w);
+            set(&mut l.m_out, k, g.m_out);
+            l.c_out.0[k] = g.c_out;
+            l.len.0[k] = g.len;
+            l.arc0.0[k] = g.arc0;
         }
+        l
     }
 }
 
@@ -366,11 +379,16 @@ impl Clone for Duct {
 /// duct; nothing carries over but capacity).
 #[derive(Default)]
 struct BuildScratch {
-    spheres: Vec<(Vec3, f64)>,
-    solid: Vec<Poly>,
-    free: Vec<Option<(Poly, (Vec3, f64))>>,
-    sb: Vec<Option<(Vec3, f64)>>,
+    /// Centres and radii of the centerline segments' bounding spheres, four a block (NaN
+    /// past the last segment).
+    spheres: Vec<(V3, F4)>,
+    /// Each wall solid's corners ([`Duct::prism_lanes`]).
+    corners: Vec<(V3, V3)>,
+    /// Wall solids' polytopes and bounding spheres, built when a pair first needs them.
+    solid: Vec<Option<(Poly, (Vec3, f64))>>,
+    /// Wall reach bounds, one per segment and four a block (NaN past the last).
     reach: Vec<f64>,
+    reach4: Vec<F4>,
 }
 
 thread_local! {
@@ -471,28 +489,55 @@ impl Duct {
         let min_sep = sep_factor * side_m;
         // Centre and radius of each centerline segment's bounding sphere; a pair is "far" when
         // the centres are more than `clearance` plus both radii apart (compared squared).
+        // Four `j` at a time: each lane is the scalar test's operations in its order.
+        let nb = nseg.div_ceil(LANES);
         sc.spheres.clear();
-        sc.spheres.extend(
-            segments
-                .iter()
-                .map(|s| ((s.start + s.end) * 0.5, 0.5 * s.length_m)),
-        );
+        sc.spheres.extend((0..nb).map(|b| {
+            let at = |k: usize| segments.get(LANES * b + k);
+            let c = V3::gather(std::array::from_fn(|k| {
+                at(k).map_or(Vec3::new(f64::NAN, f64::NAN, f64::NAN), |s| {
+                    (s.start + s.end) * 0.5
+                })
+            }));
+            let r = F4::from_fn(|k| at(k).map_or(f64::NAN, |s| 0.5 * s.length_m));
+            (c, r)
+        }));
         let spheres = &sc.spheres;
-        let far = |i: usize, j: usize, clearance: f64| {
-            let reach = clearance + spheres[i].1 + spheres[j].1 + SKIP_MARGIN_M;
-            (spheres[i].0 - spheres[j].0).norm2() > reach * reach
+        let sphere = |i: usize| {
+            (
+                spheres[i / LANES].0.lane(i % LANES),
+                spheres[i / LANES].1 .0[i % LANES],
+            )
+        };
+        // Bit k: pair (i, 4 jb + k) is not far (`!(d² > reach²)`, so NaN is not far).
+        // Only lanes that are segments `j` with |i − j| ≥ 2 are asked for.
+        let near = |i: usize, (ci, ri): (Vec3, f64), jb: usize, clearance: F4| -> u32 {
+            let (cj, rj) = spheres[jb];
+            let reach = clearance + F4::splat(ri) + rj + F4::splat(SKIP_MARGIN_M);
+            let far = (V3::splat(ci) - cj).norm2().gt(reach * reach);
+            let base = LANES * jb;
+            // Lanes of segments, but not i − 1, i, i + 1 (`0b111 << i` holds bit j + 1 for each).
+            let segs = (1u32 << (nseg - base).min(LANES)) - 1;
+            let close = ((0b111u128 << i) >> (base + 1)) as u32;
+            !far.bits() & segs & !close
         };
         for i in 0..nseg {
-            for j in i + 2..nseg {
-                let (a, b) = (&segments[i], &segments[j]);
-                if far(i, j, min_sep) {
-                    continue;
-                }
-                let dist = segment_distance(a.start, a.end, b.start, b.end);
-                if dist < min_sep {
-                    return Err(format!(
-                        "segments {i} and {j} are {dist:.4} m apart (< {min_sep} m)"
-                    ));
+            let si = sphere(i);
+            for jb in (i + 2) / LANES..nb {
+                let mut m = near(i, si, jb, F4::splat(min_sep));
+                while m != 0 {
+                    let j = LANES * jb + m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    if j < i {
+                        continue;
+                    }
+                    let (a, b) = (&segments[i], &segments[j]);
+                    let dist = segment_distance(a.start, a.end, b.start, b.end);
+                    if dist < min_sep {
+                        return Err(format!(
+                            "segments {i} and {j} are {dist:.4} m apart (< {min_sep} m)"
+                        ));
+                    }
                 }
             }
         }
@@ -537,7 +582,7 @@ impl Duct {
         // times over. (The exact maximum, which the exact collision test's broad phase uses,
         // is computed with the parry3d walls.)
         let outer = half + WALL_THICKNESS_M;
-        sc.solid.clear();
+        sc.corners.clear();
         sc.reach.clear();
         for i in 0..nseg {
             let (vin, vout, excess) = duct.prism_lanes(i, outer, 0.0);
@@ -549,20 +594,22 @@ impl Duct {
             let x = excess.0.iter().fold(0.0, |m, &e| fmax(m, e));
             let r = (2.0 * outer * outer + x * x).sqrt();
             sc.reach.push(r * (1.0 + 1e-9) + 1e-9);
-            sc.solid.push(duct.poly_of(i, vin, vout));
+            sc.corners.push((vin, vout));
         }
-        let solid = &sc.solid;
         let wall_reach = &sc.reach;
+        sc.reach4.clear();
+        sc.reach4.extend(
+            (0..nb)
+                .map(|b| F4::from_fn(|k| wall_reach.get(LANES * b + k).map_or(f64::NAN, |&r| r))),
+        );
+        let reach4 = &sc.reach4;
         // (c) free space of each segment (open ends extended) stays off non-adjacent walls.
         // Two bounds skip the separating-axis test for far pairs, each with the test's own
         // answer (disjoint bounds are separated, by far more than rounding): first, without
         // the free-space polytope, the centerline segments' bounding spheres against the reach
         // of both prisms (free space i lies within `wall_reach[i]` of its centerline, plus E
         // at an open end: it is inside the wall solid's prism but for the extension); then the
-        // two polytopes' bounding spheres. A free-space polytope is built only when needed.
-        sc.free.clear();
-        sc.free.extend((0..nseg).map(|_| None));
-        let free = &mut sc.free;
+        // two polytopes' bounding spheres. A polytope is built only when a pair needs it.
         // The largest norm is the root of the largest squared norm (`sqrt` is correctly rounded
         // and monotonic), so one root per polytope gives the same radius.
         let bound = |p: &Poly| {
@@ -570,59 +617,67 @@ impl Duct {
             let r2 = p.v.iter().map(|&v| (v - c).norm2()).fold(0.0, f64::max);
             (c, r2.sqrt())
         };
-        sc.sb.clear();
-        sc.sb.resize(nseg, None);
-        let sb = &mut sc.sb;
-        for (i, free_i) in free.iter_mut().enumerate() {
+        sc.solid.clear();
+        sc.solid.resize_with(nseg, || None);
+        let (solid, corners) = (&mut sc.solid, &sc.corners);
+        for (i, &reach_i) in wall_reach.iter().enumerate() {
             let end_ext = if i == 0 || i + 1 == nseg { ext } else { 0.0 };
-            for j in 0..nseg {
-                if i.abs_diff(j) < 2 {
-                    continue;
-                }
-                if far(i, j, wall_reach[i] + end_ext + wall_reach[j]) {
-                    continue;
-                }
-                let (fp, fb) = free_i.get_or_insert_with(|| {
-                    let p = duct.poly(i, half, ext);
-                    let b = bound(&p);
-                    (p, b)
-                });
-                let sbj = *sb[j].get_or_insert_with(|| bound(&solid[j]));
-                if (fb.0 - sbj.0).norm() > fb.1 + sbj.1 {
-                    continue;
-                }
-                if !sat_separated(fp, &solid[j]) {
-                    return Err(format!(
-                        "segment {i}'s free space touches segment {j}'s walls"
-                    ));
+            let si = sphere(i);
+            let mut free_i: Option<(Poly, (Vec3, f64))> = None;
+            for (jb, &rj) in reach4.iter().enumerate() {
+                let mut m = near(i, si, jb, F4::splat(reach_i + end_ext) + rj);
+                while m != 0 {
+                    let j = LANES * jb + m.trailing_zeros() as usize;
+                    m &= m - 1;
+                    let (fp, fb) = free_i.get_or_insert_with(|| {
+                        let p = duct.poly(i, half, ext);
+                        let b = bound(&p);
+                        (p, b)
+                    });
+                    let (sp, sbj) = solid[j].get_or_insert_with(|| {
+                        let p = duct.poly_of(j, corners[j].0, corners[j].1);
+                        let b = bound(&p);
+                        (p, b)
+                    });
+                    if (fb.0 - sbj.0).norm() > fb.1 + sbj.1 {
+                        continue;
+                    }
+                    if !sat_separated(fp, sp) {
+                        return Err(format!(
+                            "segment {i}'s free space touches segment {j}'s walls"
+                        ));
+                    }
                 }
             }
         }
         duct.lanes.clear();
-        for b in 0..nseg.div_ceil(LANES) {
-            let g = {
-                let mut g = GeomLanes::block(&duct.geom, b);
-                // Segment i's slab region within the cross-section lies within `wall_reach[i]`
-                // (+ E at an open end) of its centerline segment (the bound (c) uses), so
-                // within that much of the farther segment end from any centre.
-                let segs = LANES * b..(LANES * (b + 1)).min(nseg);
-                let (a, z) = (
-                    duct.segments[segs.start].start,
-                    duct.segments[segs.end - 1].end,
-                );
-                let c = (a + z) * 0.5;
-                let r = segs
-                    .map(|i| {
-                        let s = &duct.segments[i];
-                        let end_ext = if i == 0 || i + 1 == nseg { ext } else { 0.0 };
-                        let far = (s.start - c).norm().max((s.end - c).norm());
-                        far + wall_reach[i] + end_ext
-                    })
-                    .fold(0.0, f64::max);
-                // Rounding of `r` is ≪ this slack.
-                g.bound = [c.x, c.y, c.z, r * (1.0 + 1e-12) + BOUND_SLACK_M];
-                g
-            };
+        for (b, &rb) in reach4.iter().enumerate() {
+            let mut g = GeomLanes::block(&duct.geom, b);
+            // Segment i's slab region within the cross-section lies within `wall_reach[i]`
+            // (+ E at an open end) of its centerline segment (the bound (c) uses), so within
+            // that much of the farther segment end from any centre.
+            let segs = LANES * b..(LANES * (b + 1)).min(nseg);
+            let (a, z) = (
+                duct.segments[segs.start].start,
+                duct.segments[segs.end - 1].end,
+            );
+            let c = V3::splat((a + z) * 0.5);
+            // The ends as the generator computed them (`end = start + dir·len`).
+            let e = g.s + g.d.scale(g.len);
+            let far = (g.s - c).norm().fmax((e - c).norm());
+            let open = F4::from_fn(|k| {
+                let i = LANES * b + k;
+                if i == 0 || i + 1 == nseg {
+                    ext
+                } else {
+                    0.0
+                }
+            });
+            let r4 = far + rb + open;
+            let r = r4.0[..segs.len()].iter().fold(0.0, |m: f64, &x| m.max(x));
+            // Rounding of `r` is ≪ this slack.
+            let cc = c.lane(0);
+            g.bound = [cc.x, cc.y, cc.z, r * (1.0 + 1e-12) + BOUND_SLACK_M];
             duct.lanes.push(g);
         }
         Ok(())

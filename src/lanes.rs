@@ -33,6 +33,11 @@ impl M4 {
     pub fn get(self, k: usize) -> bool {
         self.0[k] != 0
     }
+    /// Bit k set where lane k is true.
+    #[inline(always)]
+    pub fn bits(self) -> u32 {
+        (0..LANES).fold(0, |m, k| m | (((self.0[k] >> 63) as u32) << k))
+    }
     /// Every lane true.
     #[inline(always)]
     pub fn all(self) -> bool {

@@ -505,3 +505,64 @@ proptest! {
         }
     }
 }
+
+/// FNV-1a of the ends' bits, the redraw counts and the rejection messages of ducts drawn from
+/// tight specs (rejections of every kind, also as final errors) and from 1-, 2- and 64-segment
+/// specs: any change in what the generator accepts shows up here. The values were computed
+/// before the generator's checks were vectorised (commit 8844eb7) and must never move.
+#[test]
+fn generator_decisions_are_pinned() {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for &b in bytes {
+            h = (h ^ b as u64).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    // Final errors by reason: separation (a), too short (b), free space (c).
+    let mut errors = [0u32; 3];
+    let cases = [
+        (12, [0.6, 1.2], 89.0, 0.5, 3, 4000),
+        (64, [0.8, 2.5], 60.0, 1.0, 20, 150),
+        (5, [0.4, 1.0], 89.9, 1.2, 0, 2000),
+        (6, [0.5, 1.2], 89.0, 0.3, 0, 6000),
+        (2, [0.2, 0.6], 89.9, 1.0, 0, 300),
+        (1, [0.1, 0.5], 90.0, 1.0, 0, 50),
+    ];
+    for (c, &(segments, lengths, turn, sep, redraws, count)) in cases.iter().enumerate() {
+        for (a, axis) in [TurnAxis::Plane, TurnAxis::Random].into_iter().enumerate() {
+            let spec = DuctSpec {
+                segments,
+                segment_length_m: lengths,
+                max_turn_deg: turn,
+                separation_factor: sep,
+                max_redraws: redraws,
+                axis,
+                ..DuctSpec::default()
+            };
+            for i in 0..count {
+                let mut rng = stream(11 + (2 * c + a) as u64, Component::DuctGen, i, 0);
+                match Duct::generate(&spec, &mut rng) {
+                    Ok(d) => {
+                        for s in d.segments() {
+                            for x in s.end.to_array() {
+                                eat(&x.to_bits().to_le_bytes());
+                            }
+                        }
+                        eat(&d.redraws().to_le_bytes());
+                    }
+                    Err(e) => {
+                        let m = e.to_string();
+                        eat(m.as_bytes());
+                        for (k, why) in ["apart", "too short", "free space"].iter().enumerate() {
+                            errors[k] += u32::from(m.contains(why));
+                        }
+                    }
+                }
+            }
+        }
+    }
+    println!("generator digest {h:#018x}, final errors {errors:?}");
+    assert_eq!((h, errors), PIN_GENERATOR);
+}
+
+const PIN_GENERATOR: (u64, [u32; 3]) = (0x9ba0_e761_2027_ec87, [2831, 59, 163]);
