@@ -349,12 +349,17 @@ pub struct Duct {
     half: f64,
     /// `END_EXTENSION_FACTOR × side_m`, m.
     ext: f64,
-    segments: Vec<Segment>,
-    geom: Vec<Geom>,
-    /// `geom` four segments a block, in lanes: all a step reads ([`Duct::query_data`]).
+    /// Number of segments.
+    nseg: usize,
+    /// The per-segment query data four segments a block, in lanes: all a step reads
+    /// ([`Duct::query_data`]), and with `turns` all the duct stores.
     lanes: Vec<GeomLanes>,
-    waypoints: Vec<Vec3>,
+    /// Each segment's turn from the previous one, rad.
+    turns: Vec<f64>,
     redraws: u32,
+    /// The segments, waypoints and per-segment geometry one struct a segment, built from
+    /// `lanes` when first asked for (a batch env's reset writes only what a step reads).
+    aos: OnceLock<Aos>,
     /// parry3d wall solids, built on first use by the exact collision test.
     pub(crate) walls: OnceLock<crate::collision::Walls>,
 }
@@ -365,20 +370,32 @@ impl Clone for Duct {
             side_m: self.side_m,
             half: self.half,
             ext: self.ext,
-            segments: self.segments.clone(),
-            geom: self.geom.clone(),
+            nseg: self.nseg,
             lanes: self.lanes.clone(),
-            waypoints: self.waypoints.clone(),
+            turns: self.turns.clone(),
             redraws: self.redraws,
+            aos: OnceLock::new(),
             walls: OnceLock::new(),
         }
     }
+}
+
+/// A duct's per-segment data one struct a segment ([`Duct::segments`] and the scalar queries).
+#[derive(Debug)]
+struct Aos {
+    segments: Vec<Segment>,
+    geom: Vec<Geom>,
+    waypoints: Vec<Vec3>,
 }
 
 /// Buffers [`Duct::build`] reuses from one duct to the next (per thread: no allocation per
 /// duct; nothing carries over but capacity).
 #[derive(Default)]
 struct BuildScratch {
+    /// The attempt's segments, as drawn.
+    segments: Vec<Segment>,
+    /// Their query geometry.
+    geom: Vec<Geom>,
     /// Centres and radii of the centerline segments' bounding spheres, four a block (NaN
     /// past the last segment).
     spheres: Vec<(V3, F4)>,
@@ -412,11 +429,11 @@ impl Duct {
             side_m: 0.0,
             half: 0.0,
             ext: 0.0,
-            segments: Vec::new(),
-            geom: Vec::new(),
+            nseg: 0,
             lanes: Vec::new(),
-            waypoints: Vec::new(),
+            turns: Vec::new(),
             redraws: 0,
+            aos: OnceLock::new(),
             walls: OnceLock::new(),
         };
         duct.regenerate(spec, rng)?;
@@ -428,6 +445,7 @@ impl Duct {
     /// duct, bit for bit, as `generate`. After an `Err` the duct is unusable.
     pub fn regenerate(&mut self, spec: &DuctSpec, rng: &mut Stream) -> Result<(), GenerateError> {
         self.walls = OnceLock::new();
+        self.aos = OnceLock::new();
         let n = Vec3::from_array(spec.plane_normal);
         if !n.is_finite() || n.norm2() <= 1e-18 {
             return Err(GenerateError::BadFrame(format!(
@@ -447,14 +465,17 @@ impl Duct {
         let d0 = d0.normalize();
         let attempts = 1 + spec.max_redraws as u64;
         let mut last = String::new();
-        for attempt in 0..attempts {
-            draw(spec, rng, n, d0, &mut self.segments);
-            match self.build(spec.side_m, attempt as u32, spec.separation_factor) {
-                Ok(()) => return Ok(()),
-                Err(why) => last = why,
+        SCRATCH.with(|sc| {
+            let sc = &mut *sc.borrow_mut();
+            for attempt in 0..attempts {
+                draw(spec, rng, n, d0, &mut sc.segments);
+                match self.build_with(sc, spec.side_m, attempt as u32, spec.separation_factor) {
+                    Ok(()) => return Ok(()),
+                    Err(why) => last = why,
+                }
             }
-        }
-        Err(GenerateError::NoValidDuct { attempts, last })
+            Err(GenerateError::NoValidDuct { attempts, last })
+        })
     }
 
     /// The duct of `--index index` for master seed `master`: the one drawn from
@@ -465,12 +486,8 @@ impl Duct {
         Duct::generate(spec, &mut rng)
     }
 
-    /// Validates drawn segments and precomputes query data; `Err` holds the rejection reason.
-    fn build(&mut self, side_m: f64, redraws: u32, sep_factor: f64) -> Result<(), String> {
-        SCRATCH.with(|sc| self.build_with(&mut sc.borrow_mut(), side_m, redraws, sep_factor))
-    }
-
-    /// [`build`](Self::build) with this thread's reusable buffers.
+    /// Validates the segments drawn into `sc` (this thread's reusable buffers) and stores
+    /// their query data; `Err` holds the rejection reason.
     fn build_with(
         &mut self,
         sc: &mut BuildScratch,
@@ -478,7 +495,7 @@ impl Duct {
         redraws: u32,
         sep_factor: f64,
     ) -> Result<(), String> {
-        let segments = &self.segments;
+        let segments = &sc.segments;
         let nseg = segments.len();
         let half = 0.5 * side_m;
         let ext = END_EXTENSION_FACTOR * side_m;
@@ -541,7 +558,7 @@ impl Duct {
                 }
             }
         }
-        let geom = &mut self.geom;
+        let geom = &mut sc.geom;
         geom.clear();
         for (i, s) in segments.iter().enumerate() {
             let m_in = if i == 0 {
@@ -566,8 +583,10 @@ impl Duct {
                 arc0: s.arc_start_m,
             });
         }
-        self.waypoints.clear();
-        self.waypoints.extend(segments.iter().map(|s| s.end));
+        let geom = &sc.geom;
+        self.nseg = nseg;
+        self.turns.clear();
+        self.turns.extend(segments.iter().map(|s| s.turn_rad));
         self.side_m = side_m;
         self.half = half;
         self.ext = ext;
@@ -584,9 +603,9 @@ impl Duct {
         let outer = half + WALL_THICKNESS_M;
         sc.corners.clear();
         sc.reach.clear();
-        for i in 0..nseg {
-            let (vin, vout, excess) = duct.prism_lanes(i, outer, 0.0);
-            let gap = (vout - vin).dot(V3::splat(duct.segments[i].dir));
+        for (i, seg) in segments.iter().enumerate() {
+            let (vin, vout, excess) = prism_lanes(geom, i, outer, 0.0);
+            let gap = (vout - vin).dot(V3::splat(seg.dir));
             // `!(gap > 0)`: also rejects a NaN gap.
             if !gap.gt(F4::splat(0.0)).all() {
                 return Err(format!("segment {i} is too short for its mitred joints"));
@@ -630,12 +649,12 @@ impl Duct {
                     let j = LANES * jb + m.trailing_zeros() as usize;
                     m &= m - 1;
                     let (fp, fb) = free_i.get_or_insert_with(|| {
-                        let p = duct.poly(i, half, ext);
+                        let p = poly(geom, i, half, ext);
                         let b = bound(&p);
                         (p, b)
                     });
                     let (sp, sbj) = solid[j].get_or_insert_with(|| {
-                        let p = duct.poly_of(j, corners[j].0, corners[j].1);
+                        let p = poly_of(&geom[j], corners[j].0, corners[j].1);
                         let b = bound(&p);
                         (p, b)
                     });
@@ -652,15 +671,12 @@ impl Duct {
         }
         duct.lanes.clear();
         for (b, &rb) in reach4.iter().enumerate() {
-            let mut g = GeomLanes::block(&duct.geom, b);
+            let mut g = GeomLanes::block(geom, b);
             // Segment i's slab region within the cross-section lies within `wall_reach[i]`
             // (+ E at an open end) of its centerline segment (the bound (c) uses), so within
             // that much of the farther segment end from any centre.
             let segs = LANES * b..(LANES * (b + 1)).min(nseg);
-            let (a, z) = (
-                duct.segments[segs.start].start,
-                duct.segments[segs.end - 1].end,
-            );
+            let (a, z) = (segments[segs.start].start, segments[segs.end - 1].end);
             let c = V3::splat((a + z) * 0.5);
             // The ends as the generator computed them (`end = start + dir·len`).
             let e = g.s + g.d.scale(g.len);
@@ -683,8 +699,8 @@ impl Duct {
         Ok(())
     }
 
-    /// Prefetches the query data (segments, geometry, waypoints) into cache: a hint, no effect
-    /// on any result.
+    /// Prefetches the query data (the probe blocks) into cache: a hint, no effect on any
+    /// result.
     #[inline]
     pub fn prefetch(&self) {
         let (p, n) = self.query_data();
@@ -701,30 +717,72 @@ impl Duct {
         )
     }
 
-    /// Calls `f(address, bytes)` for each of this duct's heap arrays (for memory hints).
+    /// Calls `f(address, bytes)` for each of this duct's heap arrays a step or a reset
+    /// touches (for memory hints).
     pub(crate) fn memory(&self, f: &mut dyn FnMut(*const u8, usize)) {
-        f(
-            self.segments.as_ptr() as *const u8,
-            std::mem::size_of_val(&self.segments[..]),
-        );
-        f(
-            self.geom.as_ptr() as *const u8,
-            std::mem::size_of_val(&self.geom[..]),
-        );
         f(
             self.lanes.as_ptr() as *const u8,
             std::mem::size_of_val(&self.lanes[..]),
         );
         f(
-            self.waypoints.as_ptr() as *const u8,
-            std::mem::size_of_val(&self.waypoints[..]),
+            self.turns.as_ptr() as *const u8,
+            std::mem::size_of_val(&self.turns[..]),
         );
+    }
+
+    /// The per-segment structs, built from the lanes on first use: the same bits as the
+    /// generator's (the lanes are copies of them; `end = start + dir·len` is the generator's
+    /// own formula).
+    fn aos(&self) -> &Aos {
+        self.aos.get_or_init(|| {
+            let geom: Vec<Geom> = (0..self.nseg)
+                .map(|i| {
+                    let (g, k) = self.lane_of(i);
+                    let m_in = if k == 0 {
+                        Vec3::from_array(g.m_in0)
+                    } else {
+                        g.m_out.lane(k - 1)
+                    };
+                    Geom {
+                        s: g.s.lane(k),
+                        d: g.d.lane(k),
+                        u: g.u.lane(k),
+                        w: g.w.lane(k),
+                        m_in,
+                        m_out: g.m_out.lane(k),
+                        c_out: g.c_out.0[k],
+                        len: g.len.0[k],
+                        arc0: g.arc0.0[k],
+                    }
+                })
+                .collect();
+            let segments: Vec<Segment> = geom
+                .iter()
+                .zip(&self.turns)
+                .map(|(g, &turn_rad)| Segment {
+                    start: g.s,
+                    end: g.s + g.d * g.len,
+                    dir: g.d,
+                    u: g.u,
+                    w: g.w,
+                    length_m: g.len,
+                    turn_rad,
+                    arc_start_m: g.arc0,
+                })
+                .collect();
+            let waypoints = segments.iter().map(|s| s.end).collect();
+            Aos {
+                segments,
+                geom,
+                waypoints,
+            }
+        })
     }
 
     /// Block and lane of segment `i` in `lanes`.
     #[inline(always)]
     fn lane_of(&self, i: usize) -> (&GeomLanes, usize) {
-        assert!(i < self.geom.len(), "segment {i} out of range");
+        assert!(i < self.nseg, "segment {i} out of range");
         (&self.lanes[i / LANES], i % LANES)
     }
 
@@ -747,7 +805,7 @@ impl Duct {
     /// Number of segments (= waypoints).
     #[inline]
     pub fn num_segments(&self) -> usize {
-        self.geom.len()
+        self.nseg
     }
 
     /// Side of the square cross-section R_d, m.
@@ -756,21 +814,38 @@ impl Duct {
         self.side_m
     }
 
-    /// The segments, in order from the entrance.
+    /// The segments, in order from the entrance (built from the query data on first use).
     #[inline]
     pub fn segments(&self) -> &[Segment] {
-        &self.segments
+        &self.aos().segments
     }
 
-    /// The waypoints (segment ends on the centerline), world frame, m.
+    /// Segment `i` (`segments()[i]`, from the step-query data without building the others).
+    pub fn segment(&self, i: usize) -> Segment {
+        let (g, k) = self.lane_of(i);
+        let (start, dir, len) = (g.s.lane(k), g.d.lane(k), g.len.0[k]);
+        Segment {
+            start,
+            end: start + dir * len,
+            dir,
+            u: g.u.lane(k),
+            w: g.w.lane(k),
+            length_m: len,
+            turn_rad: self.turns[i],
+            arc_start_m: g.arc0.0[k],
+        }
+    }
+
+    /// The waypoints (segment ends on the centerline), world frame, m (built with
+    /// [`segments`](Self::segments)).
     #[inline]
     pub fn waypoints(&self) -> &[Vec3] {
-        &self.waypoints
+        &self.aos().waypoints
     }
 
     /// Total centerline length, m.
     pub fn length_m(&self) -> f64 {
-        let s = self.segments.last().expect("at least one segment");
+        let s = self.segment(self.nseg - 1);
         s.arc_start_m + s.length_m
     }
 
@@ -783,11 +858,12 @@ impl Duct {
     /// The centerline point at arc length `arc_m` (clamped to the duct) and its segment.
     pub fn centerline_point(&self, arc_m: f64) -> (Vec3, usize) {
         let arc = arc_m.clamp(0.0, self.length_m());
+        let segments = self.segments();
         let mut i = 0;
-        while i + 1 < self.segments.len() && arc > self.segments[i + 1].arc_start_m {
+        while i + 1 < segments.len() && arc > segments[i + 1].arc_start_m {
             i += 1;
         }
-        let s = &self.segments[i];
+        let s = &segments[i];
         let t = (arc - s.arc_start_m).clamp(0.0, s.length_m);
         (s.start + s.dir * t, i)
     }
@@ -795,7 +871,8 @@ impl Duct {
     /// Entry and exit mitre-plane unit normals of segment `i` (forward-pointing; the entry
     /// plane passes through `start`, the exit plane through `end`; the duct's ends use `dir`).
     pub fn mitre_normals(&self, i: usize) -> (Vec3, Vec3) {
-        (self.geom[i].m_in, self.geom[i].m_out)
+        let g = &self.aos().geom[i];
+        (g.m_in, g.m_out)
     }
 
     /// The 8 corners of segment `i`'s prism with half-width `half_m`: indices 0..4 on the entry
@@ -803,52 +880,8 @@ impl Duct {
     /// `ext_m` moves the duct's open ends outward (0 for the real prism). Corner `k` of segment
     /// `i`'s exit equals corner `k` of segment `i + 1`'s entry (watertight mitre).
     pub fn prism_vertices(&self, i: usize, half_m: f64, ext_m: f64) -> [Vec3; 8] {
-        let (vin, vout, _) = self.prism_lanes(i, half_m, ext_m);
+        let (vin, vout, _) = prism_lanes(&self.aos().geom, i, half_m, ext_m);
         std::array::from_fn(|k| if k < 4 { vin.lane(k) } else { vout.lane(k - 4) })
-    }
-
-    /// [`prism_vertices`](Self::prism_vertices) as lanes, corner k in lane k: the entry
-    /// corners, the exit corners and the corners' axial positions
-    /// `max(−t_in, t_out, 0)` beyond the segment's ends (m). Each lane is the scalar formula's
-    /// operations in its order, so the vertices are the same bits.
-    #[inline]
-    fn prism_lanes(&self, i: usize, half_m: f64, ext_m: f64) -> (V3, V3, F4) {
-        const SIGNS: [(f64, f64); 4] = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)];
-        let g = &self.geom[i];
-        let nseg = self.geom.len();
-        let e = g.s + g.d * g.len;
-        let ein = if i == 0 { ext_m } else { 0.0 };
-        let eout = if i + 1 == nseg { ext_m } else { 0.0 };
-        let off = V3::splat(g.u).scale(F4::from_fn(|k| SIGNS[k].0 * half_m))
-            + V3::splat(g.w).scale(F4::from_fn(|k| SIGNS[k].1 * half_m));
-        let t_in = -off.dot(V3::splat(g.m_in)) / F4::splat(g.d.dot(g.m_in)) - F4::splat(ein);
-        let t_out = -off.dot(V3::splat(g.m_out)) / F4::splat(g.d.dot(g.m_out)) + F4::splat(eout);
-        let d = V3::splat(g.d);
-        let vin = V3::splat(g.s) + off + d.scale(t_in);
-        let vout = V3::splat(e) + off + d.scale(t_out);
-        let excess = (-t_in).fmax(t_out).fmax(F4::splat(0.0));
-        (vin, vout, excess)
-    }
-
-    fn poly(&self, i: usize, half_m: f64, ext_m: f64) -> Poly {
-        let (vin, vout, _) = self.prism_lanes(i, half_m, ext_m);
-        self.poly_of(i, vin, vout)
-    }
-
-    /// Segment `i`'s polytope with corners `vin`, `vout` (from [`prism_lanes`](Self::prism_lanes)).
-    fn poly_of(&self, i: usize, vin: V3, vout: V3) -> Poly {
-        let g = &self.geom[i];
-        Poly {
-            v: std::array::from_fn(|k| if k < 4 { vin.lane(k) } else { vout.lane(k - 4) }),
-            n: [g.u, g.w, g.m_in, g.m_out],
-            e: [
-                g.d,
-                g.m_in.cross(g.u),
-                g.m_in.cross(g.w),
-                g.m_out.cross(g.u),
-                g.m_out.cross(g.w),
-            ],
-        }
     }
 
     /// Closest point of the centerline to `p` (allocation-free; O(N_s), no divisions).
@@ -857,7 +890,7 @@ impl Duct {
         let mut best = f64::INFINITY;
         let mut bi = 0usize;
         let mut bt = 0.0;
-        for (i, g) in self.geom.iter().enumerate() {
+        for (i, g) in self.aos().geom.iter().enumerate() {
             let (d2, t) = centerline_candidate(g, p - g.s);
             // selects, not a branch (the winner is data-dependent)
             let better = d2 < best;
@@ -871,7 +904,7 @@ impl Duct {
     /// The [`ClosestPoint`] on segment `i` at `t` along it, squared distance `d2`.
     #[inline(always)]
     fn closest_point(&self, i: usize, t: f64, d2: f64) -> ClosestPoint {
-        let g = &self.geom[i];
+        let g = &self.aos().geom[i];
         ClosestPoint {
             point: g.s + g.d * t,
             distance: d2.sqrt(),
@@ -884,7 +917,7 @@ impl Duct {
     /// (−∞ outside its slab) and whether `p` is inside its real prism (as [`locate`](Self::locate) tests it).
     #[inline(always)]
     fn slab_term(&self, i: usize, g: &Geom, r: Vec3) -> (f64, bool) {
-        let (ext_in, ext_out, cap_in, cap_out) = end_terms(i, self.geom.len(), self.ext);
+        let (ext_in, ext_out, cap_in, cap_out) = end_terms(i, self.nseg, self.ext);
         let a = r.dot(g.u).abs();
         let b = r.dot(g.w).abs();
         let f_in = r.dot(g.m_in);
@@ -928,7 +961,7 @@ impl Duct {
     /// [`probe`](Self::probe), four segments at a time.
     #[inline(always)]
     fn probe_lanes(&self, p: Vec3, first: usize) -> Probe {
-        let n = self.geom.len();
+        let n = self.nseg;
         let sp = F4::splat;
         let pv = V3::splat(p);
         let (inf, ninf, zero) = (sp(f64::INFINITY), sp(f64::NEG_INFINITY), sp(0.0));
@@ -1016,7 +1049,7 @@ impl Duct {
         let mut bt = 0.0;
         let mut sd = f64::NEG_INFINITY;
         let mut inside = false;
-        for (i, g) in self.geom.iter().enumerate() {
+        for (i, g) in self.aos().geom.iter().enumerate() {
             let r = p - g.s;
             let (d2, t) = centerline_candidate(g, r);
             let better = d2 < best;
@@ -1041,12 +1074,10 @@ impl Duct {
             sd
         };
         let before_entrance = !inside && {
-            let first = &self.geom[0];
-            let r = p - first.s;
-            let f = r.dot(first.d);
-            self.half - r.dot(first.u).abs().max(r.dot(first.w).abs()) >= 0.0
-                && f < 0.0
-                && f >= -self.ext
+            let (s, d, u, w) = self.frame(0);
+            let r = p - s;
+            let f = r.dot(d);
+            self.half - r.dot(u).abs().max(r.dot(w).abs()) >= 0.0 && f < 0.0 && f >= -self.ext
         };
         Probe {
             closest,
@@ -1063,7 +1094,7 @@ impl Duct {
     #[inline]
     pub fn signed_distance(&self, p: Vec3) -> f64 {
         let mut best = f64::NEG_INFINITY;
-        for (i, g) in self.geom.iter().enumerate() {
+        for (i, g) in self.aos().geom.iter().enumerate() {
             best = fmax(best, self.slab_term(i, g, p - g.s).0);
         }
         if best == f64::NEG_INFINITY {
@@ -1087,7 +1118,7 @@ impl Duct {
     /// `PastExit` first; generation keeps these end regions off the other segments' walls.
     #[inline]
     pub fn locate(&self, p: Vec3) -> Location {
-        for (i, g) in self.geom.iter().enumerate() {
+        for (i, g) in self.aos().geom.iter().enumerate() {
             let r = p - g.s;
             let lat = self.half - r.dot(g.u).abs().max(r.dot(g.w).abs());
             let f_in = r.dot(g.m_in);
@@ -1096,7 +1127,7 @@ impl Duct {
                 return Location::Inside { segment: i };
             }
         }
-        let first = &self.geom[0];
+        let first = &self.aos().geom[0];
         let r = p - first.s;
         let f = r.dot(first.d);
         if self.half - r.dot(first.u).abs().max(r.dot(first.w).abs()) >= 0.0
@@ -1105,7 +1136,7 @@ impl Duct {
         {
             return Location::BeforeEntrance;
         }
-        let last = self.geom.last().expect("at least one segment");
+        let last = self.aos().geom.last().expect("at least one segment");
         let r = p - last.s;
         let f = r.dot(last.m_out) - last.c_out;
         if self.half - r.dot(last.u).abs().max(r.dot(last.w).abs()) >= 0.0
@@ -1132,7 +1163,8 @@ impl Duct {
             let _ = writeln!(o, "# {h}");
         }
         o.push_str("o duct_walls\n");
-        let nseg = self.segments.len();
+        let segments = self.segments();
+        let nseg = segments.len();
         let vtx = |o: &mut String, p: Vec3| {
             let _ = writeln!(o, "v {} {} {}", f(p.x), f(p.y), f(p.z));
         };
@@ -1156,8 +1188,8 @@ impl Duct {
         }
         o.push_str("o centerline\n");
         let base = 4 * (nseg + 1);
-        vtx(&mut o, self.segments[0].start);
-        for s in &self.segments {
+        vtx(&mut o, segments[0].start);
+        for s in segments {
             vtx(&mut o, s.end);
         }
         o.push('l');
@@ -1343,6 +1375,50 @@ pub fn segment_distance(p1: Vec3, q1: Vec3, p2: Vec3, q2: Vec3) -> f64 {
     ((p1 + d1 * s) - (p2 + d2 * t)).norm()
 }
 
+/// [`Duct::prism_vertices`] as lanes, corner k in lane k: the entry
+/// corners, the exit corners and the corners' axial positions
+/// `max(−t_in, t_out, 0)` beyond the segment's ends (m). Each lane is the scalar formula's
+/// operations in its order, so the vertices are the same bits.
+#[inline]
+fn prism_lanes(geom: &[Geom], i: usize, half_m: f64, ext_m: f64) -> (V3, V3, F4) {
+    const SIGNS: [(f64, f64); 4] = [(1.0, 1.0), (-1.0, 1.0), (-1.0, -1.0), (1.0, -1.0)];
+    let g = &geom[i];
+    let nseg = geom.len();
+    let e = g.s + g.d * g.len;
+    let ein = if i == 0 { ext_m } else { 0.0 };
+    let eout = if i + 1 == nseg { ext_m } else { 0.0 };
+    let off = V3::splat(g.u).scale(F4::from_fn(|k| SIGNS[k].0 * half_m))
+        + V3::splat(g.w).scale(F4::from_fn(|k| SIGNS[k].1 * half_m));
+    let t_in = -off.dot(V3::splat(g.m_in)) / F4::splat(g.d.dot(g.m_in)) - F4::splat(ein);
+    let t_out = -off.dot(V3::splat(g.m_out)) / F4::splat(g.d.dot(g.m_out)) + F4::splat(eout);
+    let d = V3::splat(g.d);
+    let vin = V3::splat(g.s) + off + d.scale(t_in);
+    let vout = V3::splat(e) + off + d.scale(t_out);
+    let excess = (-t_in).fmax(t_out).fmax(F4::splat(0.0));
+    (vin, vout, excess)
+}
+
+/// Segment `i`'s prism as a polytope (half-width `half_m`, open ends extended by `ext_m`).
+fn poly(geom: &[Geom], i: usize, half_m: f64, ext_m: f64) -> Poly {
+    let (vin, vout, _) = prism_lanes(geom, i, half_m, ext_m);
+    poly_of(&geom[i], vin, vout)
+}
+
+/// The polytope of segment `g` with corners `vin`, `vout` (from [`prism_lanes`]).
+fn poly_of(g: &Geom, vin: V3, vout: V3) -> Poly {
+    Poly {
+        v: std::array::from_fn(|k| if k < 4 { vin.lane(k) } else { vout.lane(k - 4) }),
+        n: [g.u, g.w, g.m_in, g.m_out],
+        e: [
+            g.d,
+            g.m_in.cross(g.u),
+            g.m_in.cross(g.w),
+            g.m_out.cross(g.u),
+            g.m_out.cross(g.w),
+        ],
+    }
+}
+
 /// Separating-axis test of two convex polytopes (face normals and edge cross products).
 /// True when some tested axis separates them with a positive gap (then they are disjoint).
 fn sat_separated(a: &Poly, b: &Poly) -> bool {
@@ -1438,7 +1514,7 @@ impl DuctRecord {
             redraws: duct.redraws,
             length_m: duct.length_m(),
             segments: duct
-                .segments
+                .segments()
                 .iter()
                 .map(|s| SegmentRecord {
                     start: arr(s.start),
@@ -1450,7 +1526,7 @@ impl DuctRecord {
                     turn_deg: s.turn_rad * (180.0 / core::f64::consts::PI) + 0.0,
                 })
                 .collect(),
-            waypoints: duct.waypoints.iter().map(|&p| arr(p)).collect(),
+            waypoints: duct.waypoints().iter().map(|&p| arr(p)).collect(),
         }
     }
 

@@ -24,7 +24,7 @@
 // Per-rotor loops index several parallel [_; 4] arrays; `for i in 0..4` is the clearest form.
 #![allow(clippy::needless_range_loop)]
 
-use crate::lanes::{F4, LANES, Q4, V3};
+use crate::lanes::{F4, LANES, M4, Q4, V3};
 use crate::math::{Quat, Vec3};
 use crate::spec::Validator;
 use serde::{Deserialize, Serialize};
@@ -633,6 +633,23 @@ pub(crate) struct State4 {
 }
 
 impl State4 {
+    /// Per lane: p, v, q and ω all finite (the [`State::is_finite`] of those fields).
+    #[inline(always)]
+    pub fn finite(&self) -> M4 {
+        let inf = F4::splat(f64::INFINITY);
+        // |x| < ∞ is false for ±∞ and NaN.
+        let fin = |x: F4| x.abs().lt(inf);
+        let v3 = |v: &V3| fin(v.x).and(fin(v.y)).and(fin(v.z));
+        v3(&self.p)
+            .and(v3(&self.v))
+            .and(
+                fin(self.q.w)
+                    .and(fin(self.q.x))
+                    .and(fin(self.q.y))
+                    .and(fin(self.q.z)),
+            )
+            .and(v3(&self.w))
+    }
     /// From four states.
     #[inline(always)]
     pub fn gather(s: [&State; LANES]) -> State4 {

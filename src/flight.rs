@@ -200,7 +200,7 @@ impl DuctFlight {
     /// The start state in duct `duct` for `key`: at rest on the centerline `start_offset_m`
     /// into segment 1, facing along it, level, rotors at hover.
     pub fn start_state(&self, key: EpisodeKey, duct: Arc<Duct>) -> FlightState {
-        let s0 = duct.segments()[0];
+        let s0 = duct.segment(0);
         let p = s0.start + s0.dir * self.spec.env.start_offset_m.min(s0.length_m);
         let yaw = libm::atan2(s0.dir.y, s0.dir.x);
         let mut d = DynState::at_rest(p, &self.spec.vehicle);
@@ -308,7 +308,9 @@ impl DuctFlight {
         r[3] = w[3] * (env.alpha_yaw * fwd.dot(d_h) + env.alpha_level * up.z)
             / (env.alpha_yaw + env.alpha_level);
         r[4] = -w[4] * d1.w.norm2();
-        let (target, info) = self.conclude(s, duct, &a, &d1, &probe, r, to_wp.norm2(), up.z);
+        let finite = d1.is_finite();
+        let (target, info) =
+            self.conclude(s, duct, &a, &d1, finite, &probe, r, to_wp.norm2(), up.z);
         (d1, target, a, info)
     }
 
@@ -356,6 +358,7 @@ impl DuctFlight {
             / sp(env.alpha_yaw + env.alpha_level);
         let r4 = sp(-w[4]) * d1.w.norm2();
         let wp2 = to_wp.norm2();
+        let fin = d1.finite();
         std::array::from_fn(|k| {
             let dk = d1.lane(k, cmd[k]);
             let probe = ducts[k].probe_near(dk.p, seg_i[k]);
@@ -364,8 +367,10 @@ impl DuctFlight {
             r[2] = w[2] * v_exp.0[k];
             r[3] = r3.0[k];
             r[4] = r4.0[k];
-            let (target, info) =
-                self.conclude(&st[k], ducts[k], &a[k], &dk, &probe, r, wp2.0[k], up.z.0[k]);
+            let finite = fin.get(k) && dk.rpm.iter().all(|r| r.is_finite());
+            let (target, info) = self.conclude(
+                &st[k], ducts[k], &a[k], &dk, finite, &probe, r, wp2.0[k], up.z.0[k],
+            );
             (dk, target, a[k], info)
         })
     }
@@ -381,6 +386,7 @@ impl DuctFlight {
         duct: &Duct,
         a: &[f32; ACT_DIM],
         d1: &DynState,
+        finite: bool,
         probe: &Probe,
         mut r: Terms,
         to_wp2: f64,
@@ -388,7 +394,6 @@ impl DuctFlight {
     ) -> (u32, StepInfo) {
         let env = &self.spec.env;
         let w = &self.weights;
-        let finite = d1.is_finite();
         let closest = probe.closest;
         let da = [0, 1, 2, 3].map(|i| (a[i] - s.prev_action[i]) as f64);
         r[1] = -w[1] * closest.distance * self.inv_side;
