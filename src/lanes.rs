@@ -36,27 +36,27 @@ impl M4 {
     /// Bit k set where lane k is true.
     #[inline(always)]
     pub fn bits(self) -> u32 {
-        (0..LANES).fold(0, |m, k| m | (((self.0[k] >> 63) as u32) << k))
+        imp::mbits(self)
     }
     /// Every lane true.
     #[inline(always)]
     pub fn all(self) -> bool {
-        self.0.iter().all(|&x| x != 0)
+        self.bits() == (1 << LANES) - 1
     }
     /// Any lane true.
     #[inline(always)]
     pub fn any(self) -> bool {
-        self.0.iter().any(|&x| x != 0)
+        self.bits() != 0
     }
     /// `a & b` per lane.
     #[inline(always)]
     pub fn and(self, o: M4) -> M4 {
-        M4(std::array::from_fn(|k| self.0[k] & o.0[k]))
+        imp::mand(self, o)
     }
     /// `a | b` per lane.
     #[inline(always)]
     pub fn or(self, o: M4) -> M4 {
-        M4(std::array::from_fn(|k| self.0[k] | o.0[k]))
+        imp::mor(self, o)
     }
 }
 
@@ -140,6 +140,18 @@ mod avx {
     pub fn select(m: M4, a: F4, b: F4) -> F4 {
         st(unsafe { _mm256_blendv_pd(ld(&b), ld(&a), ldm(&m)) })
     }
+    #[inline(always)]
+    pub fn mand(a: M4, b: M4) -> M4 {
+        stm(unsafe { _mm256_and_pd(ldm(&a), ldm(&b)) })
+    }
+    #[inline(always)]
+    pub fn mor(a: M4, b: M4) -> M4 {
+        stm(unsafe { _mm256_or_pd(ldm(&a), ldm(&b)) })
+    }
+    #[inline(always)]
+    pub fn mbits(m: M4) -> u32 {
+        unsafe { _mm256_movemask_pd(ldm(&m)) as u32 }
+    }
 }
 
 #[cfg(target_feature = "avx")]
@@ -151,7 +163,7 @@ use portable as imp;
 /// AVX lanes to.
 #[cfg_attr(target_feature = "avx", allow(dead_code))]
 mod portable {
-    use super::{F4, M4};
+    use super::{F4, LANES, M4};
     #[inline(always)]
     fn zip(a: F4, b: F4, f: impl Fn(f64, f64) -> f64) -> F4 {
         F4(std::array::from_fn(|k| f(a.0[k], b.0[k])))
@@ -206,6 +218,15 @@ mod portable {
         F4(std::array::from_fn(
             |k| if m.get(k) { a.0[k] } else { b.0[k] },
         ))
+    }
+    pub fn mand(a: M4, b: M4) -> M4 {
+        M4(std::array::from_fn(|k| a.0[k] & b.0[k]))
+    }
+    pub fn mor(a: M4, b: M4) -> M4 {
+        M4(std::array::from_fn(|k| a.0[k] | b.0[k]))
+    }
+    pub fn mbits(m: M4) -> u32 {
+        (0..LANES).fold(0, |r, k| r | (((m.0[k] >> 63) as u32) << k))
     }
 }
 
@@ -612,6 +633,14 @@ mod tests {
             }
             let m = portable::lt(a, b);
             assert_eq!(bits(avx::select(m, a, b)), bits(portable::select(m, a, b)));
+            let m2 = portable::ge(a, F4::splat(0.0));
+            assert_eq!(mbits(avx::mand(m, m2)), mbits(portable::mand(m, m2)));
+            assert_eq!(mbits(avx::mor(m, m2)), mbits(portable::mor(m, m2)));
+            assert_eq!(avx::mbits(m), portable::mbits(m));
+            assert_eq!(
+                avx::mbits(m),
+                (0..LANES).fold(0, |r, k| r | (u32::from(m.get(k)) << k))
+            );
         }
     }
 
