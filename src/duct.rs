@@ -972,7 +972,8 @@ impl Duct {
         let mut bi = zero;
         let mut sd = ninf;
         let mut inside = M4::from_bools([false; LANES]);
-        let (zero_i, last_i, n_f) = (zero, sp((n - 1) as f64), sp(n as f64));
+        // Indices as f64 through u32 (one conversion instruction; n ≤ 64).
+        let (zero_i, last_i, n_f) = (zero, sp((n - 1) as u32 as f64), sp(n as u32 as f64));
         let order = std::iter::once(first).chain((0..self.lanes.len()).filter(|&b| b != first));
         for (visited, b) in order.enumerate() {
             let g = &self.lanes[b];
@@ -989,7 +990,7 @@ impl Duct {
                     continue;
                 }
             }
-            let idx = F4::from_fn(|k| (LANES * b + k) as f64);
+            let idx = F4([0.0, 1.0, 2.0, 3.0]) + sp((LANES * b) as u32 as f64);
             let valid = idx.lt(n_f);
             let first = idx.le(zero_i);
             let last = idx.ge(last_i);
@@ -1026,7 +1027,7 @@ impl Duct {
             }
         }
         let (best, bi, bt) = if best.0[k_best] < f64::INFINITY {
-            (best.0[k_best], bi.0[k_best] as usize, bt.0[k_best])
+            (best.0[k_best], bi.0[k_best] as u32 as usize, bt.0[k_best])
         } else {
             (f64::INFINITY, 0, 0.0)
         };

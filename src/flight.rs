@@ -613,7 +613,11 @@ impl Env for DuctFlight {
                 let block = crate::duct::PROBE_BLOCK_BYTES;
                 let last = (len / block).saturating_sub(1);
                 let b = (s.target as usize / crate::lanes::LANES).min(last);
-                crate::duct::prefetch_lines((addr + b * block) as *const u8, block.min(len));
+                // A whole block (blocks are line-aligned): a fixed count of lines.
+                let at = addr + b * block;
+                for line in 0..block / 64 {
+                    crate::duct::prefetch_line((at + 64 * line) as *const u8);
+                }
             }
             Some(_) if addr != 0 => {}
             // No hint: the header first, then through it.
