@@ -521,10 +521,8 @@ impl Duct {
         }));
         let spheres = &sc.spheres;
         let sphere = |i: usize| {
-            (
-                spheres[i / LANES].0.lane(i % LANES),
-                spheres[i / LANES].1 .0[i % LANES],
-            )
+            let (s, k) = (&spheres[i / LANES], i % LANES);
+            (Vec3::new(s.0.x.0[k], s.0.y.0[k], s.0.z.0[k]), s.1 .0[k])
         };
         // Bit k: pair (i, 4 jb + k) is not far (`!(d² > reach²)`, so NaN is not far).
         // Only lanes that are segments `j` with |i − j| ≥ 2 are asked for.
@@ -533,9 +531,14 @@ impl Duct {
             let reach = clearance + F4::splat(ri) + rj + F4::splat(SKIP_MARGIN_M);
             let far = (V3::splat(ci) - cj).norm2().gt(reach * reach);
             let base = LANES * jb;
-            // Lanes of segments, but not i − 1, i, i + 1 (`0b111 << i` holds bit j + 1 for each).
+            // Lanes of segments, but not i − 1, i, i + 1: with d = i + 2 − base, bit j − base
+            // of `(0b111 << d) >> 3` is set for those j (blocks farther away have none).
             let segs = (1u32 << (nseg - base).min(LANES)) - 1;
-            let close = ((0b111u128 << i) >> (base + 1)) as u32;
+            let close = if i + 2 < base || i + 2 - base > LANES + 3 {
+                0
+            } else {
+                (0b111u32 << (i + 2 - base)) >> 3
+            };
             !far.bits() & segs & !close
         };
         for i in 0..nseg {
