@@ -15,6 +15,8 @@ const BLOCK: usize = 4;
 const PREFETCH_FAR: usize = 8;
 /// How many envs ahead it asks for the second level.
 const PREFETCH_NEAR: usize = 4;
+/// How many envs ahead it asks for an env's state itself (which the first level reads).
+const PREFETCH_STATE: usize = 16;
 
 /// Batches of at least this many envs ask for huge pages ([`crate::hugepages`]); smaller
 /// ones fit the TLB anyway.
@@ -152,6 +154,12 @@ impl<'a, E: Env> VecEnv<'a, E> {
                 // Out-of-line env data (a duct per env) is fetched ahead: the batch is
                 // otherwise bound by the latency of those cache misses.
                 for q in j..j + b {
+                    if q + PREFETCH_STATE < len {
+                        crate::duct::prefetch_lines(
+                            &states[q + PREFETCH_STATE] as *const E::State as *const u8,
+                            std::mem::size_of::<E::State>(),
+                        );
+                    }
                     if q + PREFETCH_FAR < len {
                         env.prefetch(&states[q + PREFETCH_FAR], false);
                     }
