@@ -377,7 +377,8 @@ impl DuctFlight {
 
     /// The rest of a step after the vehicle moved: the terms that need the probe or the
     /// actions (`r[1]`, `r[5]`), violation, collision, waypoint pass, finish and time limit.
-    /// `r` holds terms 0, 2, 3, 4; `to_wp2` = ‖target − p‖², `up_z` the body z axis' world z.
+    /// `r` holds terms 0, 2, 3, 4; `finite` is `d1.is_finite()`; `to_wp2` = ‖target − p‖², `up_z`
+    /// the body z axis' world z.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
     fn conclude(
