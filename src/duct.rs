@@ -759,20 +759,7 @@ impl Duct {
                     }
                 })
                 .collect();
-            let segments: Vec<Segment> = geom
-                .iter()
-                .zip(&self.turns)
-                .map(|(g, &turn_rad)| Segment {
-                    start: g.s,
-                    end: g.s + g.d * g.len,
-                    dir: g.d,
-                    u: g.u,
-                    w: g.w,
-                    length_m: g.len,
-                    turn_rad,
-                    arc_start_m: g.arc0,
-                })
-                .collect();
+            let segments: Vec<Segment> = (0..self.nseg).map(|i| self.segment(i)).collect();
             let waypoints = segments.iter().map(|s| s.end).collect();
             Aos {
                 segments,
