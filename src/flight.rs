@@ -103,7 +103,24 @@ pub struct FlightState {
     duct: DuctCell,
 }
 
+/// What a step's conclusion reads of the state before the step.
+#[derive(Clone, Copy)]
+struct Before {
+    target: u32,
+    steps: u32,
+    prev_action: [f32; ACT_DIM],
+}
+
 impl FlightState {
+    #[inline(always)]
+    fn before(&self) -> Before {
+        Before {
+            target: self.target,
+            steps: self.steps,
+            prev_action: self.prev_action,
+        }
+    }
+
     /// Takes one step's result: the new vehicle state, target and executed action.
     #[inline(always)]
     fn apply(&mut self, dynamics: DynState, target: u32, prev_action: [f32; ACT_DIM]) {
@@ -309,27 +326,43 @@ impl DuctFlight {
             / (env.alpha_yaw + env.alpha_level);
         r[4] = -w[4] * d1.w.norm2();
         let finite = d1.is_finite();
-        let (target, info) =
-            self.conclude(s, duct, &a, &d1, finite, &probe, r, to_wp.norm2(), up.z);
+        let (target, info) = self.conclude(
+            s.before(),
+            duct,
+            &a,
+            &d1,
+            finite,
+            &probe,
+            r,
+            to_wp.norm2(),
+            up.z,
+        );
         (d1, target, a, info)
     }
 
-    /// [`advance`](Self::advance) of four states at once (`actions` is `[4 × ACT_DIM]`): the
-    /// vehicle, the geometry of the reward and the terms in SIMD lanes, each lane's result
-    /// equal to `advance` of that state bit for bit. Only where `model.lanes_apply()`.
+    /// [`advance`](Self::advance) of four states at once, in place (`actions` is
+    /// `[4 × ACT_DIM]`): the vehicle, the geometry of the reward and the terms in SIMD lanes;
+    /// each state's update, its `out` entry and the breakdown passed to `info(k, ..)` equal
+    /// `advance` of that state bit for bit. Only where `model.lanes_apply()`.
+    #[inline(always)]
     fn advance4(
         &self,
-        st: &[FlightState],
+        st: &mut [FlightState],
         actions: &[f32],
-    ) -> [(DynState, u32, [f32; ACT_DIM], StepInfo); LANES] {
-        let ducts: [&Arc<Duct>; LANES] = std::array::from_fn(|k| self.duct(&st[k]));
+        out: &mut [Step],
+        mut info: impl FnMut(usize, &StepInfo),
+    ) {
         let a: [[f32; ACT_DIM]; LANES] =
             std::array::from_fn(|k| clip_action(&actions[k * ACT_DIM..(k + 1) * ACT_DIM]));
         let cmd = a.map(|ak| self.model.action_to_rpm(ak));
-        let seg_i: [usize; LANES] =
-            std::array::from_fn(|k| (st[k].target as usize).min(ducts[k].num_segments() - 1));
-        let seg_dir = V3::gather(std::array::from_fn(|k| ducts[k].frame(seg_i[k]).1));
-        let wp = V3::gather(std::array::from_fn(|k| ducts[k].waypoint(seg_i[k])));
+        let (seg_i, seg_dir, wp) = {
+            let ducts: [&Arc<Duct>; LANES] = std::array::from_fn(|k| self.duct(&st[k]));
+            let seg_i: [usize; LANES] =
+                std::array::from_fn(|k| (st[k].target as usize).min(ducts[k].num_segments() - 1));
+            let seg_dir = V3::gather(std::array::from_fn(|k| ducts[k].frame(seg_i[k]).1));
+            let wp = V3::gather(std::array::from_fn(|k| ducts[k].waypoint(seg_i[k])));
+            (seg_i, seg_dir, wp)
+        };
         let d0 = State4::gather(std::array::from_fn(|k| &st[k].dynamics));
         let mut d1 = d0;
         self.model.step4(&mut d1, &cmd);
@@ -359,20 +392,28 @@ impl DuctFlight {
         let r4 = sp(-w[4]) * d1.w.norm2();
         let wp2 = to_wp.norm2();
         let fin = d1.finite();
-        std::array::from_fn(|k| {
+        for (k, (s, o)) in st.iter_mut().zip(out.iter_mut()).enumerate().take(LANES) {
+            let before = s.before();
+            // The duct through its own field, so the state's other fields can be written.
+            let duct: &Duct = s.duct.duct.get_or_init(|| Arc::new(self.duct_for(&s.key)));
             let dk = d1.lane(k, cmd[k]);
-            let probe = ducts[k].probe_near(dk.p, seg_i[k]);
+            let probe = duct.probe_near(dk.p, seg_i[k]);
             let mut r = [0.0; NUM_TERMS];
             r[0] = r0.0[k];
             r[2] = w[2] * v_exp.0[k];
             r[3] = r3.0[k];
             r[4] = r4.0[k];
             let finite = fin.get(k) && dk.rpm.iter().all(|r| r.is_finite());
-            let (target, info) = self.conclude(
-                &st[k], ducts[k], &a[k], &dk, finite, &probe, r, wp2.0[k], up.z.0[k],
+            let (target, inf) = self.conclude(
+                before, duct, &a[k], &dk, finite, &probe, r, wp2.0[k], up.z.0[k],
             );
-            (dk, target, a[k], info)
-        })
+            s.dynamics = dk;
+            s.target = target;
+            s.steps += 1;
+            s.prev_action = a[k];
+            *o = inf.step;
+            info(k, &inf);
+        }
     }
 
     /// The rest of a step after the vehicle moved: the terms that need the probe or the
@@ -383,7 +424,7 @@ impl DuctFlight {
     #[inline(always)]
     fn conclude(
         &self,
-        s: &FlightState,
+        s: Before,
         duct: &Duct,
         a: &[f32; ACT_DIM],
         d1: &DynState,
@@ -574,13 +615,7 @@ impl Env for DuctFlight {
 
     fn step_many(&self, states: &mut [FlightState], actions: &[f32], out: &mut [Step]) {
         if states.len() == LANES && self.model.lanes_apply() {
-            let next = self.advance4(states, actions);
-            for ((s, o), (dynamics, target, prev_action, info)) in
-                states.iter_mut().zip(out.iter_mut()).zip(next)
-            {
-                s.apply(dynamics, target, prev_action);
-                *o = info.step;
-            }
+            self.advance4(states, actions, out, |_, _| {});
             return;
         }
         for (k, (s, o)) in states.iter_mut().zip(out.iter_mut()).enumerate() {
@@ -734,14 +769,26 @@ mod tests {
         for b in 0..n / LANES {
             let group = &states[b * LANES..(b + 1) * LANES];
             let acts = &actions[b * LANES * ACT_DIM..(b + 1) * LANES * ACT_DIM];
-            let lanes = env.advance4(group, acts);
+            let mut stepped = group.to_vec();
+            let mut out = [Step::default(); LANES];
+            let mut infos = Vec::new();
+            env.advance4(&mut stepped, acts, &mut out, |k, i| infos.push((k, *i)));
+            assert_eq!(infos.iter().map(|x| x.0).collect::<Vec<_>>(), [0, 1, 2, 3]);
             let mut obs4 = [0.0f32; LANES * OBS_DIM];
             env.observe4(group, &mut obs4);
             for k in 0..LANES {
                 let (d, t, a, info) = env.advance(&group[k], &acts[k * ACT_DIM..]);
-                let (ld, lt, la, linfo) = &lanes[k];
-                assert_eq!(bits(ld), bits(&d), "group {b} lane {k}: dynamics");
-                assert_eq!((*lt, la.map(f32::to_bits)), (t, a.map(f32::to_bits)));
+                let (ls, linfo) = (&stepped[k], &infos[k].1);
+                assert_eq!(bits(&ls.dynamics), bits(&d), "group {b} lane {k}: dynamics");
+                assert_eq!(
+                    (ls.target, ls.steps, ls.prev_action.map(f32::to_bits)),
+                    (t, group[k].steps + 1, a.map(f32::to_bits))
+                );
+                assert_eq!(out[k].reward.to_bits(), info.step.reward.to_bits());
+                assert_eq!(
+                    (out[k].terminated, out[k].truncated),
+                    (info.step.terminated, info.step.truncated)
+                );
                 assert_eq!(linfo.terms.map(f64::to_bits), info.terms.map(f64::to_bits));
                 assert_eq!(linfo.step.reward.to_bits(), info.step.reward.to_bits());
                 assert_eq!(linfo.deviation_m.to_bits(), info.deviation_m.to_bits());
