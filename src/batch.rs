@@ -3,7 +3,7 @@
 //! Env `i` plays episodes `0, 1, 2, …` of slot `i`, each addressed by
 //! `EpisodeKey::train(master, i, episode)`, so its ducts come from its own streams. Observations
 //! live in one contiguous `[N × obs_dim]` f32 buffer. Stepping splits the envs into contiguous
-//! chunks, one per thread; each env's step is independent, so 1, 2 or N threads give the same
+//! chunks that the threads take as they come free; each env's step is independent, so 1, 2 or N threads give the same
 //! bytes as stepping the envs one by one.
 
 use crate::env::{Env, EpisodeKey, Step};
@@ -17,6 +17,10 @@ const PREFETCH_FAR: usize = 8;
 const PREFETCH_NEAR: usize = 4;
 /// How many envs ahead it asks for an env's state itself (which the first level reads).
 const PREFETCH_STATE: usize = 16;
+
+/// Envs per unit of work a thread takes when several step the batch (a multiple of
+/// [`BLOCK`]; each unit's first envs miss their prefetch, so not much smaller).
+const CHUNK_ENVS: usize = 256;
 
 /// Batches of at least this many envs ask for huge pages ([`crate::hugepages`]); smaller
 /// ones fit the TLB anyway.
@@ -198,8 +202,9 @@ impl<'a, E: Env> VecEnv<'a, E> {
             );
             return;
         }
-        // One contiguous chunk per thread, run on the NN engine's persistent worker team (no
-        // thread spawned per step); each chunk's slices sit behind their own lock.
+        // Chunks of CHUNK_ENVS envs, taken in order by whichever team thread is free (the NN
+        // engine's persistent worker team: no thread spawned per step), so a thread the host
+        // pauses does not hold up the batch; each chunk's slices sit behind their own lock.
         type Chunk<'c, S> = (
             usize,
             &'c mut [S],
@@ -208,6 +213,7 @@ impl<'a, E: Env> VecEnv<'a, E> {
             &'c mut [f32],
             &'c mut [Step],
         );
+        let chunk = CHUNK_ENVS.min(chunk);
         let chunks: Vec<std::sync::Mutex<Chunk<'_, E::State>>> = self
             .states
             .chunks_mut(chunk)
@@ -218,10 +224,11 @@ impl<'a, E: Env> VecEnv<'a, E> {
             .enumerate()
             .map(|(c, ((((s, e), o), f), st))| std::sync::Mutex::new((c * chunk, s, e, o, f, st)))
             .collect();
-        crate::nn::par::team(chunks.len(), |tid, _| {
-            let mut guard = chunks[tid]
-                .lock()
-                .expect("a chunk is locked by its thread only");
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        crate::nn::par::team(self.threads.min(chunks.len()), |_, _| loop {
+            let c = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let Some(m) = chunks.get(c) else { break };
+            let mut guard = m.lock().expect("a chunk is taken by one thread only");
             let (base, s, e, o, f, st) = &mut *guard;
             work(*base, s, e, o, f, st);
         });
