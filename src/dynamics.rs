@@ -368,6 +368,13 @@ impl Model {
         })
     }
 
+    /// [`action_to_rpm`](Self::action_to_rpm) of one value already clipped to [−1, 1] (not
+    /// NaN): the same bits.
+    #[inline(always)]
+    pub(crate) fn rpm_of_clipped(&self, x: f32) -> f64 {
+        self.hover_rpm + self.gain_rpm * x as f64
+    }
+
     /// Force and torque for rotor speeds `rpm` at state `s` (its `p`, `v`, `q`).
     ///
     /// **Drag** (when on): gym-pybullet-drones' `_drag` (BaseAviary.py) verbatim:

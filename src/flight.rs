@@ -352,9 +352,8 @@ impl DuctFlight {
         out: &mut [Step],
         mut info: impl FnMut(usize, &StepInfo),
     ) {
-        let a: [[f32; ACT_DIM]; LANES] =
-            std::array::from_fn(|k| clip_action(&actions[k * ACT_DIM..(k + 1) * ACT_DIM]));
-        let cmd = a.map(|ak| self.model.action_to_rpm(ak));
+        let a = clip_actions4(actions);
+        let cmd = a.map(|ak| ak.map(|x| self.model.rpm_of_clipped(x)));
         let (seg_i, seg_dir, wp) = {
             let ducts: [&Arc<Duct>; LANES] = std::array::from_fn(|k| self.duct(&st[k]));
             let seg_i: [usize; LANES] =
@@ -391,23 +390,34 @@ impl DuctFlight {
             / sp(env.alpha_yaw + env.alpha_level);
         let r4 = sp(-w[4]) * d1.w.norm2();
         let wp2 = to_wp.norm2();
-        let fin = d1.finite();
+        // `DynState::is_finite` per lane: the rotor speeds (the commands) and the rest.
+        let inf = sp(f64::INFINITY);
+        let fin = (0..ACT_DIM).fold(d1.finite(), |m, i| {
+            m.and(F4::from_fn(|k| cmd[k][i]).abs().lt(inf))
+        });
         for (k, (s, o)) in st.iter_mut().zip(out.iter_mut()).enumerate().take(LANES) {
             let before = s.before();
             // The duct through its own field, so the state's other fields can be written.
             let duct: &Duct = s.duct.duct.get_or_init(|| Arc::new(self.duct_for(&s.key)));
-            let dk = d1.lane(k, cmd[k]);
+            s.dynamics = d1.lane(k, cmd[k]);
+            let dk = &s.dynamics;
             let probe = duct.probe_near(dk.p, seg_i[k]);
             let mut r = [0.0; NUM_TERMS];
             r[0] = r0.0[k];
             r[2] = w[2] * v_exp.0[k];
             r[3] = r3.0[k];
             r[4] = r4.0[k];
-            let finite = fin.get(k) && dk.rpm.iter().all(|r| r.is_finite());
             let (target, inf) = self.conclude(
-                before, duct, &a[k], &dk, finite, &probe, r, wp2.0[k], up.z.0[k],
+                before,
+                duct,
+                &a[k],
+                dk,
+                fin.get(k),
+                &probe,
+                r,
+                wp2.0[k],
+                up.z.0[k],
             );
-            s.dynamics = dk;
             s.target = target;
             s.steps += 1;
             s.prev_action = a[k];
@@ -502,6 +512,24 @@ fn clip_action(action: &[f32]) -> [f32; ACT_DIM] {
             x.clamp(-1.0, 1.0)
         }
     })
+}
+
+/// [`clip_action`] of four actions (`actions` is `[4 × ACT_DIM]`), in a form that compiles to
+/// vector instructions: the same values.
+#[inline(always)]
+fn clip_actions4(actions: &[f32]) -> [[f32; ACT_DIM]; LANES] {
+    let x: &[f32; LANES * ACT_DIM] = actions[..LANES * ACT_DIM].try_into().expect("four actions");
+    // `clamp` is these two selects; NaN is replaced first.
+    let c = x.map(|v| {
+        let v = if v.is_nan() { 0.0 } else { v };
+        let v = if v < -1.0 { -1.0 } else { v };
+        if v > 1.0 {
+            1.0
+        } else {
+            v
+        }
+    });
+    std::array::from_fn(|k| std::array::from_fn(|i| c[k * ACT_DIM + i]))
 }
 
 /// The observation row from the scaled relative position, the body-frame unit vector to the
