@@ -399,9 +399,11 @@ impl DuctFlight {
             let before = s.before();
             // The duct through its own field, so the state's other fields can be written.
             let duct: &Duct = s.duct.duct.get_or_init(|| Arc::new(self.duct_for(&s.key)));
+            // The position from the lanes, not read back from the state just written (a
+            // load spanning two fresh stores stalls).
+            let probe = duct.probe_near(d1.p.lane(k), seg_i[k]);
             s.dynamics = d1.lane(k, cmd[k]);
             let dk = &s.dynamics;
-            let probe = duct.probe_near(dk.p, seg_i[k]);
             let mut r = [0.0; NUM_TERMS];
             r[0] = r0.0[k];
             r[2] = w[2] * v_exp.0[k];
