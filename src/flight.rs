@@ -709,16 +709,37 @@ impl DuctFlight {
         let v_b = d.q.inverse_rotate(d.v);
         let (ps, vs, ws) = (env.pos_obs_scale, env.vel_obs_scale, env.ang_obs_scale);
         let (rel, v_b, w) = (rel * ps, v_b * vs, d.w * ws);
+        // `obs_row`'s values as columns: `clip1` is `clamp` (−1 > x ? −1 : x, then
+        // 1 < x ? 1 : x; NaN stays NaN), then `as f32` in `rows16`.
+        let (lo, hi) = (F4::splat(-1.0), F4::splat(1.0));
+        let c = |x: F4| hi.fmin(lo.fmax(x));
+        let cols = [
+            c(rel.x),
+            c(rel.y),
+            c(rel.z),
+            rel_b.x,
+            rel_b.y,
+            rel_b.z,
+            d.q.w,
+            d.q.x,
+            d.q.y,
+            d.q.z,
+            c(v_b.x),
+            c(v_b.y),
+            c(v_b.z),
+            c(w.x),
+            c(w.y),
+            c(w.z),
+        ];
+        let fin = crate::lanes::rows16(&cols, obs, OBS_DIM);
         for (k, s) in st.iter().enumerate() {
-            let o = obs_row(
-                rel.lane(k),
-                rel_b.lane(k),
-                d.q.lane(k),
-                v_b.lane(k),
-                w.lane(k),
-                s.prev_action,
-            );
-            write_obs(&o, &mut obs[k * OBS_DIM..(k + 1) * OBS_DIM]);
+            let row = &mut obs[k * OBS_DIM..(k + 1) * OBS_DIM];
+            row[16..].copy_from_slice(&s.prev_action);
+            if fin & (1 << k) == 0 || !s.prev_action.iter().all(|x| x.is_finite()) {
+                // `write_obs`: non-finite values as 0.
+                row.iter_mut()
+                    .for_each(|x| *x = if x.is_finite() { *x } else { 0.0 });
+            }
         }
     }
 

@@ -152,12 +152,49 @@ mod avx {
     pub fn mbits(m: M4) -> u32 {
         unsafe { _mm256_movemask_pd(ldm(&m)) as u32 }
     }
+    /// See [`super::rows16`]: `vcvtpd2ps` (round to nearest, as `as f32`) of each column, a
+    /// 4 × 4 transpose per four columns, and the finiteness of each lane's sixteen values.
+    #[inline(always)]
+    pub fn rows16(cols: &[F4; 16], out: &mut [f32], stride: usize) -> u32 {
+        assert!(out.len() >= 3 * stride + 16, "four rows of sixteen");
+        // SAFETY: AVX is enabled (cfg); the stores stay inside `out` (checked above).
+        unsafe {
+            let c: [__m128; 16] = std::array::from_fn(|i| _mm256_cvtpd_ps(ld(&cols[i])));
+            let abs = _mm_castsi128_ps(_mm_set1_epi32(0x7fff_ffff));
+            let inf = _mm_set1_ps(f32::INFINITY);
+            let mut fin = _mm_castsi128_ps(_mm_set1_epi32(-1));
+            for x in &c {
+                fin = _mm_and_ps(fin, _mm_cmplt_ps(_mm_and_ps(*x, abs), inf));
+            }
+            let o = out.as_mut_ptr();
+            for g in 0..4 {
+                let (c0, c1, c2, c3) = (c[4 * g], c[4 * g + 1], c[4 * g + 2], c[4 * g + 3]);
+                let t0 = _mm_unpacklo_ps(c0, c1);
+                let t1 = _mm_unpacklo_ps(c2, c3);
+                let t2 = _mm_unpackhi_ps(c0, c1);
+                let t3 = _mm_unpackhi_ps(c2, c3);
+                _mm_storeu_ps(o.add(4 * g), _mm_movelh_ps(t0, t1));
+                _mm_storeu_ps(o.add(stride + 4 * g), _mm_movehl_ps(t1, t0));
+                _mm_storeu_ps(o.add(2 * stride + 4 * g), _mm_movelh_ps(t2, t3));
+                _mm_storeu_ps(o.add(3 * stride + 4 * g), _mm_movehl_ps(t3, t2));
+            }
+            _mm_movemask_ps(fin) as u32
+        }
+    }
 }
 
 #[cfg(target_feature = "avx")]
 use avx as imp;
 #[cfg(not(target_feature = "avx"))]
 use portable as imp;
+
+/// Writes lane `k` of the sixteen columns, each value `as f32`, to
+/// `out[k·stride .. k·stride + 16]`; bit `k` of the result is set where those sixteen values
+/// are all finite.
+#[inline(always)]
+pub(crate) fn rows16(cols: &[F4; 16], out: &mut [f32], stride: usize) -> u32 {
+    imp::rows16(cols, out, stride)
+}
 
 /// The per-lane reference: the build's lanes where it has no AVX, and what the tests hold the
 /// AVX lanes to.
@@ -227,6 +264,17 @@ mod portable {
     }
     pub fn mbits(m: M4) -> u32 {
         (0..LANES).fold(0, |r, k| r | (((m.0[k] >> 63) as u32) << k))
+    }
+    pub fn rows16(cols: &[F4; 16], out: &mut [f32], stride: usize) -> u32 {
+        let mut fin = 0;
+        for k in 0..LANES {
+            let row = &mut out[k * stride..k * stride + 16];
+            for (x, c) in row.iter_mut().zip(cols) {
+                *x = c.0[k] as f32;
+            }
+            fin |= (row.iter().all(|x| x.is_finite()) as u32) << k;
+        }
+        fin
     }
 }
 
@@ -642,6 +690,32 @@ mod tests {
                 (0..LANES).fold(0, |r, k| r | (u32::from(m.get(k)) << k))
             );
         }
+        // The observation rows: values that round to f32's largest finite value or overflow
+        // it (f32 ±∞: not finite), subnormals, NaN; a stride with a gap after each row.
+        let edge = [3.402_823_466e38, 3.402_823_467e38, 3.5e38, -1e39, 1e-46];
+        let mut finite_rows = [0usize; 2];
+        for i in 0..4_000 {
+            let cols: [F4; 16] = std::array::from_fn(|c| {
+                F4::from_fn(|k| {
+                    let v = next(i * 64 + c * 4 + k);
+                    if (i + c + k) % 97 == 5 {
+                        edge[(i + c) % edge.len()]
+                    } else {
+                        v
+                    }
+                })
+            });
+            let (mut a, mut b) = ([7.0f32; 80], [7.0f32; 80]);
+            let fa = avx::rows16(&cols, &mut a, 20);
+            let fb = portable::rows16(&cols, &mut b, 20);
+            assert_eq!(fa, fb, "{cols:?}");
+            assert_eq!(a.map(f32::to_bits), b.map(f32::to_bits), "{cols:?}");
+            for k in 0..LANES {
+                finite_rows[(fa >> k & 1) as usize] += 1;
+            }
+        }
+        // Both outcomes occur.
+        assert!(finite_rows.iter().all(|&n| n > 100), "{finite_rows:?}");
     }
 
     #[test]
