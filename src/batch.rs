@@ -38,6 +38,8 @@ pub struct VecEnv<'a, E: Env> {
     /// valid where the last step's `terminated || truncated`.
     final_obs: Vec<f32>,
     threads: usize,
+    /// 2 MiB regions moved onto huge pages, of those asked for ([`VecEnv::huge_pages`]).
+    huge: (usize, usize),
 }
 
 impl<'a, E: Env> VecEnv<'a, E> {
@@ -55,7 +57,7 @@ impl<'a, E: Env> VecEnv<'a, E> {
         for (s, o) in states.iter().zip(obs.chunks_exact_mut(od)) {
             env.observe(s, o);
         }
-        let v = VecEnv {
+        let mut v = VecEnv {
             env,
             master,
             states,
@@ -64,6 +66,7 @@ impl<'a, E: Env> VecEnv<'a, E> {
             steps: vec![Step::default(); n],
             final_obs: vec![0.0; n * od],
             threads: threads.max(1),
+            huge: (0, 0),
         };
         v.use_huge_pages();
         v
@@ -71,8 +74,9 @@ impl<'a, E: Env> VecEnv<'a, E> {
 
     /// Asks for huge pages under the batch's memory and what its states own (a hint; see
     /// [`crate::hugepages`]), for batches of [`HUGE_PAGE_MIN_ENVS`] or more.
-    fn use_huge_pages(&self) {
+    fn use_huge_pages(&mut self) {
         if self.len() < HUGE_PAGE_MIN_ENVS {
+            self.huge = (0, 0);
             return;
         }
         let mut r = HugeRegions::default();
@@ -84,7 +88,15 @@ impl<'a, E: Env> VecEnv<'a, E> {
         for s in &self.states {
             self.env.state_memory(s, &mut |p, n| r.add(p, n));
         }
-        r.collapse();
+        self.huge = r.collapse();
+    }
+
+    /// How many 2 MiB regions under the batch's memory the kernel put on huge pages at the
+    /// last build or [`restore`](Self::restore), of how many were asked for: `(0, 0)` below
+    /// 256 envs (not asked) and on systems other than Linux. A hint's outcome: no result
+    /// depends on it, only speed.
+    pub fn huge_pages(&self) -> (usize, usize) {
+        self.huge
     }
 
     /// Number of envs.

@@ -35,21 +35,27 @@ impl HugeRegions {
         self.add(s.as_ptr() as *const u8, std::mem::size_of_val(s));
     }
 
-    /// Asks the kernel to back each region with a huge page; errors are ignored (a hint).
-    pub(crate) fn collapse(&self) {
+    /// Asks the kernel to back each region with a huge page (a hint: a refusal changes
+    /// nothing else). Returns how many regions it moved (or found already on one) and how
+    /// many were asked for; none on systems other than Linux.
+    pub(crate) fn collapse(&self) -> (usize, usize) {
+        #[allow(unused_mut)]
+        let mut done = 0;
         #[cfg(target_os = "linux")]
         for &r in &self.0 {
             // SAFETY: MADV_COLLAPSE changes no contents or addresses of the range (the kernel
             // copies the pages into a huge page under its own locks); an unmapped or
-            // unsuitable range only makes the call fail, which we ignore.
-            unsafe {
+            // unsuitable range only makes the call fail.
+            let rc = unsafe {
                 libc::madvise(
                     (r * HUGE_PAGE) as *mut libc::c_void,
                     HUGE_PAGE,
                     libc::MADV_COLLAPSE,
-                );
-            }
+                )
+            };
+            done += usize::from(rc == 0);
         }
+        (done, self.0.len())
     }
 }
 
@@ -75,7 +81,8 @@ mod tests {
             .collect();
         let mut r = HugeRegions::default();
         r.add_slice(&v);
-        r.collapse();
+        let (done, asked) = r.collapse();
+        assert!(done <= asked && asked >= 4, "{done} of {asked}");
         assert!(v
             .iter()
             .enumerate()

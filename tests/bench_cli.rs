@@ -10,7 +10,7 @@ fn bin() -> Command {
 fn bench_env_json_reports_both_thread_counts_episode_length_and_reset_cost() {
     let out = bin()
         .args([
-            "bench", "env", "--envs", "64", "--steps", "40", "--format", "json",
+            "bench", "env", "--envs", "64", "--steps", "40", "--repeat", "3", "--format", "json",
         ])
         .output()
         .unwrap();
@@ -22,6 +22,9 @@ fn bench_env_json_reports_both_thread_counts_episode_length_and_reset_cost() {
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["envs"], 64);
     assert_eq!(v["steps"], 40);
+    assert_eq!(v["repeat"], 3);
+    // 64 envs ask for no huge pages.
+    assert_eq!(v["huge_page_regions"], serde_json::json!([0, 0]));
     let cases = v["cases"].as_array().unwrap();
     let threads: Vec<u64> = cases
         .iter()
@@ -29,8 +32,27 @@ fn bench_env_json_reports_both_thread_counts_episode_length_and_reset_cost() {
         .collect();
     assert_eq!(threads, [1, 2]);
     for c in cases {
-        assert!(c["env_steps_per_s"].as_f64().unwrap() > 0.0);
-        assert!(c["ns_per_env_step_per_thread"].as_f64().unwrap() > 0.0);
+        let f = |k: &str| c[k].as_f64().unwrap();
+        let trials: Vec<f64> = c["trials"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap())
+            .collect();
+        assert_eq!(trials.len(), 3);
+        let mut sorted = trials.clone();
+        sorted.sort_by(f64::total_cmp);
+        // The figures are the trials' median, best and worst (JSON rounds to whole steps/s).
+        assert_eq!(f("env_steps_per_s"), sorted[1].round());
+        assert_eq!(f("best_env_steps_per_s"), sorted[2].round());
+        assert_eq!(f("worst_env_steps_per_s"), sorted[0].round());
+        assert!(sorted[0] > 0.0);
+        let ns = f("ns_per_env_step_per_thread");
+        let expect = 1e9 / sorted[1] * f("threads");
+        assert!(
+            (ns - expect).abs() <= 0.051 + 1e-9 * expect,
+            "{ns} vs {expect}"
+        );
     }
     // Random actions crash a drone within a few dozen steps (the time limit is 2000).
     let len = v["mean_episode_steps"].as_f64().unwrap();
@@ -39,8 +61,13 @@ fn bench_env_json_reports_both_thread_counts_episode_length_and_reset_cost() {
 }
 
 #[test]
-fn bench_env_refuses_zero_steps_and_envs() {
-    for args in [["--steps", "0"], ["--envs", "0"]] {
+fn bench_env_refuses_zero_steps_envs_and_repeats() {
+    for args in [
+        ["--steps", "0"],
+        ["--envs", "0"],
+        ["--repeat", "0"],
+        ["--repeat", "101"],
+    ] {
         let out = bin().args(["bench", "env"]).args(args).output().unwrap();
         assert_eq!(out.status.code(), Some(2), "{args:?}");
         let err = String::from_utf8_lossy(&out.stderr);

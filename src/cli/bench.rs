@@ -20,8 +20,9 @@ pub struct BenchArgs {
 /// The benchmarks.
 #[derive(Debug, clap::Subcommand)]
 pub enum BenchWhat {
-    /// Env steps per second of the batch env (random actions, no network), 1 and 2 threads;
-    /// also the mean episode length and what one reset (a new duct) costs.
+    /// Env steps per second of the batch env (random actions, no network), 1 and 2 threads:
+    /// the median and the best of repeated trials; also the mean episode length, what one
+    /// reset (a new duct) costs and whether the batch got huge pages.
     Env {
         /// Spec whose env is stepped.
         #[arg(long, default_value = "bench-spec/paper-ppo.toml")]
@@ -29,9 +30,14 @@ pub enum BenchWhat {
         /// Number of envs.
         #[arg(long, default_value_t = 4096)]
         envs: usize,
-        /// Batch steps timed per thread count (≥ 1).
+        /// Batch steps per timed trial (≥ 1).
         #[arg(long, default_value_t = 500)]
         steps: usize,
+        /// Timed trials per thread count, taken in turns (1 thread, 2 threads, 1, 2, …) so a
+        /// slow phase of a shared machine falls on both; the figures are their median and
+        /// best (1..=100).
+        #[arg(long, default_value_t = 5)]
+        repeat: usize,
         /// Print one JSON object instead of a table.
         #[arg(long, value_parser = ["table", "json"], default_value = "table")]
         format: String,
@@ -89,13 +95,20 @@ pub fn run(args: BenchArgs) -> Result<()> {
             spec,
             envs,
             steps,
+            repeat,
             format,
-        } => bench_env(&spec, envs, steps, format == "json"),
+        } => bench_env(&spec, envs, steps, repeat, format == "json"),
         BenchWhat::Nn { quick, format } => crate::nn::bench::run_bench(format == "json", quick),
     }
 }
 
-fn bench_env(spec: &std::path::Path, n: usize, steps: usize, json: bool) -> Result<()> {
+fn bench_env(
+    spec: &std::path::Path,
+    n: usize,
+    steps: usize,
+    repeat: usize,
+    json: bool,
+) -> Result<()> {
     if n == 0 || n >= 65536 {
         return Err(crate::error::Error::Usage(format!(
             "--envs {n}: allowed 1..=65535"
@@ -106,38 +119,66 @@ fn bench_env(spec: &std::path::Path, n: usize, steps: usize, json: bool) -> Resu
             "--steps 0: allowed 1 or more".into(),
         ));
     }
+    if !(1..=100).contains(&repeat) {
+        return Err(crate::error::Error::Usage(format!(
+            "--repeat {repeat}: allowed 1..=100"
+        )));
+    }
     let spec = Spec::load(spec)?;
     let env = DuctFlight::new(&spec);
     let mut rng = stream(1, Component::RandomAction, 0, 0);
     let pool: Vec<f32> = (0..n * 4 * 16).map(|_| rng.range_f32(-1.0, 1.0)).collect();
-    let mut rows = Vec::new();
+    let actions = |k: usize| &pool[(k % 16) * n * 4..(k % 16 + 1) * n * 4];
+    const THREADS: [usize; 2] = [1, 2];
+    let mut batches: Vec<VecEnv<'_, DuctFlight>> = THREADS
+        .iter()
+        .map(|&t| {
+            let mut v = VecEnv::new(&env, n, 1, t);
+            for k in 0..20 {
+                v.step(actions(k));
+            }
+            v
+        })
+        .collect();
+    let huge = batches[0].huge_pages();
+    // trials[t][r]: env steps per second of trial r with THREADS[t] threads.
+    let mut trials = vec![Vec::with_capacity(repeat); THREADS.len()];
     let mut ends = 0u64;
-    for threads in [1usize, 2] {
-        let mut v = VecEnv::new(&env, n, 1, threads);
-        for k in 0..20 {
-            v.step(&pool[(k % 16) * n * 4..(k % 16 + 1) * n * 4]);
+    let mut k = 20;
+    for _ in 0..repeat {
+        for (v, out) in batches.iter_mut().zip(&mut trials) {
+            let t0 = Instant::now();
+            for _ in 0..steps {
+                v.step(actions(k));
+                k += 1;
+                ends += v
+                    .steps()
+                    .iter()
+                    .filter(|s| s.terminated || s.truncated)
+                    .count() as u64;
+            }
+            out.push((n * steps) as f64 / t0.elapsed().as_secs_f64());
         }
-        ends = 0;
-        let t0 = Instant::now();
-        for k in 0..steps {
-            v.step(&pool[(k % 16) * n * 4..(k % 16 + 1) * n * 4]);
-            ends += v
-                .steps()
-                .iter()
-                .filter(|s| s.terminated || s.truncated)
-                .count() as u64;
-        }
-        let secs = t0.elapsed().as_secs_f64();
-        let sps = (n * steps) as f64 / secs;
-        rows.push((
-            threads,
-            sps,
-            secs * 1e9 / (n * steps) as f64 * threads as f64,
-        ));
     }
+    // Per thread count: (threads, median, best, worst, ns per env step per thread at the median).
+    let rows: Vec<(usize, f64, f64, f64, f64)> = THREADS
+        .iter()
+        .zip(&trials)
+        .map(|(&t, x)| {
+            let mut s = x.clone();
+            s.sort_by(f64::total_cmp);
+            let m = s.len();
+            let med = if m % 2 == 1 {
+                s[m / 2]
+            } else {
+                0.5 * (s[m / 2 - 1] + s[m / 2])
+            };
+            (t, med, s[m - 1], s[0], 1e9 / med * t as f64)
+        })
+        .collect();
     // Episodes end (and reset, drawing a new duct) this often; one reset's cost, timed alone
     // on fresh episode keys, says how much of a step that is.
-    let episode_steps = (n * steps) as f64 / ends.max(1) as f64;
+    let episode_steps = (THREADS.len() * repeat * n * steps) as f64 / ends.max(1) as f64;
     let resets = 4096u32;
     let t0 = Instant::now();
     let mut sink = 0.0;
@@ -150,30 +191,56 @@ fn bench_env(spec: &std::path::Path, n: usize, steps: usize, json: bool) -> Resu
     if json {
         let cases: Vec<String> = rows
             .iter()
-            .map(|(t, s, ns)| format!("{{\"threads\":{t},\"env_steps_per_s\":{s:.0},\"ns_per_env_step_per_thread\":{ns:.1}}}"))
+            .zip(&trials)
+            .map(|((t, med, best, worst, ns), x)| {
+                let list: Vec<String> = x.iter().map(|v| format!("{v:.0}")).collect();
+                format!(
+                    "{{\"threads\":{t},\"env_steps_per_s\":{med:.0},\"best_env_steps_per_s\":{best:.0},\"worst_env_steps_per_s\":{worst:.0},\"ns_per_env_step_per_thread\":{ns:.1},\"trials\":[{}]}}",
+                    list.join(",")
+                )
+            })
             .collect();
         println!(
-            "{{\"envs\":{n},\"steps\":{steps},\"mean_episode_steps\":{episode_steps:.1},\"reset_ns\":{reset_ns:.0},\"cases\":[{}]}}",
+            "{{\"envs\":{n},\"steps\":{steps},\"repeat\":{repeat},\"mean_episode_steps\":{episode_steps:.1},\"reset_ns\":{reset_ns:.0},\"huge_page_regions\":[{},{}],\"cases\":[{}]}}",
+            huge.0,
+            huge.1,
             cases.join(",")
         );
     } else {
         println!(
-            "batch env, {n} envs, random actions, {steps} batch steps, spec {}",
+            "batch env, {n} envs, random actions, {repeat} trials of {steps} batch steps per \
+             thread count (in turns), spec {}",
             spec.name
         );
         println!(
-            "{:>8} {:>16} {:>22}",
-            "threads", "env steps/s", "ns/env step/thread"
+            "{:>8} {:>14} {:>14} {:>14} {:>20}",
+            "threads", "median /s", "best /s", "worst /s", "ns/env step/thread"
         );
-        for (t, s, ns) in &rows {
-            println!("{t:>8} {:>16.0} {ns:>22.1}", s);
+        for (t, med, best, worst, ns) in &rows {
+            println!("{t:>8} {med:>14.0} {best:>14.0} {worst:>14.0} {ns:>20.1}");
         }
-        println!("2-thread / 1-thread: {:.2}x", rows[1].1 / rows[0].1);
+        println!("(env steps per second)");
+        println!(
+            "2-thread / 1-thread (medians): {:.2}x",
+            rows[1].1 / rows[0].1
+        );
         println!(
             "episodes last {episode_steps:.1} steps on average; each reset (a new duct) costs \
              {reset_ns:.0} ns on one thread, ≈{:.0} ns per env step",
             reset_ns / episode_steps
         );
+        if huge.1 > 0 {
+            println!(
+                "huge pages: the kernel moved {} of the batch's {} 2 MiB regions onto them{}",
+                huge.0,
+                huge.1,
+                if huge.0 * 2 < huge.1 {
+                    " (fewer than half: steps may run ≈1.1-1.2x slower)"
+                } else {
+                    ""
+                }
+            );
+        }
     }
     Ok(())
 }
