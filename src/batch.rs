@@ -171,7 +171,7 @@ impl<'a, E: Env> VecEnv<'a, E> {
                 // otherwise bound by the latency of those cache misses.
                 for q in j..j + b {
                     if q + PREFETCH_STATE < len {
-                        crate::duct::prefetch_lines(
+                        crate::duct::prefetch_span(
                             &states[q + PREFETCH_STATE] as *const E::State as *const u8,
                             std::mem::size_of::<E::State>(),
                         );

@@ -1192,6 +1192,18 @@ impl Duct {
     }
 }
 
+/// Prefetches the cache lines of an object of `len` bytes at `p`, for a `len` known when
+/// compiling: a fixed count of prefetches, no loop (the last may be the line after the
+/// object's). A hint; never faults.
+#[inline(always)]
+pub(crate) fn prefetch_span(p: *const u8, len: usize) {
+    let start = (p as usize & !63) as *const u8;
+    // Lines an object of `len` bytes can touch, whatever its alignment.
+    for line in 0..(len.max(1) - 1) / 64 + 2 {
+        prefetch_line(start.wrapping_add(64 * line));
+    }
+}
+
 /// Prefetches the cache lines of `len` bytes from `p` (a hint; never faults).
 #[inline(always)]
 pub(crate) fn prefetch_lines(p: *const u8, len: usize) {

@@ -667,6 +667,10 @@ impl Env for DuctFlight {
 
     fn prefetch(&self, s: &FlightState, deep: bool) {
         let (addr, len) = s.duct.hint;
+        if deep && addr != 0 {
+            // The first call asked for everything.
+            return;
+        }
         match s.duct.duct.get() {
             // Everything at once: the duct's header and (from the hint, no dependent load)
             // its query data.
@@ -676,16 +680,20 @@ impl Env for DuctFlight {
                 crate::duct::prefetch_line(head.wrapping_add(64));
                 // The target segment's block of the probe data: the one a step reads unless
                 // the drone is near another block (see `Duct::probe_near`).
+                // (A finished episode's target is past the last block: the step clamps it.)
                 let block = crate::duct::PROBE_BLOCK_BYTES;
-                let last = (len / block).saturating_sub(1);
-                let b = (s.target as usize / crate::lanes::LANES).min(last);
+                let b = s.target as usize / crate::lanes::LANES;
+                let b = if b * block < len {
+                    b
+                } else {
+                    (len / block).saturating_sub(1)
+                };
                 // A whole block (blocks are line-aligned): a fixed count of lines.
                 let at = addr + b * block;
                 for line in 0..block / 64 {
                     crate::duct::prefetch_line((at + 64 * line) as *const u8);
                 }
             }
-            Some(_) if addr != 0 => {}
             // No hint: the header first, then through it.
             Some(d) if deep => d.prefetch(),
             Some(d) => crate::duct::prefetch_line(Arc::as_ptr(d) as *const u8),
