@@ -18,9 +18,28 @@ const PREFETCH_NEAR: usize = 4;
 /// How many envs ahead it asks for an env's state itself (which the first level reads).
 const PREFETCH_STATE: usize = 16;
 
-/// Envs per unit of work a thread takes when several step the batch (a multiple of
-/// [`BLOCK`]; each unit's first envs miss their prefetch, so not much smaller).
-const CHUNK_ENVS: usize = 256;
+/// The largest and the smallest unit of work a thread takes when several step the batch
+/// (multiples of [`BLOCK`]; each unit's first envs miss their prefetch, so not much smaller).
+const CHUNK_MAX_ENVS: usize = 512;
+const CHUNK_MIN_ENVS: usize = 32;
+
+/// The chunk sizes for `n` envs on `threads` threads, in order: each a share of what is left
+/// (`remaining / 2·threads`, "guided" scheduling) within [`CHUNK_MIN_ENVS`] (or `n / threads`
+/// if less, so a small batch still splits) and [`CHUNK_MAX_ENVS`], and a multiple of
+/// [`BLOCK`] but the last; they sum to `n`.
+fn chunk_sizes(n: usize, threads: usize) -> Vec<usize> {
+    let t = threads.max(1);
+    let least = CHUNK_MIN_ENVS.min(n.div_ceil(t)).max(1);
+    let mut sizes = Vec::new();
+    let mut left = n;
+    while left > 0 {
+        let c = (left / (2 * t)).clamp(least, CHUNK_MAX_ENVS);
+        let c = (c.div_ceil(BLOCK) * BLOCK).min(left);
+        sizes.push(c);
+        left -= c;
+    }
+    sizes
+}
 
 /// Batches of at least this many envs ask for huge pages ([`crate::hugepages`]); smaller
 /// ones fit the TLB anyway.
@@ -154,7 +173,6 @@ impl<'a, E: Env> VecEnv<'a, E> {
         let n = self.len();
         let (od, ad) = (self.env.obs_dim(), self.env.act_dim());
         assert_eq!(actions.len(), n * ad, "actions must be [N × act_dim]");
-        let chunk = n.div_ceil(self.threads);
         let env = self.env;
         let master = self.master;
         let work = |base: usize,
@@ -214,9 +232,11 @@ impl<'a, E: Env> VecEnv<'a, E> {
             );
             return;
         }
-        // Chunks of CHUNK_ENVS envs, taken in order by whichever team thread is free (the NN
-        // engine's persistent worker team: no thread spawned per step), so a thread the host
-        // pauses does not hold up the batch; each chunk's slices sit behind their own lock.
+        // Chunks taken in order by whichever team thread is free (the NN engine's persistent
+        // worker team: no thread spawned per step), so a thread the host pauses does not hold
+        // up the batch; shrinking towards the end (`chunk_sizes`), so the thread that runs out
+        // of work first waits little for the other's last chunk. Each chunk's slices sit
+        // behind their own lock.
         type Chunk<'c, S> = (
             usize,
             &'c mut [S],
@@ -225,17 +245,25 @@ impl<'a, E: Env> VecEnv<'a, E> {
             &'c mut [f32],
             &'c mut [Step],
         );
-        let chunk = CHUNK_ENVS.min(chunk);
-        let chunks: Vec<std::sync::Mutex<Chunk<'_, E::State>>> = self
-            .states
-            .chunks_mut(chunk)
-            .zip(self.episodes.chunks_mut(chunk))
-            .zip(self.obs.chunks_mut(chunk * od))
-            .zip(self.final_obs.chunks_mut(chunk * od))
-            .zip(self.steps.chunks_mut(chunk))
-            .enumerate()
-            .map(|(c, ((((s, e), o), f), st))| std::sync::Mutex::new((c * chunk, s, e, o, f, st)))
-            .collect();
+        let mut chunks: Vec<std::sync::Mutex<Chunk<'_, E::State>>> = Vec::new();
+        let (mut s, mut e, mut o, mut f, mut st) = (
+            &mut self.states[..],
+            &mut self.episodes[..],
+            &mut self.obs[..],
+            &mut self.final_obs[..],
+            &mut self.steps[..],
+        );
+        let mut base = 0;
+        for c in chunk_sizes(n, self.threads) {
+            let (s0, s1) = s.split_at_mut(c);
+            let (e0, e1) = e.split_at_mut(c);
+            let (o0, o1) = o.split_at_mut(c * od);
+            let (f0, f1) = f.split_at_mut(c * od);
+            let (t0, t1) = st.split_at_mut(c);
+            chunks.push(std::sync::Mutex::new((base, s0, e0, o0, f0, t0)));
+            (s, e, o, f, st) = (s1, e1, o1, f1, t1);
+            base += c;
+        }
         let next = std::sync::atomic::AtomicUsize::new(0);
         crate::nn::par::team(self.threads.min(chunks.len()), |_, _| loop {
             let c = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
@@ -244,5 +272,39 @@ impl<'a, E: Env> VecEnv<'a, E> {
             let (base, s, e, o, f, st) = &mut *guard;
             work(*base, s, e, o, f, st);
         });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunks_cover_the_batch_shrink_and_split_small_batches() {
+        for (n, t) in [
+            (4096, 2),
+            (4096, 3),
+            (1000, 2),
+            (16, 2),
+            (9, 2),
+            (5, 3),
+            (1, 2),
+        ] {
+            let c = chunk_sizes(n, t);
+            assert_eq!(c.iter().sum::<usize>(), n, "{n} {t}: {c:?}");
+            assert!(c.iter().all(|&x| x > 0), "{n} {t}: {c:?}");
+            // Multiples of BLOCK but the last; never growing.
+            assert!(
+                c[..c.len() - 1].iter().all(|&x| x % BLOCK == 0),
+                "{n} {t}: {c:?}"
+            );
+            assert!(c.windows(2).all(|w| w[1] <= w[0]), "{n} {t}: {c:?}");
+            if n >= 2 * BLOCK {
+                assert!(c.len() >= 2, "{n} {t}: {c:?}");
+            }
+        }
+        let c = chunk_sizes(4096, 2);
+        assert_eq!(c[0], 512, "{c:?}");
+        assert!(*c.last().unwrap() <= 32 && c.len() < 24, "{c:?}");
     }
 }
