@@ -3,8 +3,8 @@
 //! Env `i` plays episodes `0, 1, 2, …` of slot `i`, each addressed by
 //! `EpisodeKey::train(master, i, episode)`, so its ducts come from its own streams. Observations
 //! live in one contiguous `[N × obs_dim]` f32 buffer. Stepping splits the envs into contiguous
-//! chunks that the threads take as they come free; each env's step is independent, so 1, 2 or N threads give the same
-//! bytes as stepping the envs one by one.
+//! chunks that the threads take as they come free; each env's step is independent, so 1, 2 or
+//! N threads give the same bytes as stepping the envs one by one.
 
 use crate::env::{Env, EpisodeKey, Step};
 use crate::hugepages::HugeRegions;
@@ -18,9 +18,11 @@ const PREFETCH_NEAR: usize = 4;
 /// How many envs ahead it asks for an env's state itself (which the first level reads).
 const PREFETCH_STATE: usize = 16;
 
-/// The largest and the smallest unit of work a thread takes when several step the batch
-/// (multiples of [`BLOCK`]; each unit's first envs miss their prefetch, so not much smaller).
+/// The largest unit of work a thread takes when several step the batch (a multiple of
+/// [`BLOCK`]).
 const CHUNK_MAX_ENVS: usize = 512;
+/// The smallest (a multiple of [`BLOCK`]; each unit's first envs miss their prefetch, so not
+/// much smaller).
 const CHUNK_MIN_ENVS: usize = 32;
 
 /// The chunk sizes for `n` envs on `threads` threads, in order: each a share of what is left
