@@ -503,34 +503,31 @@ impl DuctFlight {
     }
 }
 
-/// The executed action: each value clipped to [−1, 1], NaN read as 0.
+/// One executed action value: clipped to [−1, 1], NaN read as 0. Written as `clamp`'s two
+/// selects after the NaN test (the same values), a form that compiles to vector instructions
+/// over an array.
 #[inline(always)]
-fn clip_action(action: &[f32]) -> [f32; ACT_DIM] {
-    [0, 1, 2, 3].map(|i| {
-        let x = action[i];
-        if x.is_nan() {
-            0.0
-        } else {
-            x.clamp(-1.0, 1.0)
-        }
-    })
+fn clip_value(v: f32) -> f32 {
+    let v = if v.is_nan() { 0.0 } else { v };
+    let v = if v < -1.0 { -1.0 } else { v };
+    if v > 1.0 {
+        1.0
+    } else {
+        v
+    }
 }
 
-/// [`clip_action`] of four actions (`actions` is `[4 × ACT_DIM]`), in a form that compiles to
-/// vector instructions: the same values.
+/// The executed action: each value [`clip_value`]d.
+#[inline(always)]
+fn clip_action(action: &[f32]) -> [f32; ACT_DIM] {
+    [0, 1, 2, 3].map(|i| clip_value(action[i]))
+}
+
+/// [`clip_action`] of four actions (`actions` is `[4 × ACT_DIM]`), all sixteen values at once.
 #[inline(always)]
 fn clip_actions4(actions: &[f32]) -> [[f32; ACT_DIM]; LANES] {
     let x: &[f32; LANES * ACT_DIM] = actions[..LANES * ACT_DIM].try_into().expect("four actions");
-    // `clamp` is these two selects; NaN is replaced first.
-    let c = x.map(|v| {
-        let v = if v.is_nan() { 0.0 } else { v };
-        let v = if v < -1.0 { -1.0 } else { v };
-        if v > 1.0 {
-            1.0
-        } else {
-            v
-        }
-    });
+    let c = x.map(clip_value);
     std::array::from_fn(|k| std::array::from_fn(|i| c[k * ACT_DIM + i]))
 }
 
