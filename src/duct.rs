@@ -194,19 +194,17 @@ impl GeomLanes {
         }
     }
 
-    /// The lanes of `geom[4 b .. 4 b + 4]`.
-    fn block(geom: &[Geom], b: usize) -> GeomLanes {
-        let nan = F4::splat(f64::NAN);
+    /// No segment: every lane NaN.
+    const EMPTY: GeomLanes = {
+        let nan = F4([f64::NAN; LANES]);
         let nan3 = V3 {
             x: nan,
             y: nan,
             z: nan,
         };
-        let segs = &geom[LANES * b..(LANES * (b + 1)).min(geom.len())];
-        let m0 = segs.first().expect("a block has a segment").m_in;
-        let mut l = GeomLanes {
+        GeomLanes {
             bound: [0.0; 4],
-            m_in0: [m0.x, m0.y, m0.z],
+            m_in0: [f64::NAN; 3],
             s: nan3,
             d: nan3,
             u: nan3,
@@ -215,25 +213,36 @@ impl GeomLanes {
             c_out: nan,
             len: nan,
             arc0: nan,
-        };
+        }
+    };
+
+    /// Sets every lane to `geom[4 b .. 4 b + 4]`, NaN past the last segment (`bound` is
+    /// left alone): a block built in place, not copied.
+    fn fill(&mut self, geom: &[Geom], b: usize) {
+        let segs = &geom[LANES * b..(LANES * (b + 1)).min(geom.len())];
+        let m0 = segs.first().expect("a block has a segment").m_in;
+        self.m_in0 = [m0.x, m0.y, m0.z];
         let set = |v: &mut V3, k: usize, x: Vec3| {
             (v.x.0[k], v.y.0[k], v.z.0[k]) = (x.x, x.y, x.z);
         };
-        for (k, g) in segs.iter().enumerate() {
+        let nan3 = Vec3::new(f64::NAN, f64::NAN, f64::NAN);
+        for k in 0..LANES {
+            let g = segs.get(k);
             debug_assert!(
-                k == 0 || segs[k - 1].m_out == g.m_in,
+                k == 0 || g.is_none() || segs[k - 1].m_out == segs[k].m_in,
                 "mitre normals of a joint differ"
             );
-            set(&mut l.s, k, g.s);
-            set(&mut l.d, k, g.d);
-            set(&mut l.u, k, g.u);
-            set(&mut l.w, k, g.w);
-            set(&mut l.m_out, k, g.m_out);
-            l.c_out.0[k] = g.c_out;
-            l.len.0[k] = g.len;
-            l.arc0.0[k] = g.arc0;
+            let v = |f: fn(&Geom) -> Vec3| g.map_or(nan3, f);
+            let x = |f: fn(&Geom) -> f64| g.map_or(f64::NAN, f);
+            set(&mut self.s, k, v(|g| g.s));
+            set(&mut self.d, k, v(|g| g.d));
+            set(&mut self.u, k, v(|g| g.u));
+            set(&mut self.w, k, v(|g| g.w));
+            set(&mut self.m_out, k, v(|g| g.m_out));
+            self.c_out.0[k] = x(|g| g.c_out);
+            self.len.0[k] = x(|g| g.len);
+            self.arc0.0[k] = x(|g| g.arc0);
         }
-        l
     }
 }
 
@@ -401,8 +410,12 @@ struct BuildScratch {
     spheres: Vec<(V3, F4)>,
     /// Each wall solid's corners ([`Duct::prism_lanes`]).
     corners: Vec<(V3, V3)>,
-    /// Wall solids' polytopes and bounding spheres, built when a pair first needs them.
-    solid: Vec<Option<(Poly, (Vec3, f64))>>,
+    /// Wall solids' polytopes, built when a pair first needs them.
+    solid: Vec<Option<Poly>>,
+    /// Wall solids' bounding spheres (centre, radius), one per segment and four a block (NaN
+    /// past the last).
+    hull: Vec<(Vec3, f64)>,
+    hull4: Vec<(V3, F4)>,
     /// Wall reach bounds, one per segment and four a block (NaN past the last).
     reach: Vec<f64>,
     reach4: Vec<F4>,
@@ -508,17 +521,10 @@ impl Duct {
         // the centres are more than `clearance` plus both radii apart (compared squared).
         // Four `j` at a time: each lane is the scalar test's operations in its order.
         let nb = nseg.div_ceil(LANES);
-        sc.spheres.clear();
-        sc.spheres.extend((0..nb).map(|b| {
-            let at = |k: usize| segments.get(LANES * b + k);
-            let c = V3::gather(std::array::from_fn(|k| {
-                at(k).map_or(Vec3::new(f64::NAN, f64::NAN, f64::NAN), |s| {
-                    (s.start + s.end) * 0.5
-                })
-            }));
-            let r = F4::from_fn(|k| at(k).map_or(f64::NAN, |s| 0.5 * s.length_m));
-            (c, r)
-        }));
+        sphere_blocks(&mut sc.spheres, nseg, |i| {
+            let s = &segments[i];
+            ((s.start + s.end) * 0.5, 0.5 * s.length_m)
+        });
         let spheres = &sc.spheres;
         let sphere = |i: usize| {
             let (s, k) = (&spheres[i / LANES], i % LANES);
@@ -526,8 +532,13 @@ impl Duct {
         };
         // Bit k: pair (i, 4 jb + k) is not far (`!(d² > reach²)`, so NaN is not far).
         // Only lanes that are segments `j` with |i − j| ≥ 2 are asked for.
-        let near = |i: usize, (ci, ri): (Vec3, f64), jb: usize, clearance: F4| -> u32 {
-            let (cj, rj) = spheres[jb];
+        let near = |i: usize,
+                    (ci, ri): (Vec3, f64),
+                    blocks: &[(V3, F4)],
+                    jb: usize,
+                    clearance: F4|
+         -> u32 {
+            let (cj, rj) = blocks[jb];
             let reach = clearance + F4::splat(ri) + rj + F4::splat(SKIP_MARGIN_M);
             let far = (V3::splat(ci) - cj).norm2().gt(reach * reach);
             let base = LANES * jb;
@@ -544,7 +555,7 @@ impl Duct {
         for i in 0..nseg {
             let si = sphere(i);
             for jb in (i + 2) / LANES..nb {
-                let mut m = near(i, si, jb, F4::splat(min_sep));
+                let mut m = near(i, si, spheres, jb, F4::splat(min_sep));
                 while m != 0 {
                     let j = LANES * jb + m.trailing_zeros() as usize;
                     m &= m - 1;
@@ -563,12 +574,10 @@ impl Duct {
         }
         let geom = &mut sc.geom;
         geom.clear();
+        // A joint's normal is computed once: the exit normal of one segment is the entry
+        // normal of the next.
+        let mut m_in = segments.first().map_or(Vec3::ZERO, |s| s.dir);
         for (i, s) in segments.iter().enumerate() {
-            let m_in = if i == 0 {
-                s.dir
-            } else {
-                (segments[i - 1].dir + s.dir).normalize()
-            };
             let m_out = if i + 1 == nseg {
                 s.dir
             } else {
@@ -585,6 +594,7 @@ impl Duct {
                 len: s.length_m,
                 arc0: s.arc_start_m,
             });
+            m_in = m_out;
         }
         let geom = &sc.geom;
         self.nseg = nseg;
@@ -606,6 +616,7 @@ impl Duct {
         let outer = half + WALL_THICKNESS_M;
         sc.corners.clear();
         sc.reach.clear();
+        sc.hull.clear();
         for (i, seg) in segments.iter().enumerate() {
             let (vin, vout, excess) = prism_lanes(geom, i, outer, 0.0);
             let gap = (vout - vin).dot(V3::splat(seg.dir));
@@ -617,6 +628,15 @@ impl Duct {
             let r = (2.0 * outer * outer + x * x).sqrt();
             sc.reach.push(r * (1.0 + 1e-9) + 1e-9);
             sc.corners.push((vin, vout));
+            // The wall solid's bounding sphere: the corners' centroid and the largest distance
+            // of a corner from it (the root of the largest squared one: `sqrt` is correctly
+            // rounded and monotonic).
+            let sum = vin + vout;
+            let c = Vec3::new(hsum(sum.x), hsum(sum.y), hsum(sum.z)) * (1.0 / 8.0);
+            let cc = V3::splat(c);
+            let r2 = (vin - cc).norm2().fmax((vout - cc).norm2());
+            sc.hull
+                .push((c, r2.0.iter().fold(0.0, |m, &e| fmax(m, e)).sqrt()));
         }
         let wall_reach = &sc.reach;
         sc.reach4.clear();
@@ -625,45 +645,28 @@ impl Duct {
                 .map(|b| F4::from_fn(|k| wall_reach.get(LANES * b + k).map_or(f64::NAN, |&r| r))),
         );
         let reach4 = &sc.reach4;
+        let hull = &sc.hull;
+        sphere_blocks(&mut sc.hull4, nseg, |i| hull[i]);
         // (c) free space of each segment (open ends extended) stays off non-adjacent walls.
-        // Two bounds skip the separating-axis test for far pairs, each with the test's own
-        // answer (disjoint bounds are separated, by far more than rounding): first, without
-        // the free-space polytope, the centerline segments' bounding spheres against the reach
-        // of both prisms (free space i lies within `wall_reach[i]` of its centerline, plus E
-        // at an open end: it is inside the wall solid's prism but for the extension); then the
-        // two polytopes' bounding spheres. A polytope is built only when a pair needs it.
-        // The largest norm is the root of the largest squared norm (`sqrt` is correctly rounded
-        // and monotonic), so one root per polytope gives the same radius.
-        let bound = |p: &Poly| {
-            let c = p.v.iter().fold(Vec3::ZERO, |a, &v| a + v) * (1.0 / 8.0);
-            let r2 = p.v.iter().map(|&v| (v - c).norm2()).fold(0.0, f64::max);
-            (c, r2.sqrt())
-        };
+        // A pair whose bounding spheres are apart skips the separating-axis test with the
+        // test's own answer (disjoint bounds are separated, by far more than rounding): the
+        // wall solids' spheres, free space i's radius grown by E at an open end (free space i
+        // lies inside wall solid i but for the extension). A polytope is built only when a
+        // pair needs it.
         sc.solid.clear();
         sc.solid.resize_with(nseg, || None);
-        let (solid, corners) = (&mut sc.solid, &sc.corners);
-        for (i, &reach_i) in wall_reach.iter().enumerate() {
+        let (solid, corners, hull4) = (&mut sc.solid, &sc.corners, &sc.hull4);
+        for (i, &(ci, ri)) in hull.iter().enumerate() {
             let end_ext = if i == 0 || i + 1 == nseg { ext } else { 0.0 };
-            let si = sphere(i);
-            let mut free_i: Option<(Poly, (Vec3, f64))> = None;
-            for (jb, &rj) in reach4.iter().enumerate() {
-                let mut m = near(i, si, jb, F4::splat(reach_i + end_ext) + rj);
+            let mut free_i: Option<Poly> = None;
+            for jb in 0..nb {
+                let mut m = near(i, (ci, ri + end_ext), hull4, jb, F4::splat(0.0));
                 while m != 0 {
                     let j = LANES * jb + m.trailing_zeros() as usize;
                     m &= m - 1;
-                    let (fp, fb) = free_i.get_or_insert_with(|| {
-                        let p = poly(geom, i, half, ext);
-                        let b = bound(&p);
-                        (p, b)
-                    });
-                    let (sp, sbj) = solid[j].get_or_insert_with(|| {
-                        let p = poly_of(&geom[j], corners[j].0, corners[j].1);
-                        let b = bound(&p);
-                        (p, b)
-                    });
-                    if (fb.0 - sbj.0).norm() > fb.1 + sbj.1 {
-                        continue;
-                    }
+                    let fp = free_i.get_or_insert_with(|| poly(geom, i, half, ext));
+                    let sp = solid[j]
+                        .get_or_insert_with(|| poly_of(&geom[j], corners[j].0, corners[j].1));
                     if !sat_separated(fp, sp) {
                         return Err(format!(
                             "segment {i}'s free space touches segment {j}'s walls"
@@ -672,11 +675,12 @@ impl Duct {
                 }
             }
         }
-        duct.lanes.clear();
-        for (b, &rb) in reach4.iter().enumerate() {
-            let mut g = GeomLanes::block(geom, b);
+        // Every field of every block is set below (the old duct's blocks are overwritten).
+        duct.lanes.resize(nb, GeomLanes::EMPTY);
+        for ((b, &rb), g) in reach4.iter().enumerate().zip(duct.lanes.iter_mut()) {
+            g.fill(geom, b);
             // Segment i's slab region within the cross-section lies within `wall_reach[i]`
-            // (+ E at an open end) of its centerline segment (the bound (c) uses), so within
+            // (+ E at an open end) of its centerline segment (see (b)), so within
             // that much of the farther segment end from any centre.
             let segs = LANES * b..(LANES * (b + 1)).min(nseg);
             let (a, z) = (segments[segs.start].start, segments[segs.end - 1].end);
@@ -697,7 +701,6 @@ impl Duct {
             // Rounding of `r` is ≪ this slack.
             let cc = c.lane(0);
             g.bound = [cc.x, cc.y, cc.z, r * (1.0 + 1e-12) + BOUND_SLACK_M];
-            duct.lanes.push(g);
         }
         Ok(())
     }
@@ -1227,6 +1230,33 @@ pub(crate) fn prefetch_line(p: *const u8) {
     };
     #[cfg(not(target_arch = "x86_64"))]
     let _ = p;
+}
+
+/// `out` = the spheres `f(i)` (centre, radius) of `n` items as blocks of four, NaN past the last.
+fn sphere_blocks(out: &mut Vec<(V3, F4)>, n: usize, f: impl Fn(usize) -> (Vec3, f64)) {
+    out.clear();
+    for b in 0..n.div_ceil(LANES) {
+        let nan = F4::splat(f64::NAN);
+        let (mut c, mut r) = (
+            V3 {
+                x: nan,
+                y: nan,
+                z: nan,
+            },
+            nan,
+        );
+        for k in 0..(n - LANES * b).min(LANES) {
+            let (p, x) = f(LANES * b + k);
+            (c.x.0[k], c.y.0[k], c.z.0[k], r.0[k]) = (p.x, p.y, p.z, x);
+        }
+        out.push((c, r));
+    }
+}
+
+/// The sum of the four lanes, `(x0 + x1) + (x2 + x3)`.
+#[inline(always)]
+fn hsum(x: F4) -> f64 {
+    (x.0[0] + x.0[1]) + (x.0[2] + x.0[3])
 }
 
 /// `max` as one compare-and-select (`maxsd`); NaN handling is not needed on these paths.

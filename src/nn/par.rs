@@ -116,6 +116,8 @@ mod pool {
         generation: AtomicU64,
         /// Workers still running the current job.
         remaining: AtomicUsize,
+        /// Workers that hold or wait for `slot` to sleep on `wake` (counted under `slot`).
+        sleepers: AtomicUsize,
         /// A worker's job panicked.
         panicked: AtomicUsize,
         workers: Mutex<usize>,
@@ -134,6 +136,7 @@ mod pool {
             wake: Condvar::new(),
             generation: AtomicU64::new(0),
             remaining: AtomicUsize::new(0),
+            sleepers: AtomicUsize::new(0),
             panicked: AtomicUsize::new(0),
             workers: Mutex::new(0),
         })
@@ -169,6 +172,12 @@ mod pool {
             let mut slot = sh.slot.lock().unwrap();
             *slot = (Some(ptr), threads);
             sh.generation.fetch_add(1, Ordering::SeqCst);
+        }
+        // Outside the lock (a spinning worker that saw the new generation takes the lock at
+        // once), and only for sleeping workers: a wake-up is a system call. A worker counts
+        // itself in `sleepers` under the lock before it checks the generation, so one that
+        // is asleep, or about to sleep on the old generation, is counted here.
+        if sh.sleepers.load(Ordering::SeqCst) > 0 {
             sh.wake.notify_all();
         }
         // The workers use `job` until `remaining` is 0: wait for that even if ours panics.
@@ -202,9 +211,11 @@ mod pool {
             }
             let (job, threads) = {
                 let mut slot = sh.slot.lock().unwrap();
+                sh.sleepers.fetch_add(1, Ordering::SeqCst);
                 while sh.generation.load(Ordering::Acquire) == seen {
                     slot = sh.wake.wait(slot).unwrap();
                 }
+                sh.sleepers.fetch_sub(1, Ordering::SeqCst);
                 seen = sh.generation.load(Ordering::Acquire);
                 *slot
             };
