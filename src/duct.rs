@@ -425,6 +425,20 @@ thread_local! {
     static SCRATCH: std::cell::RefCell<BuildScratch> = std::cell::RefCell::new(BuildScratch::default());
 }
 
+/// The running minimum and maximum of [`Duct::probe_lanes`], one set per lane.
+struct ProbeLanes {
+    /// Smallest squared centerline distance.
+    best: F4,
+    /// Its position along its segment, m.
+    bt: F4,
+    /// Its segment index (exact in f64).
+    bi: F4,
+    /// Largest slab term.
+    sd: F4,
+    /// `p` lies in some prism.
+    inside: M4,
+}
+
 /// A convex polytope for the separating-axis test: 8 vertices, 4 face-normal directions, 5 edge
 /// directions.
 struct Poly {
@@ -959,30 +973,17 @@ impl Duct {
         let pv = V3::splat(p);
         let (inf, ninf, zero) = (sp(f64::INFINITY), sp(f64::NEG_INFINITY), sp(0.0));
         let (half, ext) = (sp(self.half), sp(self.ext));
-        let mut best = inf;
-        let mut bt = zero;
-        // Segment indices as f64 (exact): the winners'.
-        let mut bi = zero;
-        let mut sd = ninf;
-        let mut inside = M4::from_bools([false; LANES]);
+        let mut acc = ProbeLanes {
+            best: inf,
+            bt: zero,
+            bi: zero,
+            sd: ninf,
+            inside: M4::from_bools([false; LANES]),
+        };
         // Indices as f64 through u32 (one conversion instruction; n ≤ 64).
         let (zero_i, last_i, n_f) = (zero, sp((n - 1) as u32 as f64), sp(n as u32 as f64));
-        let order = std::iter::once(first).chain((0..self.lanes.len()).filter(|&b| b != first));
-        for (visited, b) in order.enumerate() {
+        let visit = |acc: &mut ProbeLanes, b: usize| {
             let g = &self.lanes[b];
-            if visited > 0 {
-                // Skip a block whose sphere is clear of `p` by more than the closest point
-                // found so far (so none of its segments can be closer, ties included) while
-                // `p` is inside the free space (so its slab terms, all < 0, cannot be the
-                // largest, and `p` is in none of its prisms).
-                let sd_now = fmax(fmax(sd.0[0], sd.0[1]), fmax(sd.0[2], sd.0[3]));
-                let best_now = fmin(fmin(best.0[0], best.0[1]), fmin(best.0[2], best.0[3]));
-                let [cx, cy, cz, rb] = g.bound;
-                let clear = (p - Vec3::new(cx, cy, cz)).norm() - rb - BOUND_SLACK_M;
-                if sd_now > 0.0 && clear > 0.0 && clear * clear > best_now {
-                    continue;
-                }
-            }
             let idx = F4([0.0, 1.0, 2.0, 3.0]) + sp((LANES * b) as u32 as f64);
             let valid = idx.lt(n_f);
             let first = idx.le(zero_i);
@@ -993,10 +994,10 @@ impl Duct {
             let q = r - g.d.scale(t);
             let d2 = F4::select(valid, q.norm2(), inf);
             // Equal distances: the lower index (blocks may come in any order).
-            let better = d2.lt(best).or(d2.le(best).and(idx.lt(bi)));
-            best = F4::select(better, d2, best);
-            bt = F4::select(better, t, bt);
-            bi = F4::select(better, idx, bi);
+            let better = d2.lt(acc.best).or(d2.le(acc.best).and(idx.lt(acc.bi)));
+            acc.best = F4::select(better, d2, acc.best);
+            acc.bt = F4::select(better, t, acc.bt);
+            acc.bi = F4::select(better, idx, acc.bi);
             // slab_term
             let (ext_in, ext_out) = (F4::select(first, ext, zero), F4::select(last, ext, zero));
             let (cap_in, cap_out) = (F4::select(first, ext, inf), F4::select(last, ext, inf));
@@ -1008,9 +1009,37 @@ impl Duct {
             let lat = lat0.fmin(f_in + cap_in).fmin(cap_out - f_out);
             let in_slab = (f_in + ext_in).ge(zero).and(f_out.le(ext_out));
             let inside_i = lat0.ge(zero).and(f_in.ge(zero)).and(f_out.le(zero));
-            sd = sd.fmax(F4::select(in_slab, lat, ninf));
-            inside = inside.or(inside_i);
+            acc.sd = acc.sd.fmax(F4::select(in_slab, lat, ninf));
+            acc.inside = acc.inside.or(inside_i);
+        };
+        // The hinted block first, then the others in order.
+        visit(&mut acc, first);
+        for b in 0..self.lanes.len() {
+            if b == first {
+                continue;
+            }
+            // Skip a block whose sphere is clear of `p` by more than the closest point found
+            // so far (so none of its segments can be closer, ties included) while `p` is
+            // inside the free space (so its slab terms, all < 0, cannot be the largest, and
+            // `p` is in none of its prisms).
+            let sd = &acc.sd.0;
+            let sd_now = fmax(fmax(sd[0], sd[1]), fmax(sd[2], sd[3]));
+            let best = &acc.best.0;
+            let best_now = fmin(fmin(best[0], best[1]), fmin(best[2], best[3]));
+            let [cx, cy, cz, rb] = self.lanes[b].bound;
+            let clear = (p - Vec3::new(cx, cy, cz)).norm() - rb - BOUND_SLACK_M;
+            if sd_now > 0.0 && clear > 0.0 && clear * clear > best_now {
+                continue;
+            }
+            visit(&mut acc, b);
         }
+        let ProbeLanes {
+            best,
+            bt,
+            bi,
+            sd,
+            inside,
+        } = acc;
         // The first of the smallest: lanes hold disjoint index sets, each its own first.
         let mut k_best = 0;
         for k in 1..LANES {
