@@ -173,12 +173,15 @@ struct GeomLanes {
     m_in0: [f64; 3],
     s: V3,
     d: V3,
-    u: V3,
-    w: V3,
     m_out: V3,
     c_out: F4,
     len: F4,
     arc0: F4,
+    /// The cross-section axes, last: a planar duct derives them (`w = n`, `u = n × d`, the
+    /// generator's formulas; [`Duct::axes`]) and never writes nor reads these lines, so a
+    /// step touches [`PROBE_PLANAR_BYTES`] of the block.
+    u: V3,
+    w: V3,
 }
 
 impl GeomLanes {
@@ -207,18 +210,18 @@ impl GeomLanes {
             m_in0: [f64::NAN; 3],
             s: nan3,
             d: nan3,
-            u: nan3,
-            w: nan3,
             m_out: nan3,
             c_out: nan,
             len: nan,
             arc0: nan,
+            u: nan3,
+            w: nan3,
         }
     };
 
     /// Sets every lane to `geom[4 b .. 4 b + 4]`, NaN past the last segment (`bound` is
-    /// left alone): a block built in place, not copied.
-    fn fill(&mut self, geom: &[Geom], b: usize) {
+    /// left alone, and `u`, `w` too unless `axes`): a block built in place, not copied.
+    fn fill(&mut self, geom: &[Geom], b: usize, axes: bool) {
         let segs = &geom[LANES * b..(LANES * (b + 1)).min(geom.len())];
         let m0 = segs.first().expect("a block has a segment").m_in;
         self.m_in0 = [m0.x, m0.y, m0.z];
@@ -236,8 +239,10 @@ impl GeomLanes {
             let x = |f: fn(&Geom) -> f64| g.map_or(f64::NAN, f);
             set(&mut self.s, k, v(|g| g.s));
             set(&mut self.d, k, v(|g| g.d));
-            set(&mut self.u, k, v(|g| g.u));
-            set(&mut self.w, k, v(|g| g.w));
+            if axes {
+                set(&mut self.u, k, v(|g| g.u));
+                set(&mut self.w, k, v(|g| g.w));
+            }
             set(&mut self.m_out, k, v(|g| g.m_out));
             self.c_out.0[k] = x(|g| g.c_out);
             self.len.0[k] = x(|g| g.len);
@@ -249,6 +254,12 @@ impl GeomLanes {
 /// Bytes of one block of four segments in the probe data ([`Duct::query_data`] is a whole
 /// number of them).
 pub(crate) const PROBE_BLOCK_BYTES: usize = std::mem::size_of::<GeomLanes>();
+
+/// The bytes of a block a step reads in a planar duct (all but the stored axes; a whole
+/// number of cache lines).
+pub(crate) const PROBE_PLANAR_BYTES: usize = std::mem::offset_of!(GeomLanes, u);
+const _: () =
+    assert!(PROBE_PLANAR_BYTES.is_multiple_of(64) && PROBE_PLANAR_BYTES < PROBE_BLOCK_BYTES);
 
 /// Precomputed per-segment data of the hot queries (all unit normals point "forward").
 #[derive(Clone, Copy, Debug)]
@@ -360,6 +371,9 @@ pub struct Duct {
     ext: f64,
     /// Number of segments.
     nseg: usize,
+    /// The unit plane normal `n` of a planar duct (`axis = "plane"`), whose cross-section
+    /// axes are derived, not stored ([`Duct::axes`]); `None` for `axis = "random"`.
+    plane: Option<Vec3>,
     /// The per-segment query data four segments a block, in lanes: all a step reads
     /// ([`Duct::query_data`]), and with `turns` all the duct stores.
     lanes: Vec<GeomLanes>,
@@ -380,6 +394,7 @@ impl Clone for Duct {
             half: self.half,
             ext: self.ext,
             nseg: self.nseg,
+            plane: self.plane,
             lanes: self.lanes.clone(),
             turns: self.turns.clone(),
             redraws: self.redraws,
@@ -457,6 +472,7 @@ impl Duct {
             half: 0.0,
             ext: 0.0,
             nseg: 0,
+            plane: None,
             lanes: Vec::new(),
             turns: Vec::new(),
             redraws: 0,
@@ -481,6 +497,10 @@ impl Duct {
             )));
         }
         let n = n.normalize();
+        self.plane = match spec.axis {
+            TurnAxis::Plane => Some(n),
+            TurnAxis::Random => None,
+        };
         let d0 = Vec3::from_array(spec.initial_direction);
         let d0 = d0 - n * d0.dot(n);
         if !d0.is_finite() || d0.norm2() <= 1e-18 {
@@ -691,8 +711,9 @@ impl Duct {
         }
         // Every field of every block is set below (the old duct's blocks are overwritten).
         duct.lanes.resize(nb, GeomLanes::EMPTY);
+        let axes = duct.plane.is_none();
         for ((b, &rb), g) in reach4.iter().enumerate().zip(duct.lanes.iter_mut()) {
-            g.fill(geom, b);
+            g.fill(geom, b, axes);
             // Segment i's slab region within the cross-section lies within `wall_reach[i]`
             // (+ E at an open end) of its centerline segment (see (b)), so within
             // that much of the farther segment end from any centre.
@@ -766,8 +787,8 @@ impl Duct {
                     Geom {
                         s: g.s.lane(k),
                         d: g.d.lane(k),
-                        u: g.u.lane(k),
-                        w: g.w.lane(k),
+                        u: self.axes(g).0.lane(k),
+                        w: self.axes(g).1.lane(k),
                         m_in,
                         m_out: g.m_out.lane(k),
                         c_out: g.c_out.0[k],
@@ -798,7 +819,28 @@ impl Duct {
     #[inline]
     pub fn frame(&self, i: usize) -> (Vec3, Vec3, Vec3, Vec3) {
         let (g, k) = self.lane_of(i);
-        (g.s.lane(k), g.d.lane(k), g.u.lane(k), g.w.lane(k))
+        let (u, w) = self.axes(g);
+        (g.s.lane(k), g.d.lane(k), u.lane(k), w.lane(k))
+    }
+
+    /// Segment `i`'s unit direction (its frame's second member).
+    #[inline]
+    pub fn direction(&self, i: usize) -> Vec3 {
+        let (g, k) = self.lane_of(i);
+        g.d.lane(k)
+    }
+
+    /// The cross-section axes `(u, w)` of block `g`: stored, or for a planar duct the
+    /// generator's `w = n`, `u = n × d` (the same bits).
+    #[inline(always)]
+    fn axes(&self, g: &GeomLanes) -> (V3, V3) {
+        match self.plane {
+            Some(n) => {
+                let w = V3::splat(n);
+                (w.cross(g.d), w)
+            }
+            None => (g.u, g.w),
+        }
     }
 
     /// Waypoint `i` (`waypoints()[i]`, from the step-query data).
@@ -831,12 +873,13 @@ impl Duct {
     pub fn segment(&self, i: usize) -> Segment {
         let (g, k) = self.lane_of(i);
         let (start, dir, len) = (g.s.lane(k), g.d.lane(k), g.len.0[k]);
+        let (u, w) = self.axes(g);
         Segment {
             start,
             end: start + dir * len,
             dir,
-            u: g.u.lane(k),
-            w: g.w.lane(k),
+            u: u.lane(k),
+            w: w.lane(k),
             length_m: len,
             turn_rad: self.turns[i],
             arc_start_m: g.arc0.0[k],
@@ -959,7 +1002,15 @@ impl Duct {
         const MODERATE_M: f64 = 1e100;
         if p.x.abs() < MODERATE_M && p.y.abs() < MODERATE_M && p.z.abs() < MODERATE_M {
             let b = segment / LANES;
-            self.probe_lanes(p, if b < self.lanes.len() { b } else { 0 })
+            let first = if b < self.lanes.len() { b } else { 0 };
+            // One copy of the loop per way to get the axes (no per-block choice).
+            match self.plane {
+                Some(n) => {
+                    let w = V3::splat(n);
+                    self.probe_lanes(p, first, |g| (w.cross(g.d), w))
+                }
+                None => self.probe_lanes(p, first, |g| (g.u, g.w)),
+            }
         } else {
             self.probe_seq(p)
         }
@@ -967,7 +1018,7 @@ impl Duct {
 
     /// [`probe`](Self::probe), four segments at a time.
     #[inline(always)]
-    fn probe_lanes(&self, p: Vec3, first: usize) -> Probe {
+    fn probe_lanes(&self, p: Vec3, first: usize, axes: impl Fn(&GeomLanes) -> (V3, V3)) -> Probe {
         let n = self.nseg;
         let sp = F4::splat;
         let pv = V3::splat(p);
@@ -1001,8 +1052,9 @@ impl Duct {
             // slab_term
             let (ext_in, ext_out) = (F4::select(first, ext, zero), F4::select(last, ext, zero));
             let (cap_in, cap_out) = (F4::select(first, ext, inf), F4::select(last, ext, inf));
-            let a = r.dot(g.u).abs();
-            let bb = r.dot(g.w).abs();
+            let (gu, gw) = axes(g);
+            let a = r.dot(gu).abs();
+            let bb = r.dot(gw).abs();
             let f_in = r.dot(g.m_in());
             let f_out = r.dot(g.m_out) - g.c_out;
             let lat0 = half - a.fmax(bb);

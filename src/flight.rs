@@ -162,6 +162,9 @@ pub struct DuctFlight {
     dt: f64,
     /// `shape.bounding_radius()` (the sphere test's radius), m.
     bounding_radius: f64,
+    /// The spec's ducts are planar: a step reads fewer lines of a probe block (a planar duct
+    /// derives its cross-section axes).
+    planar: bool,
 }
 
 impl DuctFlight {
@@ -184,6 +187,7 @@ impl DuctFlight {
                 length_m: spec.vehicle.collision_length_m,
             }
             .bounding_radius(),
+            planar: spec.duct.axis == crate::duct::TurnAxis::Plane,
         }
     }
 
@@ -358,7 +362,7 @@ impl DuctFlight {
             let ducts: [&Arc<Duct>; LANES] = std::array::from_fn(|k| self.duct(&st[k]));
             let seg_i: [usize; LANES] =
                 std::array::from_fn(|k| (st[k].target as usize).min(ducts[k].num_segments() - 1));
-            let seg_dir = V3::gather(std::array::from_fn(|k| ducts[k].frame(seg_i[k]).1));
+            let seg_dir = V3::gather(std::array::from_fn(|k| ducts[k].direction(seg_i[k])));
             let wp = V3::gather(std::array::from_fn(|k| ducts[k].waypoint(seg_i[k])));
             (seg_i, seg_dir, wp)
         };
@@ -685,10 +689,18 @@ impl Env for DuctFlight {
                 } else {
                     (len / block).saturating_sub(1)
                 };
-                // A whole block (blocks are line-aligned): a fixed count of lines.
+                // The lines of the block a step reads (blocks are line-aligned): a fixed count
+                // either way, so the loop unrolls.
                 let at = addr + b * block;
-                for line in 0..block / 64 {
-                    crate::duct::prefetch_line((at + 64 * line) as *const u8);
+                let lines = |n: usize| {
+                    for line in 0..n {
+                        crate::duct::prefetch_line((at + 64 * line) as *const u8);
+                    }
+                };
+                if self.planar {
+                    lines(crate::duct::PROBE_PLANAR_BYTES / 64);
+                } else {
+                    lines(block / 64);
                 }
             }
             // No hint: the header first, then through it.
