@@ -454,6 +454,42 @@ struct ProbeLanes {
     inside: M4,
 }
 
+/// Why an attempt was rejected (worded by `Display` only when every attempt failed).
+#[derive(Debug)]
+enum Reject {
+    /// (a): centerlines of segments `i` and `j` are `dist` apart, less than `min_sep`.
+    Separation {
+        i: usize,
+        j: usize,
+        dist: f64,
+        min_sep: f64,
+    },
+    /// (b): segment `i` is too short for its mitred joints.
+    Short { i: usize },
+    /// (c): segment `i`'s free space touches segment `j`'s walls.
+    Touch { i: usize, j: usize },
+}
+
+impl std::fmt::Display for Reject {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match *self {
+            Reject::Separation {
+                i,
+                j,
+                dist,
+                min_sep,
+            } => write!(
+                f,
+                "segments {i} and {j} are {dist:.4} m apart (< {min_sep} m)"
+            ),
+            Reject::Short { i } => write!(f, "segment {i} is too short for its mitred joints"),
+            Reject::Touch { i, j } => {
+                write!(f, "segment {i}'s free space touches segment {j}'s walls")
+            }
+        }
+    }
+}
+
 /// A convex polytope for the separating-axis test: 8 vertices, 4 face-normal directions, 5 edge
 /// directions.
 struct Poly {
@@ -511,16 +547,18 @@ impl Duct {
         }
         let d0 = d0.normalize();
         let attempts = 1 + spec.max_redraws as u64;
-        let mut last = String::new();
+        let mut last = None;
         SCRATCH.with(|sc| {
             let sc = &mut *sc.borrow_mut();
             for attempt in 0..attempts {
                 draw(spec, rng, n, d0, &mut sc.segments);
                 match self.build_with(sc, spec.side_m, attempt as u32, spec.separation_factor) {
                     Ok(()) => return Ok(()),
-                    Err(why) => last = why,
+                    Err(why) => last = Some(why),
                 }
             }
+            // Worded only now: most rejected attempts are followed by an accepted one.
+            let last = last.map_or_else(String::new, |r| r.to_string());
             Err(GenerateError::NoValidDuct { attempts, last })
         })
     }
@@ -541,7 +579,7 @@ impl Duct {
         side_m: f64,
         redraws: u32,
         sep_factor: f64,
-    ) -> Result<(), String> {
+    ) -> Result<(), Reject> {
         let segments = &sc.segments;
         let nseg = segments.len();
         let half = 0.5 * side_m;
@@ -599,9 +637,12 @@ impl Duct {
                     let (a, b) = (&segments[i], &segments[j]);
                     let dist = segment_distance(a.start, a.end, b.start, b.end);
                     if dist < min_sep {
-                        return Err(format!(
-                            "segments {i} and {j} are {dist:.4} m apart (< {min_sep} m)"
-                        ));
+                        return Err(Reject::Separation {
+                            i,
+                            j,
+                            dist,
+                            min_sep,
+                        });
                     }
                 }
             }
@@ -656,7 +697,7 @@ impl Duct {
             let gap = (vout - vin).dot(V3::splat(seg.dir));
             // `!(gap > 0)`: also rejects a NaN gap.
             if !gap.gt(F4::splat(0.0)).all() {
-                return Err(format!("segment {i} is too short for its mitred joints"));
+                return Err(Reject::Short { i });
             }
             let x = excess.0.iter().fold(0.0, |m, &e| fmax(m, e));
             let r = (2.0 * outer * outer + x * x).sqrt();
@@ -702,9 +743,7 @@ impl Duct {
                     let sp = solid[j]
                         .get_or_insert_with(|| poly_of(&geom[j], corners[j].0, corners[j].1));
                     if !sat_separated(fp, sp) {
-                        return Err(format!(
-                            "segment {i}'s free space touches segment {j}'s walls"
-                        ));
+                        return Err(Reject::Touch { i, j });
                     }
                 }
             }

@@ -221,11 +221,7 @@ impl DuctFlight {
     /// The start state in duct `duct` for `key`: at rest on the centerline `start_offset_m`
     /// into segment 1, facing along it, level, rotors at hover.
     pub fn start_state(&self, key: EpisodeKey, duct: Arc<Duct>) -> FlightState {
-        let s0 = duct.segment(0);
-        let p = s0.start + s0.dir * self.spec.env.start_offset_m.min(s0.length_m);
-        let yaw = libm::atan2(s0.dir.y, s0.dir.x);
-        let mut d = DynState::at_rest(p, &self.spec.vehicle);
-        d.q = Quat::from_axis_angle(Vec3::Z, yaw);
+        let dynamics = self.start_dynamics(&duct);
         let (p, n) = duct.query_data();
         let cell = DuctCell {
             duct: OnceLock::new(),
@@ -234,12 +230,22 @@ impl DuctFlight {
         let _ = cell.duct.set(duct);
         FlightState {
             key,
-            dynamics: d,
+            dynamics,
             target: 0,
             steps: 0,
             prev_action: [0.0; ACT_DIM],
             duct: cell,
         }
+    }
+
+    /// The vehicle of [`start_state`](Self::start_state).
+    fn start_dynamics(&self, duct: &Duct) -> DynState {
+        let s0 = duct.segment(0);
+        let p = s0.start + s0.dir * self.spec.env.start_offset_m.min(s0.length_m);
+        let yaw = libm::atan2(s0.dir.y, s0.dir.x);
+        let mut d = DynState::at_rest(p, &self.spec.vehicle);
+        d.q = Quat::from_axis_angle(Vec3::Z, yaw);
+        d
     }
 
     /// The current target waypoint of `s` (the last one once finished).
@@ -610,16 +616,22 @@ impl Env for DuctFlight {
 
     fn reset_into(&self, key: &EpisodeKey, s: &mut FlightState) {
         // The old duct, when no one else holds it, is redrawn in place (`Duct::regenerate`:
-        // the same duct as `duct_for`, no allocation).
-        let mut old = s.duct.duct.take();
-        let Some(duct) = old.as_mut().and_then(Arc::get_mut) else {
+        // the same duct as `duct_for`, no allocation), and the state restarted around it
+        // field by field: `start_state` of that duct.
+        let Some(duct) = s.duct.duct.get_mut().and_then(Arc::get_mut) else {
             *s = self.reset(key);
             return;
         };
         let mut rng = key.stream(Component::DuctGen, Component::EvalDuct);
         duct.regenerate(&self.spec.duct, &mut rng)
             .unwrap_or_else(|e| panic!("duct generation failed: {e}"));
-        *s = self.start_state(*key, old.expect("checked above"));
+        let (p, n) = duct.query_data();
+        s.dynamics = self.start_dynamics(duct);
+        s.duct.hint = (p as usize, n);
+        s.key = *key;
+        s.target = 0;
+        s.steps = 0;
+        s.prev_action = [0.0; ACT_DIM];
     }
 
     fn observe(&self, s: &FlightState, obs: &mut [f32]) {
