@@ -165,9 +165,10 @@ pub struct Segment {
 #[derive(Clone, Copy, Debug, Default)]
 #[repr(C, align(64))]
 struct GeomLanes {
-    /// A sphere `(centre x, y, z, radius)` holding each segment's slab region within the
-    /// cross-section (the prism, open ends extended by E): the probe skips a block by it.
-    bound: [f64; 4],
+    /// A sphere `(centre x, y, z, radius)` holding the slab regions of all the *other* blocks
+    /// (with two blocks: the other one's `bound`): a probe that tests this block first skips
+    /// the rest at once by it, from a line it reads anyway.
+    rest: [f64; 4],
     /// Lane 0's entry mitre normal; lane k > 0's is lane k − 1's exit normal (the generator
     /// computes both from the same two directions, the same bits), so it is not stored.
     m_in0: [f64; 3],
@@ -177,11 +178,15 @@ struct GeomLanes {
     c_out: F4,
     len: F4,
     arc0: F4,
-    /// The cross-section axes, last: a planar duct derives them (`w = n`, `u = n × d`, the
+    /// The cross-section axes: a planar duct derives them (`w = n`, `u = n × d`, the
     /// generator's formulas; [`Duct::axes`]) and never writes nor reads these lines, so a
     /// step touches [`PROBE_PLANAR_BYTES`] of the block.
     u: V3,
     w: V3,
+    /// A sphere `(centre x, y, z, radius)` holding each segment's slab region within the
+    /// cross-section (the prism, open ends extended by E): the probe skips this block by it
+    /// when `rest` did not skip all (more than two blocks only).
+    bound: [f64; 4],
 }
 
 impl GeomLanes {
@@ -206,7 +211,7 @@ impl GeomLanes {
             z: nan,
         };
         GeomLanes {
-            bound: [0.0; 4],
+            rest: [0.0; 4],
             m_in0: [f64::NAN; 3],
             s: nan3,
             d: nan3,
@@ -216,6 +221,7 @@ impl GeomLanes {
             arc0: nan,
             u: nan3,
             w: nan3,
+            bound: [0.0; 4],
         }
     };
 
@@ -255,11 +261,17 @@ impl GeomLanes {
 /// number of them).
 pub(crate) const PROBE_BLOCK_BYTES: usize = std::mem::size_of::<GeomLanes>();
 
-/// The bytes of a block a step reads in a planar duct (all but the stored axes; a whole
-/// number of cache lines).
+/// The bytes of a block a step reads in a planar duct (all but the stored axes and the
+/// block's own sphere; a whole number of cache lines).
 pub(crate) const PROBE_PLANAR_BYTES: usize = std::mem::offset_of!(GeomLanes, u);
-const _: () =
-    assert!(PROBE_PLANAR_BYTES.is_multiple_of(64) && PROBE_PLANAR_BYTES < PROBE_BLOCK_BYTES);
+/// The bytes of a block a step reads in a random-axis duct (all but the block's own sphere).
+pub(crate) const PROBE_AXES_BYTES: usize = std::mem::offset_of!(GeomLanes, bound);
+const _: () = assert!(
+    PROBE_PLANAR_BYTES.is_multiple_of(64)
+        && PROBE_AXES_BYTES.is_multiple_of(64)
+        && PROBE_PLANAR_BYTES < PROBE_AXES_BYTES
+        && PROBE_AXES_BYTES < PROBE_BLOCK_BYTES
+);
 
 /// Precomputed per-segment data of the hot queries (all unit normals point "forward").
 #[derive(Clone, Copy, Debug)]
@@ -776,6 +788,30 @@ impl Duct {
             let cc = c.lane(0);
             g.bound = [cc.x, cc.y, cc.z, r * (1.0 + 1e-12) + BOUND_SLACK_M];
         }
+        // Each block's `rest`: with two blocks the other's sphere; with more, one around the
+        // others' spheres (centred on the mean of their centres; the slack covers rounding).
+        let blocks = &mut duct.lanes;
+        let nbk = blocks.len();
+        for b in 0..nbk {
+            blocks[b].rest = match nbk {
+                1 => [0.0; 4],
+                2 => blocks[1 - b].bound,
+                _ => {
+                    let others = || (0..nbk).filter(move |&o| o != b);
+                    let at = |o: usize| {
+                        let [x, y, z, r] = blocks[o].bound;
+                        (Vec3::new(x, y, z), r)
+                    };
+                    let c =
+                        others().fold(Vec3::ZERO, |a, o| a + at(o).0) * (1.0 / (nbk - 1) as f64);
+                    let r = others().fold(0.0, |m: f64, o| {
+                        let (co, ro) = at(o);
+                        m.max((co - c).norm() + ro)
+                    });
+                    [c.x, c.y, c.z, r * (1.0 + 1e-12) + BOUND_SLACK_M]
+                }
+            };
+        }
         Ok(())
     }
 
@@ -1103,26 +1139,29 @@ impl Duct {
             acc.sd = acc.sd.fmax(F4::select(in_slab, lat, ninf));
             acc.inside = acc.inside.or(inside_i);
         };
-        // The hinted block first, then the others in order.
-        visit(&mut acc, first);
-        for b in 0..self.lanes.len() {
-            if b == first {
-                continue;
-            }
-            // Skip a block whose sphere is clear of `p` by more than the closest point found
-            // so far (so none of its segments can be closer, ties included) while `p` is
-            // inside the free space (so its slab terms, all < 0, cannot be the largest, and
-            // `p` is in none of its prisms).
+        // Skip segments whose sphere is clear of `p` by more than the closest point found so
+        // far (so none of them can be closer, ties included) while `p` is inside the free
+        // space (so their slab terms, all < 0, cannot be the largest, and `p` is in none of
+        // their prisms).
+        let clear_of = |acc: &ProbeLanes, [cx, cy, cz, rb]: [f64; 4]| {
             let sd = &acc.sd.0;
             let sd_now = fmax(fmax(sd[0], sd[1]), fmax(sd[2], sd[3]));
             let best = &acc.best.0;
             let best_now = fmin(fmin(best[0], best[1]), fmin(best[2], best[3]));
-            let [cx, cy, cz, rb] = self.lanes[b].bound;
             let clear = (p - Vec3::new(cx, cy, cz)).norm() - rb - BOUND_SLACK_M;
-            if sd_now > 0.0 && clear > 0.0 && clear * clear > best_now {
-                continue;
+            sd_now > 0.0 && clear > 0.0 && clear * clear > best_now
+        };
+        // The hinted block first; then, unless its `rest` clears them all, the others in
+        // order (with two blocks `rest` is the other's own sphere: no second test).
+        visit(&mut acc, first);
+        let nbk = self.lanes.len();
+        if nbk > 1 && !clear_of(&acc, self.lanes[first].rest) {
+            for b in 0..nbk {
+                if b == first || (nbk > 2 && clear_of(&acc, self.lanes[b].bound)) {
+                    continue;
+                }
+                visit(&mut acc, b);
             }
-            visit(&mut acc, b);
         }
         let ProbeLanes {
             best,

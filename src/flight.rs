@@ -712,7 +712,7 @@ impl Env for DuctFlight {
                 if self.planar {
                     lines(crate::duct::PROBE_PLANAR_BYTES / 64);
                 } else {
-                    lines(block / 64);
+                    lines(crate::duct::PROBE_AXES_BYTES / 64);
                 }
             }
             // No hint: the header first, then through it.
