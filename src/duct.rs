@@ -202,7 +202,7 @@ impl GeomLanes {
         }
     }
 
-    /// No segment: every lane NaN.
+    /// No segment: every lane NaN (the spheres zero).
     const EMPTY: GeomLanes = {
         let nan = F4([f64::NAN; LANES]);
         let nan3 = V3 {
@@ -225,8 +225,9 @@ impl GeomLanes {
         }
     };
 
-    /// Sets every lane to `geom[4 b .. 4 b + 4]`, NaN past the last segment (`bound` is
-    /// left alone, and `u`, `w` too unless `axes`): a block built in place, not copied.
+    /// Sets every lane to `geom[4 b .. 4 b + 4]`, NaN past the last segment (the spheres
+    /// `rest` and `bound` are left alone, and `u`, `w` too unless `axes`): a block built in
+    /// place, not copied.
     fn fill(&mut self, geom: &[Geom], b: usize, axes: bool) {
         let segs = &geom[LANES * b..(LANES * (b + 1)).min(geom.len())];
         let m0 = segs.first().expect("a block has a segment").m_in;
