@@ -911,10 +911,7 @@ impl Duct {
     #[inline(always)]
     fn axes(&self, g: &GeomLanes) -> (V3, V3) {
         match self.plane {
-            Some(n) => {
-                let w = V3::splat(n);
-                (w.cross(g.d), w)
-            }
+            Some(n) => planar_axes(V3::splat(n), g),
             None => (g.u, g.w),
         }
     }
@@ -1083,7 +1080,7 @@ impl Duct {
             match self.plane {
                 Some(n) => {
                     let w = V3::splat(n);
-                    self.probe_lanes(p, first, |g| (w.cross(g.d), w))
+                    self.probe_lanes(p, first, |g| planar_axes(w, g))
                 }
                 None => self.probe_lanes(p, first, |g| (g.u, g.w)),
             }
@@ -1411,6 +1408,13 @@ fn sphere_blocks(out: &mut Vec<(V3, F4)>, n: usize, f: impl Fn(usize) -> (Vec3, 
         }
         out.push((c, r));
     }
+}
+
+/// A planar block's cross-section axes `(u, w) = (n × d, n)` from the plane normal in lanes
+/// (`w`): the generator's formulas, so the same bits as the segments it drew.
+#[inline(always)]
+fn planar_axes(w: V3, g: &GeomLanes) -> (V3, V3) {
+    (w.cross(g.d), w)
 }
 
 /// The sum of the four lanes, `(x0 + x1) + (x2 + x3)`.

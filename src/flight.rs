@@ -221,31 +221,29 @@ impl DuctFlight {
     /// The start state in duct `duct` for `key`: at rest on the centerline `start_offset_m`
     /// into segment 1, facing along it, level, rotors at hover.
     pub fn start_state(&self, key: EpisodeKey, duct: Arc<Duct>) -> FlightState {
-        let dynamics = self.start_dynamics(&duct);
-        let (p, n) = duct.query_data();
-        let cell = DuctCell {
-            duct: OnceLock::new(),
-            hint: (p as usize, n),
-        };
+        let cell = DuctCell::default();
         let _ = cell.duct.set(duct);
-        FlightState {
-            key,
-            dynamics,
-            target: 0,
-            steps: 0,
-            prev_action: [0.0; ACT_DIM],
-            duct: cell,
-        }
+        self.start_in(key, cell)
     }
 
-    /// The vehicle of [`start_state`](Self::start_state).
-    fn start_dynamics(&self, duct: &Duct) -> DynState {
+    /// [`start_state`](Self::start_state) in the duct `cell` already holds.
+    fn start_in(&self, key: EpisodeKey, mut cell: DuctCell) -> FlightState {
+        let duct = cell.duct.get().expect("the cell holds the episode's duct");
         let s0 = duct.segment(0);
         let p = s0.start + s0.dir * self.spec.env.start_offset_m.min(s0.length_m);
         let yaw = libm::atan2(s0.dir.y, s0.dir.x);
         let mut d = DynState::at_rest(p, &self.spec.vehicle);
         d.q = Quat::from_axis_angle(Vec3::Z, yaw);
-        d
+        let (addr, len) = duct.query_data();
+        cell.hint = (addr as usize, len);
+        FlightState {
+            key,
+            dynamics: d,
+            target: 0,
+            steps: 0,
+            prev_action: [0.0; ACT_DIM],
+            duct: cell,
+        }
     }
 
     /// The current target waypoint of `s` (the last one once finished).
@@ -616,8 +614,8 @@ impl Env for DuctFlight {
 
     fn reset_into(&self, key: &EpisodeKey, s: &mut FlightState) {
         // The old duct, when no one else holds it, is redrawn in place (`Duct::regenerate`:
-        // the same duct as `duct_for`, no allocation), and the state restarted around it
-        // field by field: `start_state` of that duct.
+        // the same duct as `duct_for`, no allocation), and the state restarted in its cell
+        // (no second initialisation of the cell's `OnceLock`).
         let Some(duct) = s.duct.duct.get_mut().and_then(Arc::get_mut) else {
             *s = self.reset(key);
             return;
@@ -625,13 +623,7 @@ impl Env for DuctFlight {
         let mut rng = key.stream(Component::DuctGen, Component::EvalDuct);
         duct.regenerate(&self.spec.duct, &mut rng)
             .unwrap_or_else(|e| panic!("duct generation failed: {e}"));
-        let (p, n) = duct.query_data();
-        s.dynamics = self.start_dynamics(duct);
-        s.duct.hint = (p as usize, n);
-        s.key = *key;
-        s.target = 0;
-        s.steps = 0;
-        s.prev_action = [0.0; ACT_DIM];
+        *s = self.start_in(*key, std::mem::take(&mut s.duct));
     }
 
     fn observe(&self, s: &FlightState, obs: &mut [f32]) {
