@@ -1,5 +1,5 @@
-//! Dynamics steps per second on one core, per integrator (issue 3; the learning-to-fly C++
-//! reference does ~3.3 M steps/s per core). Each iteration replays 1000 control steps of a
+//! Dynamics steps per second on one core, per integrator (`genesis` is the default; the
+//! learning-to-fly C++ reference does ~3.3 M steps/s per core). Each iteration replays 1000 control steps of a
 //! fixed small-action sequence from hover (dt 0.01 s, 2 substeps); throughput is in steps.
 //! `flying`: the differential part of the actions flips sign every step, so body rates stay
 //! at a few rad/s as under a stabilising policy (exp map by its series). `tumbling`: i.i.d.
@@ -45,36 +45,26 @@ fn bench(c: &mut Criterion) {
     ];
     let mut g = c.benchmark_group("dynamics_step");
     g.throughput(Throughput::Elements(STEPS as u64));
-    let rk4 = DynamicsSpec {
-        integrator: Integrator::Rk4,
+    let with = |integrator: Integrator| DynamicsSpec {
+        integrator,
         ..DynamicsSpec::default()
     };
+    let effects = |integrator: Integrator| DynamicsSpec {
+        motor_lag: true,
+        drag: true,
+        wall_effect: true,
+        ..with(integrator)
+    };
     let cases = [
-        ("euler", DynamicsSpec::default(), &flying),
-        ("rk4", rk4.clone(), &flying),
-        ("euler_tumbling", DynamicsSpec::default(), &tumbling),
-        ("rk4_tumbling", rk4, &tumbling),
-        (
-            "euler_all_effects",
-            DynamicsSpec {
-                motor_lag: true,
-                drag: true,
-                wall_effect: true,
-                ..DynamicsSpec::default()
-            },
-            &flying,
-        ),
-        (
-            "rk4_all_effects",
-            DynamicsSpec {
-                integrator: Integrator::Rk4,
-                motor_lag: true,
-                drag: true,
-                wall_effect: true,
-                ..DynamicsSpec::default()
-            },
-            &flying,
-        ),
+        ("genesis", with(Integrator::Genesis), &flying),
+        ("euler", with(Integrator::Euler), &flying),
+        ("rk4", with(Integrator::Rk4), &flying),
+        ("genesis_tumbling", with(Integrator::Genesis), &tumbling),
+        ("euler_tumbling", with(Integrator::Euler), &tumbling),
+        ("rk4_tumbling", with(Integrator::Rk4), &tumbling),
+        ("genesis_all_effects", effects(Integrator::Genesis), &flying),
+        ("euler_all_effects", effects(Integrator::Euler), &flying),
+        ("rk4_all_effects", effects(Integrator::Rk4), &flying),
     ];
     for (name, spec, acts) in cases {
         let m = Model::new(&p, &spec);

@@ -4,21 +4,37 @@
 //! up; body x forward, z up (thrust axis); the quaternion (w first) rotates body-frame vectors
 //! into the world frame; angular velocity is in the body frame.
 //!
-//! Model (per substep, rotor command held over the control step as Genesis' zero-order hold):
+//! Model (rotor command held over the control step, as Genesis' zero-order hold):
 //! - rotor i thrust `f_i = kf·ω_i²·(1 + wall_i)` along body z at `r_i`; yaw torque
 //!   `km·ω_i²·spin_i` about body z (Genesis `kernel_set_drone_rpm`);
 //! - body torque `τ = Σ r_i × (0, 0, f_i) + (0, 0, Σ km·ω_i²·spin_i)`;
-//! - `v̇ = (R·(0, 0, Σf_i) + drag)/m − g·ẑ`, `ω̇ = J⁻¹(τ − ω × Jω)`, `q̇ = ½ q ⊗ (0, ω)`;
+//! - `v̇ = (R·(0, 0, Σf_i) + drag)/m − g·ẑ`, `ω̇ = J⁻¹(τ − c·ω − ω × Jω)` with the angular
+//!   damping `c` (Genesis `morphs.Drone`'s default, 2.7e-7 N·m·s/rad), `q̇ = ½ q ⊗ (0, ω)`;
 //! - optional first-order motor lag `ω̇_i = (cmd_i − ω_i)/T`, linear drag and the wall effect
 //!   (see [`Model::wrench`]).
 //!
-//! Integrators ([`Integrator`]): semi-implicit Euler as Genesis' free joint (v and ω first, then
-//! p with the new v, then `q ← q ⊗ exp(ω·h)` with the new body rates), or classic RK4 on the
-//! whole state. Either way the quaternion is renormalised after every substep.
+//! Integrators ([`Integrator`]):
+//! - `genesis` (default): Genesis' free-body update under its default integrator
+//!   (`approximate_implicitfast`), which this model reproduces to ≤ 1e-5 m and ≤ 1e-3° over 3 s
+//!   against Genesis run in f64 (the fixtures under `tests/fixtures/genesis/`). The wrench is
+//!   computed once per control step, at the state when the rpm are set, and held **in the world
+//!   frame** over the substeps (`set_propellers_rpm` stores a world-frame force and torque about
+//!   the centre of mass); each substep then takes the damping implicitly and the gyroscopic term
+//!   at the old rate, `(J + c·h)·(ω' − ω)/h = τ − c·ω − ω × Jω` (Genesis adds `c·h` to the mass
+//!   matrix's diagonal and `−c·ω` to the passive force), `v' = v + h·F/m`, `p' = p + h·v'`, and
+//!   turns the attitude by the midpoint rate, `q' = q ⊗ exp(h·(ω + ω')/2)`.
+//! - `euler`: semi-implicit Euler with the rotor wrench re-evaluated in the body frame on every
+//!   substep (v and ω first, then p with the new v, then `q ← q ⊗ exp(ω'·h)` with the new body
+//!   rates; damping explicit), as Genesis' `integrator=Euler` free joint but without the
+//!   world-frame hold.
+//! - `rk4`: classic RK4 on the whole state over each substep (learning-to-fly), the wrench
+//!   re-evaluated at every stage.
+//!
+//! The quaternion is renormalised after every substep.
 //!
 //! Determinism: f64 throughout, no `mul_add`, transcendentals only via `libm`; the hot path has
-//! no allocation. Explicit Euler treats the gyroscopic term explicitly (as Genesis and
-//! gym-pybullet-drones' `DYN`): it is stable while `h·|ω|·|I_z − I_x|/I_x` stays well below 1
+//! no allocation. The gyroscopic term is explicit in `genesis` and `euler` (as Genesis and
+//! gym-pybullet-drones' `DYN`): stable while `h·|ω|·|I_z − I_x|/I_x` stays well below 1
 //! (|ω| ≲ 300 rad/s for the CF2X at h = 5 ms), far beyond what a flying Crazyflie reaches.
 
 // Per-rotor loops index several parallel [_; 4] arrays; `for i in 0..4` is the clearest form.
@@ -49,6 +65,9 @@ pub struct QuadrotorParams {
     pub gravity_m_s2: f64,
     /// Hover speed ω_hover, rpm (14468.43 = √(m·9.8/(4kf)), as Genesis' example).
     pub hover_rpm: f64,
+    /// Angular damping on each body rate, torque `−c·ω`, N·m·s/rad (default 2.7e-7: Genesis
+    /// `morphs.Drone`, `default_base_ang_damping_scale` 1e-5 × the mass; 0 switches it off).
+    pub angular_damping_n_m_s_rad: f64,
     /// Collision cylinder radius, m (URDF 0.06).
     pub collision_radius_m: f64,
     /// Collision cylinder length, m (URDF 0.025).
@@ -78,6 +97,7 @@ impl QuadrotorParams {
             spin: [-1.0, 1.0, -1.0, 1.0],
             gravity_m_s2: 9.81,
             hover_rpm: 14468.429183500699,
+            angular_damping_n_m_s_rad: 2.7e-7,
             collision_radius_m: 0.06,
             collision_length_m: 0.025,
         }
@@ -101,6 +121,11 @@ impl QuadrotorParams {
         }
         v.non_negative(&format!("{at}.gravity_m_s2"), self.gravity_m_s2, "m/s²");
         v.positive(&format!("{at}.hover_rpm"), self.hover_rpm, "rpm");
+        v.non_negative(
+            &format!("{at}.angular_damping_n_m_s_rad"),
+            self.angular_damping_n_m_s_rad,
+            "N·m·s/rad",
+        );
         v.positive(
             &format!("{at}.collision_radius_m"),
             self.collision_radius_m,
@@ -114,14 +139,19 @@ impl QuadrotorParams {
     }
 }
 
-/// The integrator.
+/// The integrator (`[dynamics] integrator`; see the module doc for each update).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Integrator {
-    /// Semi-implicit Euler with substeps, as Genesis (default).
+    /// `"genesis"` (default): Genesis 1.4.5's default free-body update
+    /// (`approximate_implicitfast`): world-frame wrench hold over the substeps, semi-implicit
+    /// translation, implicit damping, attitude by the midpoint of the old and new body rates.
     #[default]
+    Genesis,
+    /// `"euler"`: semi-implicit Euler with the wrench re-evaluated in the body frame on each
+    /// substep and the attitude turned by the new body rate.
     Euler,
-    /// Classic fourth-order Runge–Kutta over each substep.
+    /// `"rk4"`: classic fourth-order Runge–Kutta over each substep (learning-to-fly).
     Rk4,
 }
 
@@ -133,7 +163,7 @@ pub struct DynamicsSpec {
     pub dt_s: f64,
     /// Physics substeps per control step, rotor forces held (default 2).
     pub substeps: u32,
-    /// `"euler"` (default) or `"rk4"`.
+    /// `"genesis"` (default), `"euler"` or `"rk4"` (see [`Integrator`]).
     pub integrator: Integrator,
     /// Action map gain: ω = (1 + gain·a)·ω_hover (default 0.8; paper Eq. 3).
     pub action_gain: f64,
@@ -160,7 +190,7 @@ impl Default for DynamicsSpec {
         DynamicsSpec {
             dt_s: 0.01,
             substeps: 2,
-            integrator: Integrator::Euler,
+            integrator: Integrator::Genesis,
             action_gain: 0.8,
             motor_lag: false,
             motor_time_constant_s: 0.15,
@@ -175,6 +205,35 @@ impl Default for DynamicsSpec {
 }
 
 impl DynamicsSpec {
+    /// One line naming the model (integrator and its source, step, damping, the effects that
+    /// are on), for a report's provenance.
+    pub fn describe(&self, vehicle: &QuadrotorParams) -> String {
+        let model = match self.integrator {
+            Integrator::Genesis => {
+                "genesis (Genesis 1.4.5 free body: world-frame wrench hold, implicit damping, \
+                 midpoint attitude)"
+            }
+            Integrator::Euler => "euler (semi-implicit Euler, body-frame wrench per substep)",
+            Integrator::Rk4 => "rk4 (classic Runge-Kutta per substep)",
+        };
+        let mut s = format!(
+            "{model}; dt {} s x {} substeps; angular damping {} N·m·s/rad",
+            self.dt_s, self.substeps, vehicle.angular_damping_n_m_s_rad
+        );
+        for (on, name) in [
+            (self.motor_lag, "motor lag"),
+            (self.drag, "drag"),
+            (self.wall_effect, "wall effect"),
+        ] {
+            if on {
+                s.push_str("; ");
+                s.push_str(name);
+                s.push_str(" on");
+            }
+        }
+        s
+    }
+
     /// Checks ranges; `at` is the section's dotted path.
     pub fn validate(&self, v: &mut Validator, at: &str) {
         v.range_open_lo(&format!("{at}.dt_s"), self.dt_s, 0.0, 1.0, "s");
@@ -285,7 +344,7 @@ pub struct Wrench {
 }
 
 /// [`QuadrotorParams`] and [`DynamicsSpec`] with everything that can be precomputed
-/// (J⁻¹, 1/m, substep length, per-rotor torque arms, lag factor). Build once, step many times;
+/// (J⁻¹, 1/m, `h/(J + c·h)`, substep length, per-rotor torque arms, lag factors). Build once, step many times;
 /// `Copy` and free of heap data.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Model {
@@ -297,6 +356,8 @@ pub struct Model {
     g: f64,
     inertia: Vec3,
     inv_inertia: Vec3,
+    damping: f64,
+    implicit: Vec3,
     rotor: [Vec3; 4],
     kf: f64,
     yaw: [f64; 4],
@@ -304,6 +365,7 @@ pub struct Model {
     gain_rpm: f64,
     motor_lag: bool,
     lag_alpha: f64,
+    lag_alpha_step: f64,
     inv_t: f64,
     drag: bool,
     drag_k: Vec3,
@@ -323,6 +385,7 @@ impl Model {
         let inertia = Vec3::from_array(params.inertia_kg_m2);
         let t = spec.motor_time_constant_s;
         let r = spec.prop_radius_m;
+        let c = params.angular_damping_n_m_s_rad;
         Model {
             h,
             substeps,
@@ -332,6 +395,12 @@ impl Model {
             g: params.gravity_m_s2,
             inertia,
             inv_inertia: Vec3::new(1.0 / inertia.x, 1.0 / inertia.y, 1.0 / inertia.z),
+            damping: c,
+            implicit: Vec3::new(
+                h / (inertia.x + c * h),
+                h / (inertia.y + c * h),
+                h / (inertia.z + c * h),
+            ),
             rotor: params.rotor_positions_m.map(Vec3::from_array),
             kf: params.kf,
             yaw: [0, 1, 2, 3].map(|i| params.km * params.spin[i]),
@@ -339,6 +408,7 @@ impl Model {
             gain_rpm: spec.action_gain * params.hover_rpm,
             motor_lag: spec.motor_lag,
             lag_alpha: libm::exp(-h / t),
+            lag_alpha_step: libm::exp(-spec.dt_s / t),
             inv_t: 1.0 / t,
             drag: spec.drag,
             drag_k: Vec3::new(spec.drag_coeff[0], spec.drag_coeff[0], spec.drag_coeff[1])
@@ -444,11 +514,17 @@ impl Model {
         }
     }
 
-    /// ω̇ = J⁻¹(τ − ω × Jω), rad/s².
+    /// `τ − ω × Jω − c·ω`, N·m (body): the torque that accelerates the body rates.
+    #[inline(always)]
+    fn net_torque(&self, w: Vec3, torque: Vec3) -> Vec3 {
+        let jw = self.inertia.mul_elem(w);
+        torque - w.cross(jw) - w * self.damping
+    }
+
+    /// ω̇ = J⁻¹(τ − ω × Jω − c·ω), rad/s² (explicit).
     #[inline]
     fn angular_accel(&self, w: Vec3, torque: Vec3) -> Vec3 {
-        let jw = self.inertia.mul_elem(w);
-        (torque - w.cross(jw)).mul_elem(self.inv_inertia)
+        self.net_torque(w, torque).mul_elem(self.inv_inertia)
     }
 
     /// The pure time derivative at `s` for rotor command `cmd` (rpm). The rotors act at
@@ -488,6 +564,7 @@ impl Model {
     #[inline]
     pub fn step(&self, s: State, cmd: [f64; 4], walls: &[WallPlane]) -> State {
         match self.integrator {
+            Integrator::Genesis => self.step_genesis(s, &cmd, walls),
             Integrator::Euler => self.step_euler(s, &cmd, walls),
             Integrator::Rk4 => {
                 let mut s = s;
@@ -502,33 +579,45 @@ impl Model {
         }
     }
 
-    fn step_euler(&self, mut s: State, cmd: &[f64; 4], walls: &[WallPlane]) -> State {
-        let walls_on = self.wall_effect && !walls.is_empty();
-        if !self.motor_lag && !walls_on {
-            // Rotor forces are constant over the step: compute them once.
-            s.rpm = *cmd;
-            let f = [0, 1, 2, 3].map(|i| self.kf * cmd[i] * cmd[i]);
-            let thrust = f[0] + f[1] + f[2] + f[3];
-            let r = &self.rotor;
-            let torque = Vec3::new(
-                r[0].y * f[0] + r[1].y * f[1] + r[2].y * f[2] + r[3].y * f[3],
-                -(r[0].x * f[0] + r[1].x * f[1] + r[2].x * f[2] + r[3].x * f[3]),
-                self.yaw[0] * cmd[0] * cmd[0]
-                    + self.yaw[1] * cmd[1] * cmd[1]
-                    + self.yaw[2] * cmd[2] * cmd[2]
-                    + self.yaw[3] * cmd[3] * cmd[3],
-            );
-            let drag_sum = cmd[0] + cmd[1] + cmd[2] + cmd[3];
-            for _ in 0..self.substeps {
-                let mut force = s.q.body_z() * thrust;
-                force.z -= self.mass * self.g;
-                if self.drag {
-                    force -= self.drag_k.mul_elem(s.v) * drag_sum;
-                }
-                self.euler_update(&mut s, force, torque);
+    /// Genesis' update: one wrench from the state at the step's start (rotor speeds after the
+    /// motor lag over the whole step, when on; wall effect and drag, when on, from that state
+    /// too), held in the world frame over the substeps.
+    fn step_genesis(&self, mut s: State, cmd: &[f64; 4], walls: &[WallPlane]) -> State {
+        if self.motor_lag {
+            for i in 0..4 {
+                s.rpm[i] = cmd[i] + (s.rpm[i] - cmd[i]) * self.lag_alpha_step;
             }
-            return s;
+        } else {
+            s.rpm = *cmd;
         }
+        let wr = self.wrench(&s, &s.rpm, walls);
+        let dv = wr.force * (self.inv_mass * self.h);
+        let mut torque = wr.torque;
+        for k in 0..self.substeps {
+            let dq = self.genesis_update(&mut s, dv, torque);
+            if k + 1 < self.substeps {
+                // The held world-frame torque in the new body frame: R'ᵀ·R·τ = R(dq)ᵀ·τ.
+                torque = dq.inverse_rotate(torque);
+            }
+        }
+        s
+    }
+
+    /// One substep of Genesis' free-body update with velocity increment `dv` (world) and body
+    /// torque `torque`; returns the attitude increment `dq` (`q' = q ⊗ dq`, renormalised).
+    #[inline(always)]
+    fn genesis_update(&self, s: &mut State, dv: Vec3, torque: Vec3) -> Quat {
+        let h = self.h;
+        let w1 = s.w + self.net_torque(s.w, torque).mul_elem(self.implicit);
+        s.v += dv;
+        s.p += s.v * h;
+        let dq = exp_map((s.w + w1) * (0.5 * h));
+        s.q = s.q.mul(dq).normalize();
+        s.w = w1;
+        dq
+    }
+
+    fn step_euler(&self, mut s: State, cmd: &[f64; 4], walls: &[WallPlane]) -> State {
         for _ in 0..self.substeps {
             if self.motor_lag {
                 // Exact solution of the first-order lag over the substep, taken first
@@ -545,7 +634,8 @@ impl Model {
         s
     }
 
-    /// Genesis' free-joint update: v, ω first; then p with the new v; then q ⊗ exp(ω h).
+    /// Semi-implicit Euler (Genesis' `integrator=Euler` free joint): v, ω first (damping
+    /// explicit); then p with the new v; then q ⊗ exp(ω' h) with the new body rate.
     #[inline(always)]
     fn euler_update(&self, s: &mut State, force: Vec3, torque: Vec3) {
         let h = self.h;
@@ -681,15 +771,16 @@ impl State4 {
 }
 
 impl Model {
-    /// Whether [`step4`](Self::step4) applies to this model: Euler, motor lag and wall effect
-    /// off (the defaults).
+    /// Whether [`step4`](Self::step4) applies to this model: the `genesis` integrator with motor
+    /// lag and wall effect off (the defaults).
     pub(crate) fn lanes_apply(&self) -> bool {
-        self.integrator == Integrator::Euler && !self.motor_lag && !self.wall_effect
+        self.integrator == Integrator::Genesis && !self.motor_lag && !self.wall_effect
     }
 
     /// [`step`](Self::step) of four states at once (commands `cmd[k]` for lane `k`, no walls):
-    /// lane `k` of the result equals `step(lane k, cmd[k], &[])` bit for bit (same operations
-    /// in the same order). Only where [`lanes_apply`](Self::lanes_apply).
+    /// lane `k` of the result equals `step(lane k, cmd[k], &[])` bit for bit (the operations of
+    /// [`wrench`](Self::wrench) and `step_genesis` in the same order). Only where
+    /// [`lanes_apply`](Self::lanes_apply).
     #[inline(always)]
     pub(crate) fn step4(&self, s: &mut State4, cmd: &[[f64; 4]; LANES]) {
         debug_assert!(self.lanes_apply());
@@ -700,7 +791,7 @@ impl Model {
         let thrust = f[0] + f[1] + f[2] + f[3];
         let r = &self.rotor;
         let sp = F4::splat;
-        let torque = V3 {
+        let mut torque = V3 {
             x: sp(r[0].y) * f[0] + sp(r[1].y) * f[1] + sp(r[2].y) * f[2] + sp(r[3].y) * f[3],
             y: -(sp(r[0].x) * f[0] + sp(r[1].x) * f[1] + sp(r[2].x) * f[2] + sp(r[3].x) * f[3]),
             z: sp(self.yaw[0]) * c0 * c0
@@ -708,23 +799,27 @@ impl Model {
                 + sp(self.yaw[2]) * c2 * c2
                 + sp(self.yaw[3]) * c3 * c3,
         };
-        let drag_sum = c0 + c1 + c2 + c3;
+        let mut force = s.q.body_z().scale(thrust);
+        force.z = force.z - sp(self.mass * self.g);
+        if self.drag {
+            let drag_sum = c0 + c1 + c2 + c3;
+            force = force - s.v.mul_elem(self.drag_k).scale(drag_sum);
+        }
         let h = self.h;
-        let weight = sp(self.mass * self.g);
-        let dv = self.inv_mass * h;
-        for _ in 0..self.substeps {
-            let mut force = s.q.body_z().scale(thrust);
-            force.z = force.z - weight;
-            if self.drag {
-                force = force - s.v.mul_elem(self.drag_k).scale(drag_sum);
-            }
-            // euler_update
+        let dv = force * (self.inv_mass * h);
+        for k in 0..self.substeps {
+            // genesis_update
             let jw = s.w.mul_elem(self.inertia);
-            let w_dot = (torque - s.w.cross(jw)).mul_elem(self.inv_inertia);
-            s.v = s.v + force * dv;
-            s.w = s.w + w_dot * h;
+            let net = torque - s.w.cross(jw) - s.w * self.damping;
+            let w1 = s.w + net.mul_elem(self.implicit);
+            s.v = s.v + dv;
             s.p = s.p + s.v * h;
-            s.q = s.q.mul(exp_map4(s.w * h)).normalize();
+            let dq = exp_map4((s.w + w1) * (0.5 * h));
+            s.q = s.q.mul(dq).normalize();
+            s.w = w1;
+            if k + 1 < self.substeps {
+                torque = dq.inverse_rotate(torque);
+            }
         }
     }
 }

@@ -657,6 +657,10 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
             format!("spec {} ({})", s.name, r.label()),
             format!("hash {}", s.hash()),
         ));
+        prov.push((
+            format!("dynamics of {}", s.name),
+            s.dynamics.describe(&s.vehicle),
+        ));
     }
     b.push(Block::Table(
         vec!["Item".into(), "Value".into()],

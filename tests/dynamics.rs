@@ -1,4 +1,5 @@
-//! The quadrotor dynamics core (issue 3): analytic checks, sign conventions, invariants.
+//! The quadrotor dynamics core: analytic checks, sign conventions, invariants. Parity with
+//! Genesis' own trajectories is in `genesis_parity.rs`.
 #![allow(clippy::needless_range_loop)]
 
 use ductbench::dynamics::{
@@ -11,6 +12,16 @@ use proptest::prelude::*;
 fn cf2() -> QuadrotorParams {
     QuadrotorParams::crazyflie2()
 }
+
+/// The CF2X without angular damping (for the checks where a body rate must stay constant).
+fn undamped() -> QuadrotorParams {
+    QuadrotorParams {
+        angular_damping_n_m_s_rad: 0.0,
+        ..cf2()
+    }
+}
+
+const ALL: [Integrator; 3] = [Integrator::Genesis, Integrator::Euler, Integrator::Rk4];
 
 fn spec(integrator: Integrator) -> DynamicsSpec {
     DynamicsSpec {
@@ -41,25 +52,27 @@ fn rel(a: f64, b: f64) -> f64 {
 #[test]
 fn hover_rpm_for_9_8_drifts_down_by_the_euler_recurrence() {
     let p = cf2();
-    let m = Model::new(&p, &spec(Integrator::Euler));
-    let w = action_to_rpm([0.0; 4], &p, &DynamicsSpec::default());
-    assert_eq!(w, [p.hover_rpm; 4]);
-    let a = 4.0 * p.kf * p.hover_rpm * p.hover_rpm / p.mass_kg - p.gravity_m_s2;
-    assert!(rel(a, -0.01) < 1e-9, "a = {a}");
-    let s = run(&m, rest(), w, 1000);
-    let (h, n) = (0.005, 2000.0);
-    let z = a * h * h * n * (n + 1.0) / 2.0;
-    assert!(rel(s.p.z, z) < 1e-9, "z = {} vs {z}", s.p.z);
-    assert!((s.p.z - -0.50025).abs() < 1e-9, "z = {}", s.p.z);
-    assert!(rel(s.v.z, a * 10.0) < 1e-9);
-    assert_eq!((s.p.x, s.p.y), (0.0, 0.0));
-    assert_eq!(s.q, Quat::IDENTITY);
-    assert_eq!(s.w, Vec3::ZERO);
+    for integ in [Integrator::Genesis, Integrator::Euler] {
+        let m = Model::new(&p, &spec(integ));
+        let w = action_to_rpm([0.0; 4], &p, &DynamicsSpec::default());
+        assert_eq!(w, [p.hover_rpm; 4]);
+        let a = 4.0 * p.kf * p.hover_rpm * p.hover_rpm / p.mass_kg - p.gravity_m_s2;
+        assert!(rel(a, -0.01) < 1e-9, "a = {a}");
+        let s = run(&m, rest(), w, 1000);
+        let (h, n) = (0.005, 2000.0);
+        let z = a * h * h * n * (n + 1.0) / 2.0;
+        assert!(rel(s.p.z, z) < 1e-9, "{integ:?}: z = {} vs {z}", s.p.z);
+        assert!((s.p.z - -0.50025).abs() < 1e-9, "z = {}", s.p.z);
+        assert!(rel(s.v.z, a * 10.0) < 1e-9);
+        assert_eq!((s.p.x, s.p.y), (0.0, 0.0));
+        assert_eq!(s.q, Quat::IDENTITY);
+        assert_eq!(s.w, Vec3::ZERO);
+    }
 }
 
 #[test]
 fn hover_rpm_for_9_81_stays_within_1e_9_m_for_10_s() {
-    for integ in [Integrator::Euler, Integrator::Rk4] {
+    for integ in ALL {
         let mut p = cf2();
         p.hover_rpm = (p.mass_kg * 9.81 / (4.0 * p.kf)).sqrt();
         let sp = spec(integ);
@@ -92,6 +105,13 @@ fn free_fall_matches_half_g_t_squared_to_the_integrators_order() {
         let n = 100.0 * substeps as f64;
         let h = 0.01 / substeps as f64;
         assert!(rel(s.p.z, -g * h * h * n * (n + 1.0) / 2.0) < 1e-12);
+        // Genesis' translation is the same semi-implicit recurrence.
+        let sg = DynamicsSpec {
+            substeps,
+            ..spec(Integrator::Genesis)
+        };
+        let sg = run(&Model::new(&cf2(), &sg), rest(), [0.0; 4], 100);
+        assert!(rel(sg.p.z, -g * h * h * n * (n + 1.0) / 2.0) < 1e-12);
         let err = s.p.z - (-0.5 * g * t * t);
         assert!(rel(err, -0.5 * g * h * t) < 1e-9, "err {err}");
         errs.push(err);
@@ -122,10 +142,12 @@ fn free_fall_matches_half_g_t_squared_to_the_integrators_order() {
 /// Equal rotors at 1.2 ω_hover, initial body rate ω about body x (a principal axis: no
 /// gyroscopic or rotor torque, so ω stays constant and the attitude is a rotation by φ = ωt
 /// about world x). With T/m = a: y(t) = −a(t − sin ωt/ω)/ω, z(t) = a(1 − cos ωt)/ω² − ½gt².
-/// Halving the step divides the RK4 error by ~16 and the Euler error by ~2.
+/// Halving the step divides the RK4 error by ~16 and the Euler error by ~2 (Genesis holds the
+/// thrust direction over the whole control step, so substeps do not converge it). Undamped, so
+/// the rate stays constant.
 #[test]
 fn convergence_orders_with_thrust_and_rotation() {
-    let p = cf2();
+    let p = undamped();
     let om = 3.0;
     let w = p.hover_rpm * 1.2;
     let a = 4.0 * p.kf * w * w / p.mass_kg;
@@ -139,7 +161,7 @@ fn convergence_orders_with_thrust_and_rotation() {
                 substeps,
                 ..spec(integ)
             };
-            let mut s0 = rest();
+            let mut s0 = State::at_rest(Vec3::ZERO, &p);
             s0.w = Vec3::new(om, 0.0, 0.0);
             let s = run(&Model::new(&p, &sp), s0, [w; 4], 100);
             assert_eq!(s.w, s0.w, "body rate must stay constant");
@@ -156,7 +178,7 @@ fn convergence_orders_with_thrust_and_rotation() {
 #[test]
 fn pure_collective_thrust_from_level_gives_no_rotation() {
     let p = cf2();
-    for integ in [Integrator::Euler, Integrator::Rk4] {
+    for integ in ALL {
         let sp = spec(integ);
         let m = Model::new(&p, &sp);
         let cmd = action_to_rpm([0.3; 4], &p, &sp);
@@ -246,9 +268,9 @@ fn torques_match_r_cross_f_and_km() {
     let f =
         s.q.rotate(Vec3::new(0.0, 0.0, thrust)) - Vec3::new(0.0, 0.0, p.mass_kg * p.gravity_m_s2);
     assert!((wr.force - f).norm() <= 1e-12 * f.norm());
-    // ω̇ = J⁻¹(τ − ω × Jω).
+    // ω̇ = J⁻¹(τ − ω × Jω − c·ω).
     let j = Vec3::from_array(p.inertia_kg_m2);
-    let rhs = tau - s.w.cross(j.mul_elem(s.w));
+    let rhs = tau - s.w.cross(j.mul_elem(s.w)) - s.w * p.angular_damping_n_m_s_rad;
     let wd = Vec3::new(rhs.x / j.x, rhs.y / j.y, rhs.z / j.z);
     let d = m.derivative(&s, &rpm, &[]);
     assert!((d.w_dot - wd).norm() <= 1e-12 * wd.norm());
@@ -257,7 +279,11 @@ fn torques_match_r_cross_f_and_km() {
 #[test]
 fn motor_lag_reaches_63_percent_of_a_step_in_t() {
     let p = cf2();
-    for (integ, tol) in [(Integrator::Euler, 1e-12), (Integrator::Rk4, 1e-7)] {
+    for (integ, tol) in [
+        (Integrator::Genesis, 1e-12),
+        (Integrator::Euler, 1e-12),
+        (Integrator::Rk4, 1e-7),
+    ] {
         let sp = DynamicsSpec {
             motor_lag: true,
             ..spec(integ)
@@ -390,6 +416,68 @@ fn exp_map_series_and_libm_branches_agree() {
     assert_eq!(exp_map(Vec3::ZERO), Quat::IDENTITY);
 }
 
+/// Genesis' hold: the rotor force is turned into the world frame once, at the attitude when the
+/// rpm are set, so over one control step Δv = dt·(R₀·(0, 0, T)/m − g·ẑ) however fast the
+/// body turns; `euler` re-evaluates the direction on each substep and lands elsewhere.
+#[test]
+fn genesis_holds_the_rotor_force_in_the_world_frame_over_the_step() {
+    let p = cf2();
+    let mut s0 = rest();
+    s0.q = Quat::from_axis_angle(Vec3::new(0.3, -0.5, 0.8).normalize(), 0.7);
+    s0.w = Vec3::new(4.0, -3.0, 1.5);
+    let cmd = [12000.0, 15500.0, 17250.0, 13100.0];
+    let thrust: f64 = cmd.iter().map(|r| p.kf * r * r).sum();
+    let dt = DynamicsSpec::default().dt_s;
+    let expect = (s0.q.body_z() * (thrust / p.mass_kg) - Vec3::Z * p.gravity_m_s2) * dt;
+    let g = Model::new(&p, &spec(Integrator::Genesis)).step(s0, cmd, &[]);
+    let e = Model::new(&p, &spec(Integrator::Euler)).step(s0, cmd, &[]);
+    assert!(
+        (g.v - s0.v - expect).norm() <= 1e-12 * expect.norm(),
+        "{:?}",
+        g.v
+    );
+    assert!((e.v - s0.v - expect).norm() > 1e-5, "{:?}", e.v);
+}
+
+/// Torque-free spin about a principal axis: the implicit damping scales the rate by
+/// J/(J + c·h) per substep, and the midpoint rule turns the attitude by the trapezoid sum of
+/// the rates, h·(ω_k + ω_{k+1})/2; over 3 s that is the continuous decay e^(−c·t/J) to
+/// O(N·(c·h/J)²).
+#[test]
+fn genesis_damping_is_implicit_and_the_attitude_follows_the_midpoint_rate() {
+    let mut p = cf2();
+    p.gravity_m_s2 = 0.0;
+    let c = p.angular_damping_n_m_s_rad;
+    let jz = p.inertia_kg_m2[2];
+    let m = Model::new(&p, &spec(Integrator::Genesis));
+    let h = m.substep_s();
+    let w0 = 12.0;
+    let mut s = rest();
+    s.w = Vec3::new(0.0, 0.0, w0);
+    let n = 600; // 300 control steps of 2 substeps
+    s = run(&m, s, [0.0; 4], n / 2);
+    let k = jz / (jz + c * h);
+    let w_n = w0 * k.powi(n as i32);
+    assert!(rel(s.w.z, w_n) < 1e-12, "{} vs {w_n}", s.w.z);
+    let cont = w0 * libm::exp(-c * 3.0 / jz);
+    assert!(rel(s.w.z, cont) < 2e-6, "{} vs {cont}", s.w.z);
+    // Yaw angle: Σ h·(ω_k + ω_{k+1})/2 = h·(w0 + w_n)/2 + h·Σ_{0<k<n} ω_k.
+    let inner: f64 = (1..n).map(|i| w0 * k.powi(i as i32)).sum();
+    let angle = h * (w0 + w_n) / 2.0 + h * inner;
+    let expect = Quat::from_axis_angle(Vec3::Z, angle);
+    let d = s.q.conj().mul(expect);
+    assert!(
+        Vec3::new(d.x, d.y, d.z).norm() < 1e-11,
+        "{:?} vs {expect:?}",
+        s.q
+    );
+    // Without damping the rate stays exactly constant.
+    let mut s = rest();
+    s.w = Vec3::new(0.0, 0.0, w0);
+    let m0 = Model::new(&undamped(), &spec(Integrator::Genesis));
+    assert_eq!(run(&m0, s, [p.hover_rpm; 4], 300).w, s.w);
+}
+
 #[test]
 fn free_functions_equal_the_prebuilt_model() {
     let p = cf2();
@@ -488,8 +576,8 @@ proptest! {
     })]
 
     #[test]
-    fn quaternion_stays_unit(s0 in random_state(), acts in actions(200), rk4 in any::<bool>()) {
-        let integ = if rk4 { Integrator::Rk4 } else { Integrator::Euler };
+    fn quaternion_stays_unit(s0 in random_state(), acts in actions(200), i in 0usize..3) {
+        let integ = ALL[i];
         let m = Model::new(&QuadrotorParams::crazyflie2(), &spec(integ));
         let mut s = s0;
         for a in &acts {
@@ -502,7 +590,7 @@ proptest! {
     /// inertia exercises the gyroscopic term.
     #[test]
     fn torque_free_rk4_conserves_angular_momentum_and_energy(s0 in random_state()) {
-        let mut p = QuadrotorParams::crazyflie2();
+        let mut p = undamped();
         p.gravity_m_s2 = 0.0;
         p.inertia_kg_m2 = [1.4e-5, 1.9e-5, 2.5e-5];
         let sp = DynamicsSpec { dt_s: 1e-3, substeps: 1, ..spec(Integrator::Rk4) };
@@ -522,9 +610,9 @@ proptest! {
 
     #[test]
     fn x_configuration_is_mirror_symmetric(
-        s0 in random_state(), acts in actions(100), m_axis in 0usize..2, rk4 in any::<bool>(),
+        s0 in random_state(), acts in actions(100), m_axis in 0usize..2, i in 0usize..3,
     ) {
-        let integ = if rk4 { Integrator::Rk4 } else { Integrator::Euler };
+        let integ = ALL[i];
         let sp = DynamicsSpec { motor_lag: true, drag: true, ..spec(integ) };
         let m = Model::new(&QuadrotorParams::crazyflie2(), &sp);
         let perm = if m_axis == 0 { [3, 2, 1, 0] } else { [1, 0, 3, 2] };
@@ -539,8 +627,8 @@ proptest! {
     }
 
     #[test]
-    fn state_stays_finite_for_any_action_sequence(acts in actions(500), rk4 in any::<bool>()) {
-        let integ = if rk4 { Integrator::Rk4 } else { Integrator::Euler };
+    fn state_stays_finite_for_any_action_sequence(acts in actions(500), i in 0usize..3) {
+        let integ = ALL[i];
         for sp in [spec(integ), all_effects(integ)] {
             let m = Model::new(&QuadrotorParams::crazyflie2(), &sp);
             let walls = [

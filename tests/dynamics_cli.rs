@@ -1,12 +1,15 @@
 //! `ductbench dynamics`: golden trajectories, round-trips and input errors.
 //!
 //! Golden files (tests/data/dynamics/): `actions.csv` (200 steps, row 5 out of range to test
-//! clipping), `euler.toml` → `euler.csv` (defaults), `rk4-effects.toml` + `walls.csv` →
-//! `rk4-effects.csv` (RK4, motor lag, drag, wall effect). They are compared byte for byte. To
-//! regenerate them deliberately (only when the dynamics are meant to change; say why in the
-//! commit), run from the repository root:
+//! clipping), `genesis.toml` → `genesis.csv` (the defaults), `euler.toml` → `euler.csv` (the
+//! legacy Euler model without damping), `rk4-effects.toml` + `walls.csv` → `rk4-effects.csv`
+//! (RK4, motor lag, drag, wall effect). They are compared byte for byte. To regenerate them
+//! deliberately (only when the dynamics are meant to change; say why in the commit), run from
+//! the repository root:
 //!
 //! ```text
+//! cargo run --release -- dynamics --spec tests/data/dynamics/genesis.toml \
+//!     --actions tests/data/dynamics/actions.csv --out tests/data/dynamics/genesis.csv
 //! cargo run --release -- dynamics --spec tests/data/dynamics/euler.toml \
 //!     --actions tests/data/dynamics/actions.csv --out tests/data/dynamics/euler.csv
 //! cargo run --release -- dynamics --spec tests/data/dynamics/rk4-effects.toml \
@@ -45,15 +48,17 @@ fn ok(out: &Output) {
 #[test]
 fn golden_trajectories_match_byte_for_byte() {
     let dir = tempfile::tempdir().unwrap();
-    let euler = dir.path().join("euler.csv");
-    ok(&dynamics(
-        &[&data("euler.toml"), &data("actions.csv"), &euler],
-        &["--spec", "--actions", "--out"],
-    ));
-    assert!(
-        std::fs::read(&euler).unwrap() == std::fs::read(data("euler.csv")).unwrap(),
-        "euler.csv differs"
-    );
+    for name in ["genesis", "euler"] {
+        let out = dir.path().join(format!("{name}.csv"));
+        ok(&dynamics(
+            &[&data(&format!("{name}.toml")), &data("actions.csv"), &out],
+            &["--spec", "--actions", "--out"],
+        ));
+        assert!(
+            std::fs::read(&out).unwrap() == std::fs::read(data(&format!("{name}.csv"))).unwrap(),
+            "{name}.csv differs"
+        );
+    }
     let rk4 = dir.path().join("rk4.csv");
     ok(&dynamics(
         &[
@@ -75,7 +80,7 @@ fn output_has_the_documented_header_and_one_row_per_step_plus_t0() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("o.csv");
     ok(&dynamics(
-        &[&data("euler.toml"), &data("actions.csv"), &out],
+        &[&data("genesis.toml"), &data("actions.csv"), &out],
         &["--spec", "--actions", "--out"],
     ));
     let text = std::fs::read_to_string(&out).unwrap();
@@ -88,7 +93,7 @@ fn output_has_the_documented_header_and_one_row_per_step_plus_t0() {
     assert!(lines[1].starts_with("0.0000000000000000e0,0.0000000000000000e0,"));
     assert!(lines.iter().skip(1).all(|l| l.split(',').count() == 20));
     // Every row ends with the spec's hash and the crate version (SPEC §2).
-    let spec = ductbench::spec::Spec::load(&data("euler.toml")).unwrap();
+    let spec = ductbench::spec::Spec::load(&data("genesis.toml")).unwrap();
     let tail = format!(",{},{}", spec.hash(), env!("CARGO_PKG_VERSION"));
     assert!(lines.iter().skip(1).all(|l| l.ends_with(&tail)));
     // Row 5's action (1.5, -1.2, 0, 1) is clipped: rotors at 1.8, 0.2, 1.0, 1.8 ω_hover.
@@ -166,11 +171,11 @@ fn explicit_default_init_equals_the_default() {
     .unwrap();
     let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
     ok(&dynamics(
-        &[&data("euler.toml"), &data("actions.csv"), &a],
+        &[&data("genesis.toml"), &data("actions.csv"), &a],
         &["--spec", "--actions", "--out"],
     ));
     ok(&dynamics(
-        &[&data("euler.toml"), &data("actions.csv"), &init, &b],
+        &[&data("genesis.toml"), &data("actions.csv"), &init, &b],
         &["--spec", "--actions", "--init", "--out"],
     ));
     assert_eq!(std::fs::read(a).unwrap(), std::fs::read(b).unwrap());
@@ -271,7 +276,7 @@ fn bad_inputs_exit_2_with_file_row_and_column_and_no_output() {
     for (actions, init, needles) in cases {
         let out_path = dir.path().join("out.csv");
         let out = dynamics(
-            &[&data("euler.toml"), &actions, &init, &out_path],
+            &[&data("genesis.toml"), &actions, &init, &out_path],
             &["--spec", "--actions", "--init", "--out"],
         );
         let err = String::from_utf8_lossy(&out.stderr);
