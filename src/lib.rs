@@ -13,7 +13,7 @@
 //! Layout: [`duct`] and [`collision`] (pure geometry), [`dynamics`] (pure function of state,
 //! action, params), [`env`](mod@env) (the trait) and [`flight`] (the duct-flight MDP), [`batch`] (the
 //! vectorised env), [`pilot`] (scripted controller), [`eval`] (metrics), [`nn`] (deterministic
-//! MLP engine), [`ppo`] and [`sac`] (learners), [`spec`] (bench-spec files).
+//! MLP engine), [`ppo`] and [`sac`] (learners), [`spec`] (bench-spec files), [`export`] (a policy as C).
 #![warn(missing_docs)]
 
 pub mod batch;
@@ -24,6 +24,7 @@ pub mod dynamics;
 pub mod env;
 pub mod error;
 pub mod eval;
+pub mod export;
 pub mod flight;
 pub mod golden;
 pub mod hash;

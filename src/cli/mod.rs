@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod duct;
 pub mod dynamics;
+pub mod export;
 pub mod fly;
 pub mod reproduce;
 pub mod train;
@@ -25,6 +26,8 @@ pub enum Command {
     Duct(duct::DuctArgs),
     /// Replay an action sequence through the quadrotor dynamics and write the trajectory.
     Dynamics(dynamics::DynamicsArgs),
+    /// Export a saved policy as C for the Crazyflie firmware.
+    Export(export::ExportArgs),
     /// Fly a policy (scripted pilot or a saved checkpoint) on the evaluation ducts.
     Fly(fly::FlyArgs),
     /// Train PPO or SAC on a spec, writing checkpoints and metrics.
@@ -44,6 +47,7 @@ pub fn run(cli: Cli) -> crate::error::Result<()> {
     match cli.command {
         Command::Duct(a) => duct::run(a),
         Command::Dynamics(a) => dynamics::run(a),
+        Command::Export(a) => export::run(a),
         Command::Fly(a) => fly::run(a),
         Command::Train(a) => train::run(a),
         Command::Bench(a) => bench::run(a),

@@ -761,10 +761,10 @@ pub(crate) unsafe fn colsum_acc(rows: usize, n: usize, x: View, out: *mut f32) {
     }
 }
 
-const LOG2E: f32 = std::f32::consts::LOG2_E;
-const LN2_HI: f32 = 0.693_145_75; // ln 2 rounded to 16 significant bits (exact products with n)
-const LN2_LO: f32 = 1.428_606_8e-6; // ln 2 − LN2_HI
-const ROUND_MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23: (t + M) − M rounds t to the nearest integer
+pub(crate) const LOG2E: f32 = std::f32::consts::LOG2_E;
+pub(crate) const LN2_HI: f32 = 0.693_145_75; // ln 2 rounded to 16 significant bits (exact products with n)
+pub(crate) const LN2_LO: f32 = 1.428_606_8e-6; // ln 2 − LN2_HI
+pub(crate) const ROUND_MAGIC: f32 = 12_582_912.0; // 1.5 · 2^23: (t + M) − M rounds t to the nearest integer
 
 /// `exp(x) − 1` for `x ≤ 0` (and NaN), in fixed f32 operations (no table, no branch), so the
 /// compiler vectorises it and every CPU gives the same bits. Maximum error ≈ 2 ulp (tested
