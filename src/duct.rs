@@ -122,6 +122,26 @@ impl DuctSpec {
             1,
             1_000_000,
         );
+        // The generator's frame (it refuses these too, but a run must not get that far).
+        let n = Vec3::from_array(self.plane_normal);
+        let usable = n.is_finite() && n.norm2() > 1e-18;
+        v.check(
+            &format!("{at}.plane_normal"),
+            usable,
+            format!("{:?}", self.plane_normal),
+            "allowed a finite, non-zero direction",
+        );
+        if usable {
+            let n = n.normalize();
+            let d0 = Vec3::from_array(self.initial_direction);
+            let d0 = d0 - n * d0.dot(n);
+            v.check(
+                &format!("{at}.initial_direction"),
+                d0.is_finite() && d0.norm2() > 1e-18,
+                format!("{:?}", self.initial_direction),
+                "allowed a finite direction not parallel to plane_normal",
+            );
+        }
     }
 }
 

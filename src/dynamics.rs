@@ -1,4 +1,5 @@
-//! Quadrotor rigid-body dynamics (SPEC §4): a pure function of state, command and params.
+//! Quadrotor rigid-body dynamics (the Crazyflie 2.x as Genesis models it): a pure function of
+//! state, command and params.
 //!
 //! Conventions: SI units, rotor speeds in rpm (as Genesis and the URDF's `kf`, `km`); world z
 //! up; body x forward, z up (thrust axis); the quaternion (w first) rotates body-frame vectors
@@ -217,7 +218,7 @@ impl DynamicsSpec {
             Integrator::Rk4 => "rk4 (classic Runge-Kutta per substep)",
         };
         let mut s = format!(
-            "{model}; dt {} s x {} substeps; angular damping {} N·m·s/rad",
+            "{model}; dt {} s x {} substeps; angular damping {:e} N·m·s/rad",
             self.dt_s, self.substeps, vehicle.angular_damping_n_m_s_rad
         );
         for (on, name) in [

@@ -3,8 +3,12 @@
 use crate::error::{Error, Result};
 use std::path::Path;
 
-/// Writes `bytes` to `path` atomically: to `path.tmp` first, then renamed. Creates parent dirs.
+/// Writes `bytes` to `path` atomically: to a temporary file beside it first
+/// (`<name>.<pid>.<n>.tmp`, unique per process and call, so concurrent writers never share
+/// one), then renamed over `path`. Creates parent dirs. On any error the temporary file is
+/// removed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let werr = |source| Error::Write {
         path: path.to_path_buf(),
         source,
@@ -14,10 +18,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
             std::fs::create_dir_all(parent).map_err(werr)?;
         }
     }
+    let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let mut tmp = path.as_os_str().to_owned();
-    tmp.push(".tmp");
-    std::fs::write(&tmp, bytes).map_err(werr)?;
-    std::fs::rename(&tmp, path).map_err(werr)?;
+    tmp.push(format!(".{}.{n}.tmp", std::process::id()));
+    let done = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
+    if let Err(e) = done {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(werr(e));
+    }
     Ok(())
 }
 

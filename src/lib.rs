@@ -39,6 +39,7 @@ pub mod policy;
 pub mod ppo;
 pub mod profile;
 pub mod report;
+pub mod runfolder;
 pub mod sac;
 pub mod scaler;
 pub mod seed;

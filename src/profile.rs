@@ -126,6 +126,26 @@ pub fn load(root: &Path, name: &str, seeds: Option<&Path>) -> Result<Profile> {
             Spec::load(&root.join("bench-spec").join(format!("{s}.toml")))?,
         ));
     }
+    // Run folders are named by spec name: two different specs under one name would share them.
+    for (a, (ra, sa)) in specs.iter().enumerate() {
+        if let Some((rb, sb)) = specs[..a]
+            .iter()
+            .find(|(_, sb)| sb.name == sa.name && sb.hash() != sa.hash())
+        {
+            return Err(Error::Invalid {
+                path: path.clone(),
+                field: format!("{name}.{}", ra.label()),
+                value: format!("spec name \"{}\" (hash {})", sa.name, sa.hash()),
+                allowed: format!(
+                    "a name no other spec of the profile has: {} is also \"{}\" (hash {}), \
+                     and run folders are named by spec name",
+                    rb.label(),
+                    sb.name,
+                    sb.hash()
+                ),
+            });
+        }
+    }
     Ok(Profile {
         name: name.into(),
         seeds,

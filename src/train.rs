@@ -17,7 +17,10 @@
 //!   streams are addressed by update index, so no stream position needs storing.
 //! * `timing.csv` — per update: wall-clock seconds and env steps/s, then `spec_hash,
 //!   crate_version` (the only file that differs between identical runs).
-//! * `done` — written last; its presence marks a complete run ([`is_complete`]).
+//! * `done` — written last; its presence marks a complete run ([`is_complete`]); it repeats
+//!   `run.id`.
+//! * `run.id`, `.lock`, `spec.toml` — the folder's identity and lock ([`crate::runfolder`]),
+//!   and the effective spec when the run has one ([`TrainOptions::spec_toml`]).
 //!
 //! Same env + config + seed ⇒ the same bytes in every file but `timing.csv`, for any thread
 //! count, and for a run resumed from any checkpoint (`resume`).
@@ -29,6 +32,7 @@ use crate::io::{e9, f6, write_atomic, PROVENANCE_HEADER};
 use crate::policy::MeanPolicy;
 use crate::ppo::codec::{get_value, put_value, Reader, Writer};
 use crate::ppo::{PpoConfig, PpoLearner, UpdateStats};
+use crate::runfolder::{self, RunId, RunLock};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -59,6 +63,11 @@ pub struct TrainOptions {
     /// The spec's content hash, written into the `spec_hash` column of `train.csv` and
     /// `timing.csv` (SPEC §2) beside the crate version; `none` by default (runs without a spec).
     pub spec_hash: String,
+    /// The effective spec as TOML, written to `spec.toml` when the run starts (none by
+    /// default).
+    pub spec_toml: Option<String>,
+    /// Write into a folder that holds other files and no run (default false: refused).
+    pub force: bool,
 }
 
 impl TrainOptions {
@@ -71,6 +80,8 @@ impl TrainOptions {
             progress: false,
             stop_after_update: None,
             spec_hash: "none".into(),
+            spec_toml: None,
+            force: false,
         }
     }
 }
@@ -94,9 +105,12 @@ pub struct TrainSummary {
     pub complete: bool,
 }
 
-/// Writes the `done` marker (last file of a run) with a one-line summary.
-pub fn mark_complete(dir: &Path, what: &str) -> Result<()> {
-    write_atomic(&dir.join("done"), format!("complete: {what}\n").as_bytes())
+/// Writes the `done` marker (last file of a run): a one-line summary, then the run's identity.
+pub fn mark_complete(dir: &Path, what: &str, id: &RunId) -> Result<()> {
+    write_atomic(
+        &dir.join("done"),
+        format!("complete: {what}\n{}", id.to_text()).as_bytes(),
+    )
 }
 
 /// `true` when `dir` holds a complete run (its `done` marker exists).
@@ -104,13 +118,20 @@ pub fn is_complete(dir: &Path) -> bool {
     dir.join("done").is_file()
 }
 
-/// Prepares `opts.out_dir` for a run: `Ok(None)` when it holds a complete run and `resume` is
-/// set (nothing to do); an error when it holds a run and `resume` is not set; otherwise creates
-/// it and returns its checkpoint indices (empty for a fresh start). Shared by PPO and SAC.
-pub fn prepare_run_dir(opts: &TrainOptions) -> Result<Option<Vec<u32>>> {
+/// Prepares `opts.out_dir` for the run `id` and locks it ([`crate::runfolder`]): refused
+/// (exit 2) when it holds another run, files but no run (unless `force`), or is locked by
+/// another process. Then `None` when it holds this run complete and `resume` is set (nothing
+/// to do); an error when it holds this run and `resume` is not set; otherwise its checkpoint
+/// indices (empty for a fresh start, which records `run.id` and `spec.toml`). The lock is held
+/// while the returned guard lives. Shared by PPO and SAC.
+pub fn prepare_run_dir(opts: &TrainOptions, id: &RunId) -> Result<(Option<Vec<u32>>, RunLock)> {
     let dir = &opts.out_dir;
+    runfolder::admit(dir, id, opts.force)?;
+    let lock = runfolder::lock(dir)?;
+    // Checked again under the lock: another writer may have started in between.
+    runfolder::admit(dir, id, opts.force)?;
     if is_complete(dir) && opts.resume {
-        return Ok(None);
+        return Ok((None, lock));
     }
     let existing = checkpoints_in(dir);
     if !opts.resume && (is_complete(dir) || !existing.is_empty()) {
@@ -119,11 +140,11 @@ pub fn prepare_run_dir(opts: &TrainOptions) -> Result<Option<Vec<u32>>> {
             dir.display()
         )));
     }
-    std::fs::create_dir_all(dir).map_err(|source| Error::Write {
-        path: dir.clone(),
-        source,
-    })?;
-    Ok(Some(existing))
+    runfolder::record(dir, id)?;
+    if let Some(text) = &opts.spec_toml {
+        write_atomic(&dir.join("spec.toml"), text.as_bytes())?;
+    }
+    Ok((Some(existing), lock))
 }
 
 /// `ckpt-<k>.<ext>` in `dir`.
@@ -262,7 +283,9 @@ pub fn train_ppo<E: Env>(
     evaluator: &mut Evaluator<'_>,
 ) -> Result<TrainSummary> {
     let dir = &opts.out_dir;
-    let Some(existing) = prepare_run_dir(opts)? else {
+    let id = RunId::new(&opts.spec_hash, seed, "ppo");
+    let (existing, _lock) = prepare_run_dir(opts, &id)?;
+    let Some(existing) = existing else {
         return Ok(TrainSummary {
             resumed_from: None,
             updates_run: 0,
@@ -387,7 +410,7 @@ pub fn train_ppo<E: Env>(
             });
         }
     }
-    mark_complete(dir, &format!("{} updates", cfg.updates))?;
+    mark_complete(dir, &format!("{} updates", cfg.updates), &id)?;
     bar.finish();
     Ok(TrainSummary {
         resumed_from,

@@ -297,7 +297,9 @@ pub fn train_sac<E: Env>(
     evaluator: &mut Evaluator<'_>,
 ) -> Result<SacTrainSummary> {
     let dir = opts.out_dir.as_path();
-    let Some(existing) = crate::train::prepare_run_dir(opts)? else {
+    let id = crate::runfolder::RunId::new(&opts.spec_hash, seed, "sac");
+    let (existing, _lock) = crate::train::prepare_run_dir(opts, &id)?;
+    let Some(existing) = existing else {
         return Ok(SacTrainSummary {
             resumed_from: None,
             timesteps_run: 0,
@@ -394,7 +396,7 @@ pub fn train_sac<E: Env>(
             });
         }
     }
-    crate::train::mark_complete(dir, &format!("{} timesteps", cfg.timesteps))?;
+    crate::train::mark_complete(dir, &format!("{} timesteps", cfg.timesteps), &id)?;
     bar.finish();
     Ok(SacTrainSummary {
         resumed_from,

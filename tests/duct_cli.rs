@@ -61,7 +61,7 @@ fn writes_json() {
     let rec: ductbench::duct::DuctRecord = serde_json::from_str(&text).unwrap();
     assert_eq!(rec.segments.len(), 7);
     // no temporary file left behind
-    assert!(!dir.path().join("sub/duct.json.tmp").exists());
+    assert!(no_tmp(&dir.path().join("sub")));
 }
 
 #[test]
@@ -165,7 +165,15 @@ fn assert_bad(o: &Output, out: &Path, needles: &[&str]) {
         assert!(e.contains(n), "message {e:?} lacks {n:?}");
     }
     assert!(!out.exists(), "output written despite bad input");
-    assert!(!out.with_extension("json.tmp").exists());
+    assert!(out.parent().is_none_or(no_tmp));
+}
+
+/// No `*.tmp` file in `dir` (a missing folder has none).
+fn no_tmp(dir: &Path) -> bool {
+    std::fs::read_dir(dir).map_or(true, |rd| {
+        rd.flatten()
+            .all(|e| !e.file_name().to_string_lossy().ends_with(".tmp"))
+    })
 }
 
 #[test]

@@ -46,6 +46,10 @@ fn verify_passes_on_the_committed_goldens_and_fails_on_one_altered_value() {
     cells[col] = format!("{}1", &cells[col][..cells[col].len() - 1]);
     lines[2] = cells.join(",");
     std::fs::write(&f, lines.join("\n") + "\n").unwrap();
+    // And a stray file no run of the profile writes.
+    let stray = g.join("ci-sac/seed-1/checkpoints.csv");
+    std::fs::create_dir_all(stray.parent().unwrap()).unwrap();
+    std::fs::write(&stray, "checkpoint\n").unwrap();
     let o = bin()
         .args(["verify", "--profile", "ci", "--golden"])
         .arg(&g)
@@ -62,6 +66,11 @@ fn verify_passes_on_the_committed_goldens_and_fails_on_one_altered_value() {
         "{err}"
     );
     assert!(err.contains("1 of "), "exactly one file differs: {err}");
+    assert!(err.contains("1 unexpected file"), "{err}");
+    assert!(
+        err.contains("ci-sac/seed-1/checkpoints.csv: not a golden file"),
+        "{err}"
+    );
 }
 
 fn read(p: &Path) -> String {
@@ -76,7 +85,8 @@ fn col(csv: &str, name: &str) -> Vec<f64> {
         .collect()
 }
 
-/// Every file of a run tree except the wall-clock ones, as (relative path, bytes).
+/// Every file of a run tree except the wall-clock ones and the lock (it holds the writer's
+/// pid), as (relative path, bytes).
 fn tree(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
     let mut out = Vec::new();
     let mut stack = vec![root.to_path_buf()];
@@ -88,8 +98,14 @@ fn tree(root: &Path) -> Vec<(PathBuf, Vec<u8>)> {
                 if name != "figures" {
                     stack.push(p);
                 }
-            } else if !["timing.csv", "wallclock_s.txt", "report.md", "index.html"]
-                .contains(&name.as_str())
+            } else if ![
+                "timing.csv",
+                "wallclock_s.txt",
+                "report.md",
+                "index.html",
+                ".lock",
+            ]
+            .contains(&name.as_str())
             {
                 out.push((
                     p.strip_prefix(root).unwrap().to_path_buf(),

@@ -508,6 +508,7 @@ fn resume_refuses_a_state_with_other_train_columns() {
     common::rename_stored_train_column(&st);
     let opts = TrainOptions {
         resume: true,
+        spec_hash: spec.hash(),
         ..TrainOptions::new(d.path())
     };
     let err = train_sac(&env, &spec.sac, 3, &opts, &mut ev)

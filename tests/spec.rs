@@ -124,3 +124,16 @@ fn missing_file_is_a_read_error_with_exit_2() {
     assert_eq!(e.exit_code(), 2);
     assert!(e.to_string().contains("bench-spec/nope.toml"));
 }
+
+/// A frame the duct generator cannot use is refused when the spec loads, not when a run starts
+/// (where it used to panic in `train` and `fly`).
+#[test]
+fn unusable_duct_frames_are_rejected_at_load() {
+    let e = err("name = \"a\"\n[duct]\nplane_normal = [0.0, 0.0, 0.0]\n");
+    assert!(e.contains("duct.plane_normal"), "{e}");
+    let e = err("name = \"a\"\n[duct]\ninitial_direction = [0.0, 0.0, 2.0]\n");
+    assert!(e.contains("duct.initial_direction"), "{e}");
+    let e = err("name = \"a\"\n[duct]\nplane_normal = [1.0, 0.0, 0.0]\n");
+    assert!(e.contains("duct.initial_direction"), "{e}");
+    assert!(parse("name = \"a\"\n[duct]\nplane_normal = [0.0, 0.0, 5.0]\n").is_ok());
+}

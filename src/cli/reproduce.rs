@@ -2,6 +2,7 @@
 
 use crate::error::{Error, Result};
 use crate::profile::{golden_files, load, run_dir, Profile};
+use crate::runfolder::{self, RunId};
 use crate::spec::{Algo, Spec};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -64,11 +65,20 @@ pub fn run_complete(spec: &Spec, dir: &Path) -> bool {
     }
 }
 
+/// The identity of the run of `spec` with `seed` ([`crate::runfolder`]).
+pub fn run_identity(spec: &Spec, seed: u64) -> RunId {
+    RunId::new(&spec.hash(), seed, crate::report::algo_label(spec))
+}
+
 /// Runs (or resumes) one spec × seed into `dir`; returns wall-clock seconds.
 pub fn run_one(spec: &Spec, seed: u64, dir: &Path, threads: usize, progress: bool) -> Result<f64> {
     let t0 = Instant::now();
     match spec.algo {
         Algo::Scripted => {
+            let id = run_identity(spec, seed);
+            runfolder::admit(dir, &id, false)?;
+            let _lock = runfolder::lock(dir)?;
+            runfolder::record(dir, &id)?;
             let policy = crate::cli::fly::load_policy("scripted", spec)?;
             let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
             crate::cli::fly::fly_to_dir(spec, seed, policy.as_ref(), &eps, dir, "scripted")?;
@@ -112,6 +122,11 @@ pub fn run_profile(
                 }
                 let (spec, seed) = &work[i];
                 let dir = run_dir(out, spec, *seed);
+                // A folder of another spec, seed or version is never skipped nor continued.
+                if let Err(e) = runfolder::admit(&dir, &run_identity(spec, *seed), false) {
+                    first_err.lock().unwrap().get_or_insert(e);
+                    break;
+                }
                 if run_complete(spec, &dir) {
                     let secs = crate::io::read_to_string(&dir.join("wallclock_s.txt"))
                         .ok()
@@ -295,21 +310,68 @@ pub fn run_verify(a: VerifyArgs) -> Result<()> {
         }
     }
     let _ = std::fs::remove_dir_all(&tmp);
-    if failures.is_empty() {
+    // Files under the profile's spec folders that no run of the profile writes (an old seed,
+    // a stray file) would pass for goldens that nothing checks.
+    let mut extras = Vec::new();
+    for (_, spec) in &profile.specs {
+        let expected: Vec<PathBuf> = profile
+            .seeds
+            .iter()
+            .flat_map(|&seed| {
+                golden_files(spec)
+                    .iter()
+                    .map(move |f| PathBuf::from(format!("seed-{seed}")).join(f))
+            })
+            .collect();
+        let top = a.golden.join(&spec.name);
+        for f in files_under(&top) {
+            let rel = f.strip_prefix(&top).unwrap_or(&f).to_path_buf();
+            if !expected.contains(&rel) {
+                extras.push(format!(
+                    "{}: not a golden file of profile {} (no run of it writes this file)",
+                    f.display(),
+                    profile.name
+                ));
+            }
+        }
+    }
+    if failures.is_empty() && extras.is_empty() {
         println!(
             "verify --profile {}: {checked} golden files identical",
             profile.name
         );
         Ok(())
     } else {
+        let n_extra = extras.len();
+        failures.extend(extras);
         Err(Error::CheckFailed(format!(
-            "verify --profile {}: {} of {checked} golden files differ:\n  {}\nIf the change is intended, run `ductbench bless --profile {}` and say why in the commit.",
+            "verify --profile {}: {} of {checked} golden files differ, {n_extra} unexpected \
+             file(s):\n  {}\nIf the change is intended, run `ductbench bless --profile {}` \
+             (and remove files no run writes) and say why in the commit.",
             profile.name,
-            failures.len(),
+            failures.len() - n_extra,
             failures.join("\n  "),
             profile.name
         )))
     }
+}
+
+/// Every file under `dir`, recursively, in name order (none for a missing folder).
+fn files_under(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    let mut rd: Vec<_> = match std::fs::read_dir(dir) {
+        Ok(rd) => rd.flatten().map(|e| e.path()).collect(),
+        Err(_) => return out,
+    };
+    rd.sort();
+    for p in rd {
+        if p.is_dir() {
+            out.extend(files_under(&p));
+        } else {
+            out.push(p);
+        }
+    }
+    out
 }
 
 /// Runs `ductbench bless`.

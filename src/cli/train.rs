@@ -17,7 +17,9 @@ pub struct TrainArgs {
     /// Master seed.
     #[arg(long)]
     pub seed: u64,
-    /// Run folder: checkpoints.csv, train.csv, timing.csv, ckpt-<k>.policy/.state, done.
+    /// Run folder: checkpoints.csv, train.csv, timing.csv, ckpt-<k>.policy/.state, run.id,
+    /// spec.toml, done. It must be new or empty, or hold this same run (spec hash, seed, learner
+    /// and version, checked against its run.id); one writer at a time.
     #[arg(long)]
     pub out: PathBuf,
     /// Threads (results are byte-identical for any count).
@@ -29,6 +31,10 @@ pub struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     pub quiet: bool,
+    /// Write into an --out that holds other files but no run (they are kept unless a run
+    /// file of the same name replaces them).
+    #[arg(long)]
+    pub force: bool,
 }
 
 /// Runs `ductbench train`.
@@ -40,7 +46,9 @@ pub fn run(a: TrainArgs) -> Result<()> {
         )));
     }
     let spec = Spec::load(&a.spec)?;
-    train_spec(&spec, a.seed, &a.out, a.threads, a.resume, !a.quiet)
+    train_spec_in(
+        &spec, a.seed, &a.out, a.threads, a.resume, !a.quiet, a.force,
+    )
 }
 
 /// The metrics of `policy` on the evaluation ducts as `checkpoints.csv` columns.
@@ -54,7 +62,8 @@ pub fn eval_columns(env: &DuctFlight, policy: &MeanPolicy, seed: u64) -> Vec<(St
         .collect()
 }
 
-/// Trains `spec` with `seed` into `out` (the learner the spec names).
+/// Trains `spec` with `seed` into `out` (the learner the spec names); `out` must be new, empty
+/// or hold this run ([`crate::runfolder`]).
 pub fn train_spec(
     spec: &Spec,
     seed: u64,
@@ -63,12 +72,27 @@ pub fn train_spec(
     resume: bool,
     progress: bool,
 ) -> Result<()> {
+    train_spec_in(spec, seed, out, threads, resume, progress, false)
+}
+
+/// [`train_spec`], with `force` to accept an `out` that holds other files and no run.
+pub fn train_spec_in(
+    spec: &Spec,
+    seed: u64,
+    out: &Path,
+    threads: usize,
+    resume: bool,
+    progress: bool,
+    force: bool,
+) -> Result<()> {
     let env = DuctFlight::new(spec);
     let mut opts = TrainOptions::new(out);
     opts.threads = threads;
     opts.resume = resume;
     opts.progress = progress;
+    opts.force = force;
     opts.spec_hash = spec.hash();
+    opts.spec_toml = toml::to_string(spec).ok();
     match spec.algo {
         Algo::Ppo => {
             let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, seed);

@@ -1,0 +1,228 @@
+//! Run folders cannot be mixed up: the identity check on resume and on `reproduce`'s skip, one
+//! writer per folder, no writing into a folder that holds no run, one name per spec in a
+//! profile.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+const BIN: &str = env!("CARGO_BIN_EXE_ductbench");
+
+fn root() -> &'static Path {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn ci_ppo() -> String {
+    std::fs::read_to_string(root().join("bench-spec/ci-ppo.toml")).unwrap()
+}
+
+/// `spec` with `[reward] progress = 99` (another hash, everything else the same).
+fn with_other_reward(spec: &str) -> String {
+    format!("{spec}\n[reward]\nprogress = 99.0\n")
+}
+
+fn train(spec: &Path, seed: u64, out: &Path, extra: &[&str]) -> Output {
+    Command::new(BIN)
+        .args([
+            "train",
+            "--quiet",
+            "--threads",
+            "1",
+            "--seed",
+            &seed.to_string(),
+        ])
+        .arg("--spec")
+        .arg(spec)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .unwrap()
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn hash_of(spec: &Path) -> String {
+    ductbench::spec::Spec::load(spec).unwrap().hash()
+}
+
+fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name() != ".lock")
+        .map(|e| (e.path(), std::fs::read(e.path()).unwrap()))
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn resume_with_another_spec_or_seed_is_refused_naming_both() {
+    let dir = tempfile::tempdir().unwrap();
+    let (a, b) = (dir.path().join("a.toml"), dir.path().join("b.toml"));
+    std::fs::write(&a, ci_ppo()).unwrap();
+    std::fs::write(&b, with_other_reward(&ci_ppo())).unwrap();
+    let out = dir.path().join("run");
+    let o = train(&a, 1, &out, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // The folder records what it holds, and the effective spec.
+    let id = std::fs::read_to_string(out.join("run.id")).unwrap();
+    assert!(id.contains(&format!("spec_hash = {}", hash_of(&a))), "{id}");
+    assert!(id.contains("seed = 1") && id.contains("algo = ppo"), "{id}");
+    assert!(std::fs::read_to_string(out.join("done"))
+        .unwrap()
+        .contains(&id));
+    assert_eq!(hash_of(&out.join("spec.toml")), hash_of(&a));
+    let before = snapshot(&out);
+
+    let o = train(&b, 1, &out, &["--resume"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains(&hash_of(&a)) && e.contains(&hash_of(&b)), "{e}");
+    let o = train(&a, 2, &out, &["--resume"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("seed 2"), "{}", stderr(&o));
+    assert_eq!(
+        snapshot(&out),
+        before,
+        "a refused command wrote into the folder"
+    );
+    // The same spec and seed: a complete run, nothing to do.
+    let o = train(&a, 1, &out, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(snapshot(&out), before);
+}
+
+#[test]
+fn a_folder_without_a_run_is_not_written_into_unless_forced() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("a.toml");
+    std::fs::write(&spec, ci_ppo()).unwrap();
+    let out = dir.path().join("golden-like");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("checkpoints.csv"), b"mine\n").unwrap();
+    for extra in [&[][..], &["--resume"][..]] {
+        let o = train(&spec, 1, &out, extra);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(stderr(&o).contains("--force"), "{}", stderr(&o));
+        assert_eq!(
+            std::fs::read(out.join("checkpoints.csv")).unwrap(),
+            b"mine\n"
+        );
+        assert!(!out.join("run.id").exists());
+    }
+    let o = train(&spec, 1, &out, &["--force"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(out.join("done").is_file());
+}
+
+#[test]
+fn a_second_writer_is_refused_with_the_holders_pid() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("long.toml");
+    // Long enough to still be running when the second writer comes.
+    std::fs::write(&spec, ci_ppo().replace("updates = 8", "updates = 100000")).unwrap();
+    let out = dir.path().join("run");
+    let mut first = Command::new(BIN)
+        .args(["train", "--quiet", "--threads", "1", "--seed", "1"])
+        .arg("--spec")
+        .arg(&spec)
+        .arg("--out")
+        .arg(&out)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = first.id().to_string();
+    let t0 = Instant::now();
+    while !out.join("run.id").is_file() {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "the first writer never started"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    for extra in [&["--resume"][..], &[][..]] {
+        let o = train(&spec, 1, &out, extra);
+        assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+        assert!(
+            stderr(&o).contains(&format!("in use by pid {pid}")),
+            "{}",
+            stderr(&o)
+        );
+    }
+    // The lock is in-process too, and the OS drops it with its holder.
+    assert!(ductbench::runfolder::lock(&out).is_err());
+    first.kill().unwrap();
+    first.wait().unwrap();
+    assert!(ductbench::runfolder::lock(&out).is_ok());
+}
+
+/// A copy of the repository's specs, seeds, profiles and paper tables, with one seed for the
+/// ci profile.
+fn profile_root(dir: &Path) -> PathBuf {
+    let r = dir.join("root");
+    for sub in ["bench-spec", "seeds"] {
+        std::fs::create_dir_all(r.join(sub)).unwrap();
+        for e in std::fs::read_dir(root().join(sub)).unwrap().flatten() {
+            std::fs::copy(e.path(), r.join(sub).join(e.file_name())).unwrap();
+        }
+    }
+    std::fs::write(r.join("seeds/ci.txt"), "20250822\n").unwrap();
+    std::fs::create_dir_all(r.join("reports")).unwrap();
+    std::fs::copy(
+        root().join("reports/paper-tables.toml"),
+        r.join("reports/paper-tables.toml"),
+    )
+    .unwrap();
+    r
+}
+
+fn reproduce(root: &Path, out: &Path) -> Output {
+    Command::new(BIN)
+        .current_dir(root)
+        .args(["reproduce", "--profile", "ci", "--jobs", "2", "--out"])
+        .arg(out)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn reproduce_never_skips_nor_continues_a_folder_of_another_spec() {
+    let dir = tempfile::tempdir().unwrap();
+    let r = profile_root(dir.path());
+    let out = dir.path().join("R");
+    // Two specs under one name would share run folders: refused before anything runs.
+    let ablation = r.join("bench-spec/ci-sac-lr3e-4.toml");
+    let original = std::fs::read_to_string(&ablation).unwrap();
+    std::fs::write(
+        &ablation,
+        original.replace("name = \"ci-sac-lr3e-4\"", "name = \"ci-sac\""),
+    )
+    .unwrap();
+    let o = reproduce(&r, &out);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("ci-sac"), "{}", stderr(&o));
+    assert!(!out.exists());
+    std::fs::write(&ablation, original).unwrap();
+
+    let o = reproduce(&r, &out);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let report = std::fs::read(out.join("report.md")).unwrap();
+    // A changed reward weight: the complete ci-ppo folder is neither skipped nor reused.
+    let ppo = r.join("bench-spec/ci-ppo.toml");
+    let old_hash = hash_of(&ppo);
+    std::fs::write(&ppo, with_other_reward(&ci_ppo())).unwrap();
+    let o = reproduce(&r, &out);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let e = stderr(&o);
+    assert!(e.contains(&old_hash) && e.contains(&hash_of(&ppo)), "{e}");
+    assert!(
+        !e.contains("ci-ppo seed 20250822: complete, skipped"),
+        "{e}"
+    );
+    assert_eq!(std::fs::read(out.join("report.md")).unwrap(), report);
+}
