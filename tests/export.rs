@@ -160,15 +160,27 @@ fn c_actions(out: &Path, obs: &[f32]) -> Vec<f32> {
         .collect()
 }
 
-#[test]
-fn exported_c_gives_the_rust_policys_actions_bit_for_bit() {
+/// Exports `policy(tanh)`, runs it in Rust and in C on the same observations: (temp dir, out
+/// folder, Rust actions, C actions); `None` (and a SKIP line) without a host C compiler.
+fn both(tanh: bool) -> Option<(tempfile::TempDir, PathBuf, Vec<f32>, Vec<f32>)> {
     if !have("cc") {
         eprintln!("SKIP: no host C compiler (cc) to build the exported policy");
-        return;
+        return None;
     }
     let dir = tempfile::tempdir().unwrap();
-    let p = policy(false);
+    let p = policy(tanh);
     let out = export(&p, dir.path());
+    let obs = observations();
+    let (want, got) = (rust_actions(&p, &obs), c_actions(&out, &obs));
+    assert_eq!(got.len(), want.len());
+    Some((dir, out, want, got))
+}
+
+#[test]
+fn exported_c_gives_the_rust_policys_actions_bit_for_bit() {
+    let Some((_dir, out, want, got)) = both(false) else {
+        return;
+    };
     let header = std::fs::read_to_string(out.join("ductbench_policy.h")).unwrap();
     for needle in [
         "checkpoint:  7",
@@ -196,10 +208,6 @@ fn exported_c_gives_the_rust_policys_actions_bit_for_bit() {
     let makefile = std::fs::read_to_string(out.join("crazyflie-app/Makefile")).unwrap();
     assert!(makefile.contains("tools/make/oot.mk") && makefile.contains("-ffp-contract=off"));
 
-    let obs = observations();
-    let want = rust_actions(&p, &obs);
-    let got = c_actions(&out, &obs);
-    assert_eq!(got.len(), want.len());
     let differ = got
         .iter()
         .zip(&want)
@@ -216,15 +224,9 @@ fn exported_c_gives_the_rust_policys_actions_bit_for_bit() {
 /// last ulp; rounded to float that is at most one f32 ulp.
 #[test]
 fn exported_tanh_policy_is_within_one_f32_ulp() {
-    if !have("cc") {
-        eprintln!("SKIP: no host C compiler (cc) to build the exported policy");
+    let Some((_dir, _out, want, got)) = both(true) else {
         return;
-    }
-    let dir = tempfile::tempdir().unwrap();
-    let p = policy(true);
-    let out = export(&p, dir.path());
-    let obs = observations();
-    let (want, got) = (rust_actions(&p, &obs), c_actions(&out, &obs));
+    };
     for (a, b) in got.iter().zip(&want) {
         let d = (a.to_bits() as i64 - b.to_bits() as i64).abs();
         assert!(d <= 1, "{a} vs {b}");

@@ -83,7 +83,7 @@ pub fn run_one(spec: &Spec, seed: u64, dir: &Path, threads: usize, progress: boo
             let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
             crate::cli::fly::fly_to_dir(spec, seed, policy.as_ref(), &eps, dir, "scripted")?;
         }
-        _ => crate::cli::train::train_spec(spec, seed, dir, threads, true, progress)?,
+        _ => crate::cli::train::train_spec(spec, seed, dir, threads, true, progress, false)?,
     }
     let secs = t0.elapsed().as_secs_f64();
     crate::io::write_atomic(

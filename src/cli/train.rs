@@ -46,7 +46,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
         )));
     }
     let spec = Spec::load(&a.spec)?;
-    train_spec_in(
+    train_spec(
         &spec, a.seed, &a.out, a.threads, a.resume, !a.quiet, a.force,
     )
 }
@@ -63,20 +63,8 @@ pub fn eval_columns(env: &DuctFlight, policy: &MeanPolicy, seed: u64) -> Vec<(St
 }
 
 /// Trains `spec` with `seed` into `out` (the learner the spec names); `out` must be new, empty
-/// or hold this run ([`crate::runfolder`]).
+/// or hold this run, or, with `force`, hold other files and no run ([`crate::runfolder`]).
 pub fn train_spec(
-    spec: &Spec,
-    seed: u64,
-    out: &Path,
-    threads: usize,
-    resume: bool,
-    progress: bool,
-) -> Result<()> {
-    train_spec_in(spec, seed, out, threads, resume, progress, false)
-}
-
-/// [`train_spec`], with `force` to accept an `out` that holds other files and no run.
-pub fn train_spec_in(
     spec: &Spec,
     seed: u64,
     out: &Path,
