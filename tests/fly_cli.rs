@@ -126,6 +126,26 @@ fn bad_input_exits_2_with_a_message_and_writes_nothing() {
             ],
             "nope.policy",
         ),
+        // Past the seed streams' episode address (it used to panic in seed.rs), and a count
+        // whose buffers could not be allocated (it used to abort).
+        (
+            vec![
+                "--spec".into(),
+                spec(d.path(), "").display().to_string(),
+                "--episode".into(),
+                "1099511627776".into(),
+            ],
+            "--episode",
+        ),
+        (
+            vec![
+                "--spec".into(),
+                spec(d.path(), "").display().to_string(),
+                "--episodes".into(),
+                "4000000000".into(),
+            ],
+            "--episodes",
+        ),
     ];
     for (args, needle) in cases {
         let o = bin()

@@ -24,11 +24,12 @@ pub struct FlyArgs {
     /// `scripted` (the geometric pilot) or a saved policy file `DIR/ckpt-<k>.policy`.
     #[arg(long, default_value = "scripted")]
     pub policy: String,
-    /// Number of evaluation episodes (default: the spec's `eval.episodes`).
-    #[arg(long)]
+    /// Number of evaluation episodes, 1..=100000 (default: the spec's `eval.episodes`).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=100_000))]
     pub episodes: Option<u32>,
-    /// Replay only evaluation episode K (its rows are byte-identical to the full run's).
-    #[arg(long)]
+    /// Replay only evaluation episode K, 0..2^40 (the seed streams' episode address; its rows
+    /// are byte-identical to the full run's).
+    #[arg(long, value_parser = clap::value_parser!(u64).range(0..(1u64 << 40)))]
     pub episode: Option<u64>,
     /// Output folder: eval.csv, ducts.json, trajectories.csv, trajectory.svg.
     #[arg(long)]
@@ -39,15 +40,8 @@ pub struct FlyArgs {
 pub fn run(a: FlyArgs) -> Result<()> {
     let spec = Spec::load(&a.spec)?;
     let policy = load_policy(&a.policy, &spec)?;
+    // Both ranges are checked: the flag's by clap, the spec's when it loads.
     let n = a.episodes.unwrap_or(spec.eval.episodes);
-    if n == 0 {
-        return Err(Error::Invalid {
-            path: "<command line>".into(),
-            field: "--episodes".into(),
-            value: "0".into(),
-            allowed: "at least 1".into(),
-        });
-    }
     let episodes: Vec<u64> = match a.episode {
         Some(k) => vec![k],
         None => (0..n as u64).collect(),
