@@ -104,11 +104,9 @@ impl Spec {
         self.env.validate(&mut v, "env");
         self.reward.validate(&mut v, "reward");
         self.eval.validate(&mut v, "eval");
-        match self.algo {
-            Algo::Scripted => {}
-            Algo::Ppo => self.ppo.validate(&mut v, "ppo"),
-            Algo::Sac => self.sac.validate(&mut v, "sac"),
-        }
+        // Both learners' sections, whichever runs: a spec never carries an invalid one.
+        self.ppo.validate(&mut v, "ppo");
+        self.sac.validate(&mut v, "sac");
         v.finish()
     }
 

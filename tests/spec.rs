@@ -137,3 +137,18 @@ fn unusable_duct_frames_are_rejected_at_load() {
     assert!(e.contains("duct.initial_direction"), "{e}");
     assert!(parse("name = \"a\"\n[duct]\nplane_normal = [0.0, 0.0, 5.0]\n").is_ok());
 }
+
+/// What a run could never use is still checked: the other learner's section, non-finite
+/// bounds, and a PPO batch too large to hold (it used to abort on allocation).
+#[test]
+fn unused_sections_infinite_bounds_and_oversized_batches_are_rejected() {
+    let e = err("name = \"a\"\nalgo = \"ppo\"\n[sac]\nbatch_size = 0\n");
+    assert!(e.contains("sac.batch_size"), "{e}");
+    let e = err("name = \"a\"\nalgo = \"sac\"\n[ppo]\nlog_std_bounds = [-inf, inf]\n");
+    assert!(e.contains("ppo.log_std_bounds"), "{e}");
+    let e = err("name = \"a\"\nalgo = \"ppo\"\n[ppo]\nnum_envs = 65535\nrollout_steps = 100000\nmini_batches = 1\n");
+    assert!(
+        e.contains("ppo.rollout_steps") && e.contains("16777216"),
+        "{e}"
+    );
+}

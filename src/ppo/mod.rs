@@ -118,6 +118,9 @@ impl Default for PpoConfig {
     }
 }
 
+/// The most samples one PPO update may hold (`num_envs × rollout_steps`): 16× the paper's.
+pub const MAX_BATCH: u64 = 16 * 4096 * 256;
+
 impl PpoConfig {
     /// Checks ranges and consistency; `at` is the section's dotted path.
     pub fn validate(&self, v: &mut Validator, at: &str) {
@@ -136,6 +139,18 @@ impl PpoConfig {
             1000,
         );
         let batch = self.num_envs as u64 * self.rollout_steps as u64;
+        // The rollout and a mini-batch's activations are held in memory: 16× the paper's batch
+        // (4096 × 256) is the stated limit (65535 × 100000 passes the per-field ranges and
+        // would abort on allocation).
+        v.check(
+            &format!("{at}.rollout_steps"),
+            batch <= MAX_BATCH,
+            format!(
+                "{} (num_envs × rollout_steps = {batch})",
+                self.rollout_steps
+            ),
+            format!("num_envs × rollout_steps <= {MAX_BATCH}"),
+        );
         v.check(
             &format!("{at}.mini_batches"),
             self.mini_batches >= 1 && batch.is_multiple_of(self.mini_batches as u64),
@@ -182,9 +197,9 @@ impl PpoConfig {
         let [a, b] = self.log_std_bounds;
         v.check(
             &format!("{at}.log_std_bounds"),
-            a < b,
+            a.is_finite() && b.is_finite() && a < b,
             format!("[{a}, {b}]"),
-            "min < max",
+            "finite, min < max",
         );
         v.range(
             &format!("{at}.initial_log_std"),

@@ -177,9 +177,9 @@ impl SacConfig {
         let [a, b] = self.log_std_bounds;
         v.check(
             &format!("{at}.log_std_bounds"),
-            a < b,
+            a.is_finite() && b.is_finite() && a < b,
             format!("[{a}, {b}]"),
-            "min < max",
+            "finite, min < max",
         );
         v.range(
             &format!("{at}.initial_log_std"),
