@@ -147,6 +147,30 @@ pub fn prepare_run_dir(opts: &TrainOptions, id: &RunId) -> Result<(Option<Vec<u3
     Ok((Some(existing), lock))
 }
 
+/// The newest of `existing` (ascending checkpoint indices) whose `ckpt-<k>.state` is intact
+/// (length, FNV checksum and `magic` verified), saying on stderr which newer ones it skipped
+/// and why (a damaged file: a disk fault, a copy cut short). A state that is intact but refused
+/// on reading (another version's columns, other sizes) is not skipped: that refusal stands.
+pub fn newest_intact_state(dir: &Path, existing: &[u32], magic: &[u8; 8]) -> Option<u32> {
+    for &k in existing.iter().rev() {
+        let path = checkpoint_path(dir, k, "state");
+        let check = std::fs::read(&path)
+            .map_err(|source| Error::Read {
+                path: path.clone(),
+                source,
+            })
+            .and_then(|b| Reader::new(&b, &path, magic).map(|_| ()));
+        match check {
+            Ok(()) => return Some(k),
+            Err(e) => eprintln!("warning: skipping checkpoint {k} on resume: {e}"),
+        }
+    }
+    if !existing.is_empty() {
+        eprintln!("warning: no intact checkpoint state: the run starts again from the beginning");
+    }
+    None
+}
+
 /// `ckpt-<k>.<ext>` in `dir`.
 pub fn checkpoint_path(dir: &Path, k: u32, ext: &str) -> PathBuf {
     dir.join(format!("ckpt-{k}.{ext}"))
@@ -304,7 +328,7 @@ pub fn train_ppo<E: Env>(
         timing: format!("{TIMING_HEADER},{PROVENANCE_HEADER}\n"),
     };
     let mut resumed_from = None;
-    if let Some(&k) = existing.last() {
+    if let Some(k) = newest_intact_state(dir, &existing, STATE_MAGIC) {
         texts = load_state(
             &checkpoint_path(dir, k, "state"),
             k,

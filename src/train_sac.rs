@@ -327,7 +327,7 @@ pub fn train_sac<E: Env>(
         dir,
     };
     let mut resumed_from = None;
-    if let Some(&k) = existing.last() {
+    if let Some(k) = crate::train::newest_intact_state(dir, &existing, STATE_MAGIC) {
         run.load_state(k as u64)?;
         resumed_from = Some(k as u64);
         write_atomic(&dir.join("train.csv"), run.texts.train.as_bytes())?;

@@ -397,6 +397,29 @@ fn assert_same(a: &[(String, Vec<u8>)], b: &[(String, Vec<u8>)], what: &str) {
     }
 }
 
+/// A damaged newest state (one byte flipped: its checksum fails) is skipped on resume: the run
+/// continues from the previous checkpoint and ends with the uninterrupted run's bytes.
+#[test]
+fn resume_falls_back_past_a_damaged_newest_state() {
+    let cfg = tiny_cfg();
+    let a = tempfile::tempdir().unwrap();
+    run_tiny(a.path(), &cfg, 1, false, None);
+    let d = tempfile::tempdir().unwrap();
+    run_tiny(d.path(), &cfg, 1, false, Some(5));
+    let st = checkpoint_path(d.path(), 3, "state");
+    let mut bytes = std::fs::read(&st).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x10;
+    std::fs::write(&st, &bytes).unwrap();
+    let s = run_tiny(d.path(), &cfg, 1, true, None);
+    assert_eq!((s.resumed_from, s.complete), (Some(2), true));
+    assert_same(
+        &run_files(a.path(), &cfg),
+        &run_files(d.path(), &cfg),
+        "resumed past a damaged state",
+    );
+}
+
 #[test]
 fn identical_runs_threads_and_resume_give_identical_bytes() {
     let cfg = tiny_cfg();
