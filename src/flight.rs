@@ -205,11 +205,11 @@ impl DuctFlight {
     /// `Component::EvalDuct`, at (env, episode)).
     ///
     /// # Panics
-    /// If no duct can be drawn (the spec's generation limits are exhausted).
+    /// If no duct can be drawn (the spec's generation limits are exhausted), with a
+    /// [`DuctFailure`] payload that [`catch_duct_failure`] turns into an error.
     pub fn duct_for(&self, key: &EpisodeKey) -> Duct {
         let mut rng = key.stream(Component::DuctGen, Component::EvalDuct);
-        Duct::generate(&self.spec.duct, &mut rng)
-            .unwrap_or_else(|e| panic!("duct generation failed: {e}"))
+        Duct::generate(&self.spec.duct, &mut rng).unwrap_or_else(|e| duct_failure(key, e))
     }
 
     /// The duct of state `s`.
@@ -622,7 +622,7 @@ impl Env for DuctFlight {
         };
         let mut rng = key.stream(Component::DuctGen, Component::EvalDuct);
         duct.regenerate(&self.spec.duct, &mut rng)
-            .unwrap_or_else(|e| panic!("duct generation failed: {e}"));
+            .unwrap_or_else(|e| duct_failure(key, e));
         *s = self.start_in(*key, std::mem::take(&mut s.duct));
     }
 
@@ -772,6 +772,66 @@ impl DuctFlight {
     pub fn collision_mode(&self) -> CollisionMode {
         self.spec.env.collision
     }
+}
+
+/// The panic payload of an episode whose duct could not be drawn: the env step and reset have
+/// no error path (they run in the batch's worker threads), so the failure unwinds to the
+/// command, where [`catch_duct_failure`] makes it an error with the episode's address.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct DuctFailure {
+    /// The episode.
+    pub key: EpisodeKey,
+    /// The generator's reason.
+    pub reason: String,
+}
+
+#[cold]
+fn duct_failure(key: &EpisodeKey, e: impl std::fmt::Display) -> ! {
+    std::panic::panic_any(DuctFailure {
+        key: *key,
+        reason: e.to_string(),
+    })
+}
+
+/// Runs `f`; a [`DuctFailure`] raised inside it (in any of its threads) becomes an
+/// [`crate::error::Error::Invalid`] naming the spec file, the seed, the env and the episode
+/// (exit 2). Other panics go on unwinding.
+pub fn catch_duct_failure<T>(
+    spec_path: &std::path::Path,
+    f: impl FnOnce() -> crate::error::Result<T>,
+) -> crate::error::Result<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(p) => match p.downcast::<DuctFailure>() {
+            Ok(d) => Err(crate::error::Error::Invalid {
+                path: spec_path.to_path_buf(),
+                field: "duct".into(),
+                value: format!(
+                    "seed {}, {} env {} episode {}",
+                    d.key.master,
+                    if d.key.eval { "evaluation" } else { "training" },
+                    d.key.env,
+                    d.key.episode
+                ),
+                allowed: format!(
+                    "a duct the generator can draw for every episode: {}",
+                    d.reason
+                ),
+            }),
+            Err(other) => std::panic::resume_unwind(other),
+        },
+    }
+}
+
+/// Installs a panic hook that stays silent for a [`DuctFailure`] (it is reported as an error)
+/// and prints every other panic as the default hook does.
+pub fn quiet_duct_failures() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if info.payload().downcast_ref::<DuctFailure>().is_none() {
+            default(info);
+        }
+    }));
 }
 
 #[cfg(test)]

@@ -226,3 +226,35 @@ fn reproduce_never_skips_nor_continues_a_folder_of_another_spec() {
     );
     assert_eq!(std::fs::read(out.join("report.md")).unwrap(), report);
 }
+
+/// A spec whose ducts fail to generate only now and then passes validation; the failure comes
+/// mid-run, in a worker thread. It is an error naming the seed and the episode (exit 2), on
+/// the first run and on resume, with 1 or 2 threads, never a panic.
+#[test]
+fn a_duct_that_cannot_be_drawn_mid_run_is_an_error_not_a_panic() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("tight.toml");
+    std::fs::write(
+        &spec,
+        format!("{}\n[duct]\nsegments = 12\nmax_redraws = 1\n", ci_ppo()),
+    )
+    .unwrap();
+    for threads in ["1", "2"] {
+        let out = dir.path().join(format!("run-{threads}"));
+        for extra in [&[][..], &["--resume"][..]] {
+            let o = Command::new(BIN)
+                .args(["train", "--quiet", "--seed", "3", "--threads", threads])
+                .arg("--spec")
+                .arg(&spec)
+                .arg("--out")
+                .arg(&out)
+                .args(extra)
+                .output()
+                .unwrap();
+            let e = stderr(&o);
+            assert_eq!(o.status.code(), Some(2), "{threads} threads {extra:?}: {e}");
+            assert!(e.contains("field `duct` = seed 3, training env"), "{e}");
+            assert!(e.contains("max_redraws") && !e.contains("panicked"), "{e}");
+        }
+    }
+}

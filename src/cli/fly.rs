@@ -46,7 +46,9 @@ pub fn run(a: FlyArgs) -> Result<()> {
         Some(k) => vec![k],
         None => (0..n as u64).collect(),
     };
-    fly_to_dir(&spec, a.seed, policy.as_ref(), &episodes, &a.out, &a.policy)
+    crate::flight::catch_duct_failure(&a.spec, || {
+        fly_to_dir(&spec, a.seed, policy.as_ref(), &episodes, &a.out, &a.policy)
+    })
 }
 
 /// Resolves `--policy`: `scripted` or a saved policy file.

@@ -70,8 +70,20 @@ pub fn run_identity(spec: &Spec, seed: u64) -> RunId {
     RunId::new(&spec.hash(), seed, crate::report::algo_label(spec))
 }
 
-/// Runs (or resumes) one spec × seed into `dir`; returns wall-clock seconds.
+/// Runs (or resumes) one spec × seed into `dir`; returns wall-clock seconds. A duct that cannot
+/// be drawn is an error naming the spec, seed and episode ([`crate::flight::DuctFailure`]).
 pub fn run_one(spec: &Spec, seed: u64, dir: &Path, threads: usize, progress: bool) -> Result<f64> {
+    let name = PathBuf::from(format!("spec {}", spec.name));
+    crate::flight::catch_duct_failure(&name, || run_one_inner(spec, seed, dir, threads, progress))
+}
+
+fn run_one_inner(
+    spec: &Spec,
+    seed: u64,
+    dir: &Path,
+    threads: usize,
+    progress: bool,
+) -> Result<f64> {
     let t0 = Instant::now();
     match spec.algo {
         Algo::Scripted => {

@@ -46,9 +46,11 @@ pub fn run(a: TrainArgs) -> Result<()> {
         )));
     }
     let spec = Spec::load(&a.spec)?;
-    train_spec(
-        &spec, a.seed, &a.out, a.threads, a.resume, !a.quiet, a.force,
-    )
+    crate::flight::catch_duct_failure(&a.spec, || {
+        train_spec(
+            &spec, a.seed, &a.out, a.threads, a.resume, !a.quiet, a.force,
+        )
+    })
 }
 
 /// The metrics of `policy` on the evaluation ducts as `checkpoints.csv` columns.

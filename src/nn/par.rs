@@ -85,12 +85,24 @@ where
     if pool::run(threads, &job) {
         return;
     }
+    // Every thread is joined here, so the first panic's own payload (not scope's generic one)
+    // reaches the caller.
     std::thread::scope(|s| {
-        for tid in 1..threads {
-            let job = &job;
-            s.spawn(move || job(tid));
+        let others: Vec<_> = (1..threads)
+            .map(|tid| {
+                let job = &job;
+                s.spawn(move || job(tid))
+            })
+            .collect();
+        let mut first = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(0))).err();
+        for h in others {
+            if let Err(p) = h.join() {
+                first.get_or_insert(p);
+            }
         }
-        job(0);
+        if let Some(p) = first {
+            std::panic::resume_unwind(p);
+        }
     });
 }
 
@@ -120,6 +132,8 @@ mod pool {
         sleepers: AtomicUsize,
         /// A worker's job panicked.
         panicked: AtomicUsize,
+        /// The first panicking worker's payload, re-raised in the caller.
+        payload: Mutex<Option<Box<dyn std::any::Any + Send>>>,
         workers: Mutex<usize>,
     }
 
@@ -138,6 +152,7 @@ mod pool {
             remaining: AtomicUsize::new(0),
             sleepers: AtomicUsize::new(0),
             panicked: AtomicUsize::new(0),
+            payload: Mutex::new(None),
             workers: Mutex::new(0),
         })
     }
@@ -192,11 +207,16 @@ mod pool {
             }
         }
         *sh.slot.lock().unwrap() = (None, 0);
+        // Taken before any re-raise, so no count or payload is left for the next team.
+        let theirs =
+            (sh.panicked.swap(0, Ordering::SeqCst) > 0).then(|| sh.payload.lock().unwrap().take());
         if let Err(p) = mine {
             std::panic::resume_unwind(p);
         }
-        if sh.panicked.swap(0, Ordering::SeqCst) > 0 {
-            panic!("an NN worker thread panicked");
+        match theirs {
+            Some(Some(p)) => std::panic::resume_unwind(p),
+            Some(None) => panic!("an NN worker thread panicked"),
+            None => {}
         }
         true
     }
@@ -223,7 +243,8 @@ mod pool {
                 // SAFETY: see `run`: the job is alive until `remaining` reaches 0.
                 let job: &Job = unsafe { &*job };
                 let ok = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(index)));
-                if ok.is_err() {
+                if let Err(p) = ok {
+                    sh.payload.lock().unwrap().get_or_insert(p);
                     sh.panicked.fetch_add(1, Ordering::SeqCst);
                 }
                 sh.remaining.fetch_sub(1, Ordering::AcqRel);
@@ -285,6 +306,24 @@ mod tests {
             })
         });
         assert!(r.is_err());
+        // With its own payload (a typed one survives), when both threads fail too; and no
+        // stale failure is left for the next team.
+        for both in [false, true] {
+            let r = std::panic::catch_unwind(|| {
+                team(2, |tid, _| {
+                    if tid == 1 {
+                        std::panic::panic_any(41u32 + tid as u32);
+                    }
+                    if both {
+                        std::panic::panic_any(7u32);
+                    }
+                })
+            });
+            let p = r.expect_err("the team fails");
+            let v = *p.downcast::<u32>().expect("a u32 payload");
+            assert!(v == 42 || (both && v == 7), "{v}");
+            team(2, |_, _| {});
+        }
         // The pool still works afterwards.
         let n = AtomicU64::new(0);
         team(2, |_, _| {
