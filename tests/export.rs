@@ -115,19 +115,23 @@ int main(void) {
 }
 "#;
 
+/// The flags of both compilers: C99, no contraction of `a*b+c` (the export's contract), every
+/// warning an error.
+const C_FLAGS: [&str; 6] = [
+    "-std=c99",
+    "-O2",
+    "-ffp-contract=off",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+];
+
 /// Compiles the export with the host `cc` and runs it on `obs`.
 fn c_actions(out: &Path, obs: &[f32]) -> Vec<f32> {
     std::fs::write(out.join("harness.c"), HARNESS).unwrap();
     let exe = out.join("harness");
     let cc = Command::new("cc")
-        .args([
-            "-std=c99",
-            "-O2",
-            "-ffp-contract=off",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-        ])
+        .args(C_FLAGS)
         .arg(out.join("harness.c"))
         .arg(out.join("ductbench_policy.c"))
         .arg("-I")
@@ -254,14 +258,9 @@ fn exported_policy_fits_the_crazyflie_cortex_m4() {
             "-mthumb",
             "-mfpu=fpv4-sp-d16",
             "-mfloat-abi=hard",
-            "-O2",
-            "-ffp-contract=off",
-            "-std=c99",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
             "-c",
         ])
+        .args(C_FLAGS)
         .arg(out.join("ductbench_policy.c"))
         .arg("-o")
         .arg(&obj)
