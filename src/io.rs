@@ -8,21 +8,45 @@ use std::path::Path;
 /// one), then renamed over `path`. Creates parent dirs. On any error the temporary file is
 /// removed.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_via_tmp(path, bytes, false)
+}
+
+/// [`write_atomic`] that also survives a power loss: the temporary file is flushed to the disk
+/// (`fsync`) before the rename, and the folder after it, so the name never points at missing
+/// data. For the files a resume depends on (checkpoint states and policies, `run.id`, `done`);
+/// the CSVs, rewritten whole at every checkpoint and kept in the states, need not pay for it.
+pub fn write_durable(path: &Path, bytes: &[u8]) -> Result<()> {
+    write_via_tmp(path, bytes, true)
+}
+
+fn write_via_tmp(path: &Path, bytes: &[u8], durable: bool) -> Result<()> {
     static COUNTER: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let werr = |source| Error::Write {
         path: path.to_path_buf(),
         source,
     };
-    if let Some(parent) = path.parent() {
-        if !parent.as_os_str().is_empty() {
-            std::fs::create_dir_all(parent).map_err(werr)?;
-        }
+    let parent = path.parent().filter(|p| !p.as_os_str().is_empty());
+    if let Some(parent) = parent {
+        std::fs::create_dir_all(parent).map_err(werr)?;
     }
     let n = COUNTER.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let mut tmp = path.as_os_str().to_owned();
     tmp.push(format!(".{}.{n}.tmp", std::process::id()));
-    let done = std::fs::write(&tmp, bytes).and_then(|_| std::fs::rename(&tmp, path));
-    if let Err(e) = done {
+    let write = || -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        std::io::Write::write_all(&mut f, bytes)?;
+        if durable {
+            f.sync_all()?;
+        }
+        drop(f);
+        std::fs::rename(&tmp, path)?;
+        if durable {
+            // The rename itself is durable once the folder is.
+            std::fs::File::open(parent.unwrap_or(Path::new(".")))?.sync_all()?;
+        }
+        Ok(())
+    };
+    if let Err(e) = write() {
         let _ = std::fs::remove_file(&tmp);
         return Err(werr(e));
     }
@@ -78,4 +102,34 @@ pub fn e9(x: f64) -> String {
         return "nan".into();
     }
     format!("{x:.9e}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn atomic_and_durable_writes_leave_the_bytes_and_no_temporary_file() {
+        let d = std::env::temp_dir().join(format!("ductbench-io-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        for (i, durable) in [false, true].into_iter().enumerate() {
+            let p = d.join(format!("sub/f{i}.bin"));
+            let w = if durable { write_durable } else { write_atomic };
+            w(&p, b"first").unwrap();
+            w(&p, b"second").unwrap();
+            assert_eq!(std::fs::read(&p).unwrap(), b"second");
+            // A write that cannot be renamed into place (the target is a folder) fails and
+            // removes its temporary file.
+            let dir_target = d.join(format!("sub/dir{i}"));
+            std::fs::create_dir_all(dir_target.join("x")).unwrap();
+            assert!(w(&dir_target, b"data").is_err());
+        }
+        let tmp: Vec<_> = std::fs::read_dir(d.join("sub"))
+            .unwrap()
+            .flatten()
+            .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+            .collect();
+        assert!(tmp.is_empty(), "{tmp:?}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
 }

@@ -195,9 +195,9 @@ impl MeanPolicy {
             tanh: false,
         })
     }
-    /// Saves atomically to `path`.
+    /// Saves atomically and durably (`fsync`) to `path`.
     pub fn save(&self, path: &Path) -> Result<()> {
-        crate::io::write_atomic(path, &self.to_bytes())
+        crate::io::write_durable(path, &self.to_bytes())
     }
     /// Loads a file written by [`save`](Self::save) (checksum and sizes verified).
     pub fn load(path: &Path) -> Result<Self> {

@@ -12,7 +12,7 @@
 //!   unless the caller forces it: a run never overwrites a folder it did not make.
 
 use crate::error::{Error, Result};
-use crate::io::{write_atomic, CRATE_VERSION};
+use crate::io::{write_durable, CRATE_VERSION};
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
@@ -161,7 +161,7 @@ pub fn admit(dir: &Path, id: &RunId, force: bool) -> Result<()> {
 /// Records `id` in `dir` (when it is not there yet).
 pub fn record(dir: &Path, id: &RunId) -> Result<()> {
     if RunId::read(dir)?.is_none() {
-        write_atomic(&dir.join(ID_FILE), id.to_text().as_bytes())?;
+        write_durable(&dir.join(ID_FILE), id.to_text().as_bytes())?;
     }
     Ok(())
 }

@@ -107,7 +107,7 @@ pub struct TrainSummary {
 
 /// Writes the `done` marker (last file of a run): a one-line summary, then the run's identity.
 pub fn mark_complete(dir: &Path, what: &str, id: &RunId) -> Result<()> {
-    write_atomic(
+    crate::io::write_durable(
         &dir.join("done"),
         format!("complete: {what}\n{}", id.to_text()).as_bytes(),
     )
@@ -234,7 +234,7 @@ fn save_state<E: Env>(
     w.u64s(venv.episodes());
     w.str(&t.train);
     w.str(&t.checkpoints);
-    write_atomic(path, &w.finish())
+    crate::io::write_durable(path, &w.finish())
 }
 
 fn load_state<E: Env>(

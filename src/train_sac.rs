@@ -179,7 +179,7 @@ impl<E: Env> Run<'_, '_, E> {
         self.interval.put(&mut w);
         w.str(&self.texts.train);
         w.str(&self.texts.checkpoints);
-        write_atomic(&checkpoint_path(self.dir, k as u32, "state"), &w.finish())
+        crate::io::write_durable(&checkpoint_path(self.dir, k as u32, "state"), &w.finish())
     }
 
     fn load_state(&mut self, k: u64) -> Result<()> {
