@@ -51,14 +51,24 @@ pub enum Error {
     /// A check ran and failed (e.g. golden mismatch).
     #[error("{0}")]
     CheckFailed(String),
+    /// Stopped by a signal at a resume point ([`crate::stop`]).
+    #[error("{message}")]
+    Stopped {
+        /// The signal number (SIGINT 2, SIGTERM 15).
+        signal: i32,
+        /// What stopped where, and how to continue.
+        message: String,
+    },
 }
 
 impl Error {
-    /// Process exit code: 2 for bad input, 1 for failed checks and write errors.
+    /// Process exit code: 2 for bad input, 1 for failed checks and write errors, 128 + the signal
+    /// for a stop on SIGINT/SIGTERM.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Read { .. } | Error::Parse { .. } | Error::Invalid { .. } | Error::Usage(_) => 2,
             Error::Write { .. } | Error::CheckFailed(_) => 1,
+            Error::Stopped { signal, .. } => 128 + signal,
         }
     }
 }

@@ -45,6 +45,7 @@ pub mod scaler;
 pub mod seed;
 pub mod spec;
 pub mod stats;
+pub mod stop;
 pub mod svg;
 pub mod toy;
 pub mod train;

@@ -171,6 +171,17 @@ pub fn newest_intact_state(dir: &Path, existing: &[u32], magic: &[u8; 8]) -> Opt
     None
 }
 
+/// Removes the resume points (states at updates that are not checkpoints, written when a run
+/// stopped on a signal) older than `upto`: the run has passed them, and an uninterrupted run
+/// has no such files.
+pub fn remove_resume_points(dir: &Path, is_checkpoint: impl Fn(u32) -> bool, upto: u32) {
+    for k in checkpoints_in(dir) {
+        if k < upto && !is_checkpoint(k) {
+            let _ = std::fs::remove_file(checkpoint_path(dir, k, "state"));
+        }
+    }
+}
+
 /// `ckpt-<k>.<ext>` in `dir`.
 pub fn checkpoint_path(dir: &Path, k: u32, ext: &str) -> PathBuf {
     dir.join(format!("ckpt-{k}.{ext}"))
@@ -415,6 +426,7 @@ pub fn train_ppo<E: Env>(
                 &texts,
             )?;
             write_atomic(&dir.join("checkpoints.csv"), texts.checkpoints.as_bytes())?;
+            remove_resume_points(dir, |k| cfg.checkpoints.contains(&k), u);
         }
         write_atomic(&dir.join("train.csv"), texts.train.as_bytes())?;
         write_atomic(&dir.join("timing.csv"), texts.timing.as_bytes())?;
@@ -424,6 +436,20 @@ pub fn train_ppo<E: Env>(
             stats.env_steps, stats.mean_return, stats.kl
         ));
         last = Some(stats);
+        if let (Some(sig), true) = (crate::stop::requested(), u < cfg.updates) {
+            // A resume point: the state after update u (a checkpoint's is already saved).
+            if !cfg.checkpoints.contains(&u) {
+                save_state(
+                    &checkpoint_path(dir, u, "state"),
+                    u,
+                    &learner,
+                    &venv,
+                    &texts,
+                )?;
+            }
+            bar.abandon();
+            return Err(crate::stop::stopped(sig, "update", u as u64, dir));
+        }
         if opts.stop_after_update == Some(u) && u < cfg.updates {
             bar.abandon();
             return Ok(TrainSummary {
@@ -434,6 +460,7 @@ pub fn train_ppo<E: Env>(
             });
         }
     }
+    remove_resume_points(dir, |k| cfg.checkpoints.contains(&k), cfg.updates);
     mark_complete(dir, &format!("{} updates", cfg.updates), &id)?;
     bar.finish();
     Ok(TrainSummary {

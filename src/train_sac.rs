@@ -384,8 +384,21 @@ pub fn train_sac<E: Env>(
         }
         if cfg.checkpoints.contains(&t) {
             run.checkpoint(t, evaluator)?;
+            crate::train::remove_resume_points(
+                dir,
+                |k| cfg.checkpoints.contains(&(k as u64)),
+                t as u32,
+            );
         }
         bar.set_position(t);
+        if let (Some(sig), true) = (crate::stop::requested(), t < cfg.timesteps) {
+            // A resume point: the state after timestep t (a checkpoint's is already saved).
+            if !cfg.checkpoints.contains(&t) {
+                run.save_state(t)?;
+            }
+            bar.abandon();
+            return Err(crate::stop::stopped(sig, "timestep", t, dir));
+        }
         if opts.stop_after_update.map(u64::from) == Some(t) && t < cfg.timesteps {
             bar.abandon();
             return Ok(SacTrainSummary {
@@ -396,6 +409,11 @@ pub fn train_sac<E: Env>(
             });
         }
     }
+    crate::train::remove_resume_points(
+        dir,
+        |k| cfg.checkpoints.contains(&(k as u64)),
+        cfg.timesteps as u32,
+    );
     crate::train::mark_complete(dir, &format!("{} timesteps", cfg.timesteps), &id)?;
     bar.finish();
     Ok(SacTrainSummary {

@@ -258,3 +258,85 @@ fn a_duct_that_cannot_be_drawn_mid_run_is_an_error_not_a_panic() {
         }
     }
 }
+
+/// Every file of a run folder but `timing.csv` (wall-clock) and `.lock` (the writer's pid).
+fn results(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .flatten()
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "timing.csv" && n != ".lock")
+        .map(|n| {
+            let b = std::fs::read(dir.join(&n)).unwrap();
+            (n, b)
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+/// SIGTERM mid-run: the learner finishes its update, saves a resume point and exits 143; the
+/// resumed run ends with exactly the files of an uninterrupted one (no resume point left).
+#[test]
+fn sigterm_then_resume_gives_the_uninterrupted_runs_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("long.toml");
+    std::fs::write(
+        &spec,
+        ci_ppo().replace("updates = 8", "updates = 160").replace(
+            "checkpoints = [1, 2, 3, 4, 5, 6, 7, 8]",
+            "checkpoints = [40, 80, 120, 160]",
+        ),
+    )
+    .unwrap();
+    let full = dir.path().join("full");
+    let o = train(&spec, 4, &full, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let part = dir.path().join("part");
+    let child = Command::new(BIN)
+        .args(["train", "--quiet", "--threads", "1", "--seed", "4"])
+        .arg("--spec")
+        .arg(&spec)
+        .arg("--out")
+        .arg(&part)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Past the first checkpoint and not at a checkpoint: a resume point of its own.
+    let rows = |d: &Path| {
+        std::fs::read_to_string(d.join("train.csv")).map_or(0, |t| t.lines().count().max(1) - 1)
+    };
+    let t0 = Instant::now();
+    while rows(&part) < 50 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the run never got going"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(143), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--resume"), "{}", stderr(&o));
+    assert!(!part.join("done").exists());
+    let stopped_at = rows(&part) as u32;
+    assert!(stopped_at < 160, "stopped at {stopped_at}");
+    assert!(part.join(format!("ckpt-{stopped_at}.state")).is_file());
+
+    let o = train(&spec, 4, &part, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (a, b) = (results(&full), results(&part));
+    assert_eq!(
+        a.iter().map(|x| &x.0).collect::<Vec<_>>(),
+        b.iter().map(|x| &x.0).collect::<Vec<_>>()
+    );
+    for ((n, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{n} differs after a SIGTERM and a resume");
+    }
+}
