@@ -52,6 +52,9 @@ pub struct StreamId {
     pub episode: u64,
 }
 
+/// Episode indices a stream address holds: `0..2^40`.
+pub const MAX_EPISODES: u64 = 1 << 40;
+
 impl StreamId {
     /// Packs the address into ChaCha's 64-bit stream id: `component << 56 | env << 40 | episode`.
     ///
@@ -64,7 +67,7 @@ impl StreamId {
             self.env
         );
         assert!(
-            self.episode < (1 << 40),
+            self.episode < MAX_EPISODES,
             "episode index {} out of range (< 2^40)",
             self.episode
         );

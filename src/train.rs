@@ -278,6 +278,9 @@ fn load_state<E: Env>(
     if episodes.len() != n {
         return Err(r.err("episode counter count differs"));
     }
+    if episodes.iter().any(|&e| e >= crate::seed::MAX_EPISODES) {
+        return Err(r.err("an episode counter is past the seed streams' 2^40 episodes"));
+    }
     venv.restore(states, episodes);
     let (train, checkpoints) = (r.string()?, r.string()?);
     if train.lines().next() != Some(format!("{TRAIN_HEADER},{PROVENANCE_HEADER}").as_str()) {

@@ -209,6 +209,9 @@ impl<E: Env> Run<'_, '_, E> {
         if episodes.len() != n {
             return Err(r.err("episode counter count differs"));
         }
+        if episodes.iter().any(|&e| e >= crate::seed::MAX_EPISODES) {
+            return Err(r.err("an episode counter is past the seed streams' 2^40 episodes"));
+        }
         self.venv.restore(states, episodes);
         self.interval = Interval::get(&mut r)?;
         let (train, checkpoints) = (r.string()?, r.string()?);
