@@ -386,7 +386,10 @@ pub fn train_ppo<E: Env>(
             f6(secs),
             f6(batch / secs.max(1e-9))
         ));
-        if cfg.checkpoints.contains(&u) {
+        let is_checkpoint = cfg.checkpoints.contains(&u);
+        // A signal asks for a resume point here: the state after update u.
+        let stop = crate::stop::requested().filter(|_| u < cfg.updates);
+        if is_checkpoint {
             let policy = learner.mean_policy();
             let cols = evaluator(&policy, u);
             let names: Vec<String> = cols.iter().map(|(n, _)| n.clone()).collect();
@@ -421,6 +424,8 @@ pub fn train_ppo<E: Env>(
                     .collect::<String>()
             ));
             policy.save(&checkpoint_path(dir, u, "policy"))?;
+        }
+        if is_checkpoint || stop.is_some() {
             save_state(
                 &checkpoint_path(dir, u, "state"),
                 u,
@@ -428,6 +433,8 @@ pub fn train_ppo<E: Env>(
                 &venv,
                 &texts,
             )?;
+        }
+        if is_checkpoint {
             write_atomic(&dir.join("checkpoints.csv"), texts.checkpoints.as_bytes())?;
             remove_resume_points(dir, |k| cfg.checkpoints.contains(&k), u);
         }
@@ -439,17 +446,7 @@ pub fn train_ppo<E: Env>(
             stats.env_steps, stats.mean_return, stats.kl
         ));
         last = Some(stats);
-        if let (Some(sig), true) = (crate::stop::requested(), u < cfg.updates) {
-            // A resume point: the state after update u (a checkpoint's is already saved).
-            if !cfg.checkpoints.contains(&u) {
-                save_state(
-                    &checkpoint_path(dir, u, "state"),
-                    u,
-                    &learner,
-                    &venv,
-                    &texts,
-                )?;
-            }
+        if let Some(sig) = stop {
             bar.abandon();
             return Err(crate::stop::stopped(sig, "update", u as u64, dir));
         }

@@ -126,6 +126,15 @@ const C_FLAGS: [&str; 6] = [
     "-Werror",
 ];
 
+/// Asserts that a compiler run succeeded, showing its messages if not.
+fn compiled(cc: &std::process::Output) {
+    assert!(
+        cc.status.success(),
+        "{}",
+        String::from_utf8_lossy(&cc.stderr)
+    );
+}
+
 /// Compiles the export with the host `cc` and runs it on `obs`.
 fn c_actions(out: &Path, obs: &[f32]) -> Vec<f32> {
     std::fs::write(out.join("harness.c"), HARNESS).unwrap();
@@ -141,11 +150,7 @@ fn c_actions(out: &Path, obs: &[f32]) -> Vec<f32> {
         .arg("-lm")
         .output()
         .unwrap();
-    assert!(
-        cc.status.success(),
-        "{}",
-        String::from_utf8_lossy(&cc.stderr)
-    );
+    compiled(&cc);
     let mut child = Command::new(&exe)
         .stdin(Stdio::piped())
         .stdout(Stdio::piped())
@@ -266,11 +271,7 @@ fn exported_policy_fits_the_crazyflie_cortex_m4() {
         .arg(&obj)
         .output()
         .unwrap();
-    assert!(
-        cc.status.success(),
-        "{}",
-        String::from_utf8_lossy(&cc.stderr)
-    );
+    compiled(&cc);
     let size = Command::new("arm-none-eabi-size")
         .arg(&obj)
         .output()
