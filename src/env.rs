@@ -153,7 +153,38 @@ pub struct EnvSpec {
     pub ang_obs_scale: f64,
     /// Tilt beyond which the episode ends in a violation, degrees (default 90).
     pub max_tilt_deg: f64,
+    /// Start speed along segment 1, m/s, the drone level and facing along it (default 0: at
+    /// rest, the paper's reading; the moving start of the MDP sweep sets it to v*).
+    pub start_speed_m_s: f64,
+    /// What the heading direction d_h of the orientation term points along (default
+    /// `"toward_waypoint"`).
+    pub heading: Heading,
+    /// No-progress violation: the window over which progress along the centerline is measured,
+    /// s (default 0: off). When on, an episode whose arc position along the centerline gained
+    /// less than `no_progress_min_m` over the last window (since the start while shorter) ends
+    /// in the violation `stall`, with the crash penalty.
+    pub no_progress_window_s: f64,
+    /// No-progress violation: the least progress over the window, m (default 0.2).
+    pub no_progress_min_m: f64,
+    /// No-progress violation: not checked before this time into the episode, s (default 0.5).
+    pub no_progress_grace_s: f64,
 }
+
+/// The heading direction d_h of the orientation alignment term (the paper: "horizontal unit
+/// direction"; what it is the direction of is not stated).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Heading {
+    /// Horizontal unit vector from the drone to the target waypoint. Default.
+    #[default]
+    TowardWaypoint,
+    /// Horizontal unit velocity; zero while the horizontal speed is at most
+    /// [`HEADING_MIN_SPEED_M_S`].
+    Velocity,
+}
+
+/// Horizontal speed at or below which `heading = "velocity"` gives d_h = 0, m/s.
+pub const HEADING_MIN_SPEED_M_S: f64 = 0.1;
 
 impl Default for EnvSpec {
     fn default() -> Self {
@@ -170,6 +201,11 @@ impl Default for EnvSpec {
             vel_obs_scale: 1.0 / 3.0,
             ang_obs_scale: 1.0 / core::f64::consts::PI,
             max_tilt_deg: 90.0,
+            start_speed_m_s: 0.0,
+            heading: Heading::TowardWaypoint,
+            no_progress_window_s: 0.0,
+            no_progress_min_m: 0.2,
+            no_progress_grace_s: 0.5,
         }
     }
 }
@@ -215,6 +251,43 @@ impl EnvSpec {
             180.0,
             "degrees",
         );
+        v.range(
+            &format!("{at}.start_speed_m_s"),
+            self.start_speed_m_s,
+            0.0,
+            10.0,
+            "m/s",
+        );
+        v.range(
+            &format!("{at}.no_progress_window_s"),
+            self.no_progress_window_s,
+            0.0,
+            60.0,
+            "s (0: off)",
+        );
+        v.range(
+            &format!("{at}.no_progress_min_m"),
+            self.no_progress_min_m,
+            0.0,
+            100.0,
+            "m",
+        );
+        v.range(
+            &format!("{at}.no_progress_grace_s"),
+            self.no_progress_grace_s,
+            0.0,
+            1.0e5,
+            "s",
+        );
+    }
+
+    /// The no-progress window in control steps of `dt_s` (0: off; at least 1 when on).
+    pub fn no_progress_window_steps(&self, dt_s: f64) -> u32 {
+        if self.no_progress_window_s > 0.0 {
+            ((self.no_progress_window_s / dt_s).round() as u32).max(1)
+        } else {
+            0
+        }
     }
 }
 

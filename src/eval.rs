@@ -54,10 +54,17 @@ pub struct EpisodeResult {
     pub ret: f64,
     /// Waypoints passed.
     pub waypoints: u32,
-    /// Ended in a collision or violation.
-    pub crashed: bool,
+    /// Ended in a wall collision.
+    pub collided: bool,
+    /// Ended in a violation (tilt, non-finite state, left through the entrance, no progress).
+    pub violated: bool,
+    /// Cut by the time limit.
+    pub timed_out: bool,
     /// Passed every waypoint.
     pub finished: bool,
+    /// Steps whose speed along the target segment (after the step) was below
+    /// [`LOITER_SPEED_M_S`].
+    pub loiter_steps: u32,
     /// Steps flown.
     pub steps: u32,
     /// Sum of the deviation over the steps, m.
@@ -66,6 +73,16 @@ pub struct EpisodeResult {
     pub dev_max: f64,
     /// Per-term sums (weighted).
     pub terms: Terms,
+}
+
+/// Speed along the duct below which an evaluation step counts as loitering, m/s.
+pub const LOITER_SPEED_M_S: f64 = 0.2;
+
+impl EpisodeResult {
+    /// Ended in a collision or a violation (both take the crash penalty).
+    pub fn crashed(&self) -> bool {
+        self.collided || self.violated
+    }
 }
 
 /// One step of a recorded trajectory.
@@ -158,8 +175,14 @@ pub fn fly(
         drop(batch);
         let mut still = Vec::with_capacity(m);
         for (j, &i) in live.iter().enumerate() {
-            let (next, info) = env.step_info(&states[i], &act[j * ACT_DIM..(j + 1) * ACT_DIM]);
+            let s = &states[i];
+            let duct = env.duct(s);
+            let along = duct.direction((s.target as usize).min(duct.num_segments() - 1));
+            let (next, info) = env.step_info(s, &act[j * ACT_DIM..(j + 1) * ACT_DIM]);
             let r = &mut results[i];
+            if next.dynamics.v.dot(along) < LOITER_SPEED_M_S {
+                r.loiter_steps += 1;
+            }
             r.ret += info.step.reward;
             r.steps += 1;
             if info.deviation_m.is_finite() {
@@ -171,7 +194,9 @@ pub fn fly(
             }
             r.waypoints = next.target;
             match info.event {
-                Event::Collision | Event::Violation => r.crashed = true,
+                Event::Collision => r.collided = true,
+                Event::Violation(_) => r.violated = true,
+                Event::Timeout => r.timed_out = true,
                 Event::Finish => r.finished = true,
                 _ => {}
             }
@@ -211,14 +236,22 @@ pub struct Metrics {
     pub avg_waypoints_passed: f64,
     /// Waypoints per duct.
     pub waypoints_total: u32,
-    /// Fraction of episodes ending in a collision or violation.
+    /// Fraction of episodes ending in a wall collision (the paper's "Avg. Collisions /
+    /// Episode").
     pub avg_collisions: f64,
+    /// Fraction of episodes ending in a violation.
+    pub avg_violations: f64,
+    /// Fraction of episodes cut by the time limit.
+    pub timeout_rate: f64,
     /// Fraction of episodes that passed every waypoint.
     pub finish_rate: f64,
     /// Mean deviation over all evaluation steps, m.
     pub avg_deviation_m: f64,
     /// Largest deviation over all evaluation steps, m.
     pub max_deviation_m: f64,
+    /// Fraction of all evaluation steps with speed along the duct below
+    /// [`LOITER_SPEED_M_S`].
+    pub loiter_fraction: f64,
     /// Mean contribution of each term to the return.
     pub terms: Terms,
 }
@@ -238,10 +271,14 @@ impl Metrics {
             avg_reward: results.iter().map(|r| r.ret).sum::<f64>() / n,
             avg_waypoints_passed: results.iter().map(|r| r.waypoints as f64).sum::<f64>() / n,
             waypoints_total,
-            avg_collisions: results.iter().filter(|r| r.crashed).count() as f64 / n,
+            avg_collisions: results.iter().filter(|r| r.collided).count() as f64 / n,
+            avg_violations: results.iter().filter(|r| r.violated).count() as f64 / n,
+            timeout_rate: results.iter().filter(|r| r.timed_out).count() as f64 / n,
             finish_rate: results.iter().filter(|r| r.finished).count() as f64 / n,
             avg_deviation_m: results.iter().map(|r| r.dev_sum).sum::<f64>() / steps.max(1) as f64,
             max_deviation_m: results.iter().map(|r| r.dev_max).fold(0.0, f64::max),
+            loiter_fraction: results.iter().map(|r| r.loiter_steps as u64).sum::<u64>() as f64
+                / steps.max(1) as f64,
             terms: terms.map(|t| t / n),
         }
     }
@@ -250,7 +287,7 @@ impl Metrics {
     /// `spec_hash, crate_version`.
     pub fn header() -> String {
         let mut h = String::from(
-            "avg_reward,avg_waypoints_passed,waypoints_total,avg_collisions,finish_rate,avg_deviation_m,max_deviation_m",
+            "avg_reward,avg_waypoints_passed,waypoints_total,avg_collisions,avg_violations,timeout_rate,finish_rate,avg_deviation_m,max_deviation_m,loiter_fraction",
         );
         for n in TERM_NAMES {
             h.push_str(",term_");
@@ -268,9 +305,12 @@ impl Metrics {
             f6(self.avg_waypoints_passed),
             self.waypoints_total.to_string(),
             f6(self.avg_collisions),
+            f6(self.avg_violations),
+            f6(self.timeout_rate),
             f6(self.finish_rate),
             f6(self.avg_deviation_m),
             f6(self.max_deviation_m),
+            f6(self.loiter_fraction),
         ];
         v.extend(self.terms.iter().map(|&t| f6(t)));
         v.push(crate::io::provenance(spec_hash));

@@ -14,7 +14,7 @@
 use crate::collision::DroneShape;
 use crate::duct::{Duct, Probe};
 use crate::dynamics::{Model, State as DynState, State4, WallPlane};
-use crate::env::{CollisionMode, Env, EpisodeKey, Step};
+use crate::env::{CollisionMode, Env, EpisodeKey, Heading, Step, HEADING_MIN_SPEED_M_S};
 use crate::lanes::{F4, LANES, V3};
 use crate::math::{Quat, Vec3};
 use crate::seed::Component;
@@ -53,21 +53,38 @@ pub enum Event {
     Finish,
     /// The drone touched a wall (terminated).
     Collision,
-    /// Tilt beyond the limit, non-finite state or left through the entrance (terminated).
-    Violation,
+    /// A violation of the flight envelope (terminated, with the crash penalty).
+    Violation(Violation),
     /// Time limit (truncated).
     Timeout,
 }
 
+/// Which violation ended an episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Violation {
+    /// A non-finite state.
+    NonFinite,
+    /// Tilt beyond `env.max_tilt_deg`.
+    Tilt,
+    /// Left the duct through its entrance.
+    Entrance,
+    /// The no-progress violation (`env.no_progress_window_s`).
+    Stall,
+}
+
 impl Event {
-    /// The CSV spelling: empty, `waypoint`, `finish`, `collision`, `violation`, `timeout`.
+    /// The CSV spelling: empty, `waypoint`, `finish`, `collision`, `violation:nonfinite`,
+    /// `violation:tilt`, `violation:entrance`, `violation:stall`, `timeout`.
     pub fn as_str(self) -> &'static str {
         match self {
             Event::None => "",
             Event::Waypoint => "waypoint",
             Event::Finish => "finish",
             Event::Collision => "collision",
-            Event::Violation => "violation",
+            Event::Violation(Violation::NonFinite) => "violation:nonfinite",
+            Event::Violation(Violation::Tilt) => "violation:tilt",
+            Event::Violation(Violation::Entrance) => "violation:entrance",
+            Event::Violation(Violation::Stall) => "violation:stall",
             Event::Timeout => "timeout",
         }
     }
@@ -99,6 +116,10 @@ pub struct FlightState {
     pub steps: u32,
     /// The action executed in the last step (zeros after reset).
     pub prev_action: [f32; ACT_DIM],
+    /// Arc positions along the centerline (m) of the last `W` steps, entry `k % W` holding
+    /// step `k`'s, for the no-progress violation (`W` its window in steps; empty when it is
+    /// off). Filled with the start's arc position at reset.
+    pub arc_ring: Vec<f64>,
     #[serde(skip)]
     duct: DuctCell,
 }
@@ -109,25 +130,44 @@ struct Before {
     target: u32,
     steps: u32,
     prev_action: [f32; ACT_DIM],
+    /// The arc position one window before the step's end (NaN when the check is off).
+    past_arc: f64,
 }
 
 impl FlightState {
     #[inline(always)]
     fn before(&self) -> Before {
+        let w = self.arc_ring.len();
         Before {
             target: self.target,
             steps: self.steps,
             prev_action: self.prev_action,
+            past_arc: if w == 0 {
+                f64::NAN
+            } else {
+                self.arc_ring[(self.steps as usize + 1) % w]
+            },
         }
     }
 
-    /// Takes one step's result: the new vehicle state, target and executed action.
+    /// Takes one step's result: the new vehicle state, target, executed action and arc
+    /// position.
     #[inline(always)]
-    fn apply(&mut self, dynamics: DynState, target: u32, prev_action: [f32; ACT_DIM]) {
+    fn apply(&mut self, dynamics: DynState, target: u32, prev_action: [f32; ACT_DIM], arc: f64) {
         self.dynamics = dynamics;
         self.target = target;
         self.steps += 1;
         self.prev_action = prev_action;
+        self.record_arc(arc);
+    }
+
+    /// Writes the arc position of the step just taken into the ring.
+    #[inline(always)]
+    fn record_arc(&mut self, arc: f64) {
+        let w = self.arc_ring.len();
+        if w != 0 {
+            self.arc_ring[self.steps as usize % w] = arc;
+        }
     }
 
     /// Waypoints passed so far.
@@ -165,6 +205,12 @@ pub struct DuctFlight {
     /// The spec's ducts are planar: a step reads fewer lines of a probe block (a planar duct
     /// derives its cross-section axes).
     planar: bool,
+    /// The no-progress window, control steps (0: off).
+    np_window: u32,
+    /// The no-progress check starts after this many steps.
+    np_grace: u32,
+    /// d_h along the horizontal velocity (else toward the waypoint).
+    heading_velocity: bool,
 }
 
 impl DuctFlight {
@@ -188,6 +234,9 @@ impl DuctFlight {
             }
             .bounding_radius(),
             planar: spec.duct.axis == crate::duct::TurnAxis::Plane,
+            np_window: spec.env.no_progress_window_steps(spec.dynamics.dt_s),
+            np_grace: (spec.env.no_progress_grace_s / spec.dynamics.dt_s).round() as u32,
+            heading_velocity: spec.env.heading == Heading::Velocity,
         }
     }
 
@@ -218,22 +267,32 @@ impl DuctFlight {
         s.duct.duct.get_or_init(|| Arc::new(self.duct_for(&s.key)))
     }
 
-    /// The start state in duct `duct` for `key`: at rest on the centerline `start_offset_m`
-    /// into segment 1, facing along it, level, rotors at hover.
+    /// The start state in duct `duct` for `key`: on the centerline `start_offset_m` into
+    /// segment 1, facing along it, level, rotors at hover, moving along it at
+    /// `start_speed_m_s` (default at rest).
     pub fn start_state(&self, key: EpisodeKey, duct: Arc<Duct>) -> FlightState {
         let cell = DuctCell::default();
         let _ = cell.duct.set(duct);
-        self.start_in(key, cell)
+        self.start_in(key, cell, Vec::new())
     }
 
-    /// [`start_state`](Self::start_state) in the duct `cell` already holds.
-    fn start_in(&self, key: EpisodeKey, mut cell: DuctCell) -> FlightState {
+    /// [`start_state`](Self::start_state) in the duct `cell` already holds, reusing `ring`'s
+    /// allocation for the arc ring.
+    fn start_in(&self, key: EpisodeKey, mut cell: DuctCell, mut ring: Vec<f64>) -> FlightState {
         let duct = cell.duct.get().expect("the cell holds the episode's duct");
         let s0 = duct.segment(0);
         let p = s0.start + s0.dir * self.spec.env.start_offset_m.min(s0.length_m);
         let yaw = libm::atan2(s0.dir.y, s0.dir.x);
         let mut d = DynState::at_rest(p, &self.spec.vehicle);
         d.q = Quat::from_axis_angle(Vec3::Z, yaw);
+        if self.spec.env.start_speed_m_s > 0.0 {
+            d.v = s0.dir * self.spec.env.start_speed_m_s;
+        }
+        ring.clear();
+        if self.np_window > 0 {
+            let arc = duct.closest_centerline(p).arc_m;
+            ring.resize(self.np_window as usize, arc);
+        }
         let (addr, len) = duct.query_data();
         cell.hint = (addr as usize, len);
         FlightState {
@@ -242,6 +301,7 @@ impl DuctFlight {
             target: 0,
             steps: 0,
             prev_action: [0.0; ACT_DIM],
+            arc_ring: ring,
             duct: cell,
         }
     }
@@ -255,31 +315,34 @@ impl DuctFlight {
 
     /// One step with the full breakdown (the [`Env::step`] of this env).
     pub fn step_info(&self, s: &FlightState, action: &[f32]) -> (FlightState, StepInfo) {
-        let (dynamics, target, prev_action, info) = self.advance(s, action);
-        let next = FlightState {
+        let (dynamics, target, prev_action, info, arc) = self.advance(s, action);
+        let mut next = FlightState {
             key: s.key,
             dynamics,
             target,
             steps: s.steps + 1,
             prev_action,
+            arc_ring: s.arc_ring.clone(),
             duct: s.duct.clone(),
         };
+        next.record_arc(arc);
         (next, info)
     }
 
     /// [`step_info`](Self::step_info) in place (no second state, no duct handle copied).
     pub fn step_info_mut(&self, s: &mut FlightState, action: &[f32]) -> StepInfo {
-        let (dynamics, target, prev_action, info) = self.advance(s, action);
-        s.apply(dynamics, target, prev_action);
+        let (dynamics, target, prev_action, info, arc) = self.advance(s, action);
+        s.apply(dynamics, target, prev_action, arc);
         info
     }
 
-    /// The step's new vehicle state, target index, executed action and breakdown.
+    /// The step's new vehicle state, target index, executed action, breakdown and arc
+    /// position along the centerline.
     fn advance(
         &self,
         s: &FlightState,
         action: &[f32],
-    ) -> (DynState, u32, [f32; ACT_DIM], StepInfo) {
+    ) -> (DynState, u32, [f32; ACT_DIM], StepInfo, f64) {
         let duct = self.duct(s);
         let a = clip_action(action);
         let cmd = self.model.action_to_rpm(a);
@@ -318,9 +381,13 @@ impl DuctFlight {
         let to_wp = wp - p;
         let up = d1.q.body_z();
         let fwd = d1.q.body_x();
-        let horiz = Vec3::new(to_wp.x, to_wp.y, 0.0);
+        let (horiz, h_min) = if self.heading_velocity {
+            (Vec3::new(d1.v.x, d1.v.y, 0.0), HEADING_MIN_SPEED_M_S)
+        } else {
+            (Vec3::new(to_wp.x, to_wp.y, 0.0), 0.0)
+        };
         let hn = horiz.norm();
-        let d_h = if hn > 0.0 {
+        let d_h = if hn > h_min {
             horiz * (1.0 / hn)
         } else {
             Vec3::ZERO
@@ -345,7 +412,7 @@ impl DuctFlight {
             to_wp.norm2(),
             up.z,
         );
-        (d1, target, a, info)
+        (d1, target, a, info, probe.closest.arc_m)
     }
 
     /// [`advance`](Self::advance) of four states at once, in place (`actions` is
@@ -384,13 +451,23 @@ impl DuctFlight {
         let to_wp = wp - d1.p;
         let up = d1.q.body_z();
         let fwd = d1.q.body_x();
-        let horiz = V3 {
-            x: to_wp.x,
-            y: to_wp.y,
-            z: zero,
+        let (horiz, h_min) = if self.heading_velocity {
+            let h = V3 {
+                x: d1.v.x,
+                y: d1.v.y,
+                z: zero,
+            };
+            (h, sp(HEADING_MIN_SPEED_M_S))
+        } else {
+            let h = V3 {
+                x: to_wp.x,
+                y: to_wp.y,
+                z: zero,
+            };
+            (h, zero)
         };
         let hn = horiz.norm();
-        let d_h = V3::select(hn.gt(zero), horiz.scale(sp(1.0) / hn), V3::default());
+        let d_h = V3::select(hn.gt(h_min), horiz.scale(sp(1.0) / hn), V3::default());
         let v_err = d1.v - seg_dir * env.target_speed_m_s;
         let v_exp = (sp(-env.beta_v) * v_err.norm()).exp();
         let r0 = sp(w[0]) * (d1.p - d0.p).dot(dir0);
@@ -431,6 +508,7 @@ impl DuctFlight {
             s.target = target;
             s.steps += 1;
             s.prev_action = a[k];
+            s.record_arc(probe.closest.arc_m);
             *o = inf.step;
             info(k, &inf);
         }
@@ -464,15 +542,24 @@ impl DuctFlight {
         let mut target = s.target;
         let mut event = Event::None;
         let mut terminated = false;
-        let violation = !finite || up_z < self.cos_max_tilt || probe.before_entrance;
         let collided = || match env.collision {
             CollisionMode::Sphere => probe.signed_distance <= self.bounding_radius,
             CollisionMode::Exact => duct.collides(d1.p, d1.q, &self.shape, env.collision),
         };
-        if violation {
-            event = Event::Violation;
+        let steps = s.steps + 1;
+        // `past_arc` is NaN when the check is off: the comparison is then false.
+        let stalled =
+            steps > self.np_grace && probe.closest.arc_m - s.past_arc < env.no_progress_min_m;
+        if !finite {
+            event = Event::Violation(Violation::NonFinite);
+        } else if up_z < self.cos_max_tilt {
+            event = Event::Violation(Violation::Tilt);
+        } else if probe.before_entrance {
+            event = Event::Violation(Violation::Entrance);
         } else if collided() {
             event = Event::Collision;
+        } else if stalled {
+            event = Event::Violation(Violation::Stall);
         }
         if event != Event::None {
             r[8] = -w[8];
@@ -491,7 +578,6 @@ impl DuctFlight {
             // Keep the reward finite: the terms of a non-finite state carry no information.
             r[..6].iter_mut().for_each(|x| *x = 0.0);
         }
-        let steps = s.steps + 1;
         let truncated = !terminated && steps >= env.episode_steps;
         if truncated {
             event = Event::Timeout;
@@ -623,7 +709,8 @@ impl Env for DuctFlight {
         let mut rng = key.stream(Component::DuctGen, Component::EvalDuct);
         duct.regenerate(&self.spec.duct, &mut rng)
             .unwrap_or_else(|e| duct_failure(key, e));
-        *s = self.start_in(*key, std::mem::take(&mut s.duct));
+        let ring = std::mem::take(&mut s.arc_ring);
+        *s = self.start_in(*key, std::mem::take(&mut s.duct), ring);
     }
 
     fn observe(&self, s: &FlightState, obs: &mut [f32]) {
@@ -876,7 +963,11 @@ mod tests {
             if i % 89 == 7 {
                 d.p.y = f64::INFINITY;
             }
-            s.steps = if i % 7 == 0 { 1999 } else { (i % 50) as u32 };
+            s.steps = if i % 7 == 0 { 1999 } else { (i % 120) as u32 };
+            // A no-progress ring with arbitrary history (some of it ahead of the drone).
+            for x in s.arc_ring.iter_mut() {
+                *x = u(-1.0, 4.0);
+            }
             s.prev_action = [0, 1, 2, 3].map(|_| u(-1.0, 1.0) as f32);
             states.push(s);
             for k in 0..ACT_DIM {
@@ -892,12 +983,18 @@ mod tests {
 
     #[test]
     fn lanes_step_and_observe_equal_the_scalar_ones_bit_for_bit() {
-        let spec = Spec::load(Path::new("bench-spec/paper-ppo.toml")).unwrap();
+        // The paper's MDP, and one with the velocity heading and the no-progress violation.
+        lanes_equal_scalar("bench-spec/paper-ppo.toml", 6);
+        lanes_equal_scalar("bench-spec/mdp-c4.toml", 7);
+    }
+
+    fn lanes_equal_scalar(spec: &str, kinds: usize) {
+        let spec = Spec::load(Path::new(spec)).unwrap();
         let env = DuctFlight::new(&spec);
         assert!(env.model.lanes_apply());
         let n = 4000;
         let (states, actions) = cases(&env, n);
-        let mut events = [0usize; 6];
+        let mut events = std::collections::BTreeMap::new();
         for b in 0..n / LANES {
             let group = &states[b * LANES..(b + 1) * LANES];
             let acts = &actions[b * LANES * ACT_DIM..(b + 1) * LANES * ACT_DIM];
@@ -909,7 +1006,20 @@ mod tests {
             let mut obs4 = [0.0f32; LANES * OBS_DIM];
             env.observe4(group, &mut obs4);
             for k in 0..LANES {
-                let (d, t, a, info) = env.advance(&group[k], &acts[k * ACT_DIM..]);
+                let (d, t, a, info, arc) = env.advance(&group[k], &acts[k * ACT_DIM..]);
+                let mut ring = group[k].arc_ring.clone();
+                if !ring.is_empty() {
+                    let w = ring.len();
+                    ring[(group[k].steps as usize + 1) % w] = arc;
+                }
+                assert_eq!(
+                    stepped[k]
+                        .arc_ring
+                        .iter()
+                        .map(|x| x.to_bits())
+                        .collect::<Vec<_>>(),
+                    ring.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+                );
                 let (ls, linfo) = (&stepped[k], &infos[k].1);
                 assert_eq!(bits(&ls.dynamics), bits(&d), "group {b} lane {k}: dynamics");
                 assert_eq!(
@@ -928,7 +1038,13 @@ mod tests {
                     (linfo.event, linfo.step.terminated, linfo.step.truncated),
                     (info.event, info.step.terminated, info.step.truncated)
                 );
-                events[info.event as usize] += 1;
+                let kind = info.event.as_str().split(':').next().unwrap_or("");
+                let kind = if info.event == Event::Violation(Violation::Stall) {
+                    "stall"
+                } else {
+                    kind
+                };
+                *events.entry(kind).or_insert(0usize) += 1;
                 let mut o = [0.0f32; OBS_DIM];
                 env.observe(&group[k], &mut o);
                 let row = &obs4[k * OBS_DIM..(k + 1) * OBS_DIM];
@@ -938,7 +1054,7 @@ mod tests {
                 );
             }
         }
-        // The cases reach every outcome.
-        assert!(events.iter().all(|&c| c > 0), "events {events:?}");
+        // The cases reach every outcome (and the stall where it is on).
+        assert_eq!(events.len(), kinds, "events {events:?}");
     }
 }

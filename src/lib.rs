@@ -43,6 +43,7 @@ pub mod runfolder;
 pub mod sac;
 pub mod scaler;
 pub mod seed;
+pub mod sensitivity;
 pub mod spec;
 pub mod stats;
 pub mod stop;

@@ -12,21 +12,49 @@ use std::path::{Path, PathBuf};
 pub struct ProfileEntry {
     /// Seed file, relative to the project root.
     pub seeds: PathBuf,
-    /// PPO spec name (Table II).
-    pub ppo: String,
-    /// SAC spec name with the paper's settings (Table III).
-    pub sac: String,
+    /// PPO spec name (Table II), or a list of candidate specs (a sweep, in the decision
+    /// rule's order of preference: the report's Sensitivity section picks the first that
+    /// passes).
+    pub ppo: Names,
+    /// PPO specs run and reported beside the candidates but never picked (negative
+    /// controls). Default none.
+    #[serde(default)]
+    pub controls: Vec<String>,
+    /// SAC spec name with the paper's settings (Table III). The three of `sac`,
+    /// `sac_ablation`, `scripted` come together or not at all (a sweep-only profile).
+    pub sac: Option<String>,
     /// SAC ablation spec name (learning rate 3e-4).
-    pub sac_ablation: String,
+    pub sac_ablation: Option<String>,
     /// Scripted-pilot spec name (reference row).
-    pub scripted: String,
+    pub scripted: Option<String>,
+}
+
+/// One spec name or a list of them.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum Names {
+    /// A single spec.
+    One(String),
+    /// Several (a sweep's candidates).
+    Many(Vec<String>),
+}
+
+impl Names {
+    fn list(&self) -> Vec<String> {
+        match self {
+            Names::One(s) => vec![s.clone()],
+            Names::Many(v) => v.clone(),
+        }
+    }
 }
 
 /// What a spec contributes to the report.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord)]
 pub enum Role {
-    /// Table II.
+    /// Table II (in a sweep: a candidate).
     Ppo,
+    /// A sweep's negative control (PPO, never picked).
+    Control,
     /// Table III.
     Sac,
     /// The SAC 3e-4 ablation.
@@ -40,6 +68,7 @@ impl Role {
     pub fn label(self) -> &'static str {
         match self {
             Role::Ppo => "PPO",
+            Role::Control => "PPO control",
             Role::Sac => "SAC (paper settings, lr 3e-2)",
             Role::SacAblation => "SAC ablation (lr 3e-4)",
             Role::Scripted => "Scripted pilot",
@@ -54,8 +83,27 @@ pub struct Profile {
     pub name: String,
     /// Master seeds.
     pub seeds: Vec<u64>,
-    /// (role, spec) in report order.
+    /// (role, spec) in report order; several `Ppo` entries in a sweep.
     pub specs: Vec<(Role, Spec)>,
+}
+
+impl Profile {
+    /// The specs of `role`, in profile order.
+    pub fn of(&self, role: Role) -> Vec<&Spec> {
+        self.specs
+            .iter()
+            .filter(|(r, _)| *r == role)
+            .map(|(_, s)| s)
+            .collect()
+    }
+    /// Has the SAC, SAC-ablation and scripted roles (the paper's tables can be written).
+    pub fn has_tables(&self) -> bool {
+        !self.of(Role::Sac).is_empty()
+    }
+    /// A sweep: more than one PPO candidate, or controls.
+    pub fn is_sweep(&self) -> bool {
+        self.of(Role::Ppo).len() > 1 || !self.of(Role::Control).is_empty()
+    }
 }
 
 /// Reads a seed file: one u64 per line; `#` starts a comment; blank lines ignored.
@@ -92,8 +140,9 @@ pub fn read_seeds(path: &Path) -> Result<Vec<u64>> {
 }
 
 /// Loads profile `name` from `<root>/bench-spec/profiles.toml`, with its specs and seeds
-/// (`seeds` overrides the profile's seed file).
-pub fn load(root: &Path, name: &str, seeds: Option<&Path>) -> Result<Profile> {
+/// (`seeds` overrides the profile's seed file; `sets` are `--set` overrides applied to every
+/// spec, see [`Spec::load_with`]).
+pub fn load(root: &Path, name: &str, seeds: Option<&Path>, sets: &[String]) -> Result<Profile> {
     let path = root.join("bench-spec/profiles.toml");
     let text = crate::io::read_to_string(&path)?;
     let all: BTreeMap<String, ProfileEntry> = toml::from_str(&text).map_err(|e| Error::Parse {
@@ -114,17 +163,50 @@ pub fn load(root: &Path, name: &str, seeds: Option<&Path>) -> Result<Profile> {
             .map(Path::to_path_buf)
             .unwrap_or_else(|| root.join(&e.seeds)),
     )?;
-    let mut specs = Vec::new();
+    let tables = [&e.sac, &e.sac_ablation, &e.scripted];
+    if tables.iter().any(|t| t.is_some()) && !tables.iter().all(|t| t.is_some()) {
+        return Err(Error::Invalid {
+            path: path.clone(),
+            field: format!("{name}.sac / sac_ablation / scripted"),
+            value: "some of them".into(),
+            allowed: "all three (the paper's tables) or none (a sweep-only profile)".into(),
+        });
+    }
+    let ppo = e.ppo.list();
+    if ppo.is_empty() {
+        return Err(Error::Invalid {
+            path: path.clone(),
+            field: format!("{name}.ppo"),
+            value: "[]".into(),
+            allowed: "a spec name or a non-empty list of them".into(),
+        });
+    }
+    let mut named: Vec<(Role, String)> = ppo.into_iter().map(|s| (Role::Ppo, s)).collect();
+    named.extend(e.controls.iter().map(|s| (Role::Control, s.clone())));
     for (role, s) in [
-        (Role::Ppo, &e.ppo),
         (Role::Sac, &e.sac),
         (Role::SacAblation, &e.sac_ablation),
         (Role::Scripted, &e.scripted),
     ] {
-        specs.push((
-            role,
-            Spec::load(&root.join("bench-spec").join(format!("{s}.toml")))?,
-        ));
+        if let Some(s) = s {
+            named.push((role, s.clone()));
+        }
+    }
+    let mut specs = Vec::new();
+    for (role, s) in named {
+        let spec = Spec::load_with(&root.join("bench-spec").join(format!("{s}.toml")), sets)?;
+        if matches!(role, Role::Ppo | Role::Control) && spec.algo != crate::spec::Algo::Ppo {
+            return Err(Error::Invalid {
+                path: path.clone(),
+                field: format!(
+                    "{name}.{}",
+                    if role == Role::Ppo { "ppo" } else { "controls" }
+                ),
+                value: s,
+                allowed: "specs with algo = \"ppo\"".into(),
+            });
+        }
+        specs.push((role, spec));
     }
     // Run folders are named by spec name: two different specs under one name would share them.
     for (a, (ra, sa)) in specs.iter().enumerate() {

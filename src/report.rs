@@ -436,18 +436,64 @@ pub struct ReportInputs<'a> {
 }
 
 fn spec_of(p: &Profile, role: Role) -> &Spec {
-    &p.specs
-        .iter()
-        .find(|(r, _)| *r == role)
-        .expect("profile has every role")
-        .1
+    p.of(role)[0]
 }
 
-/// Writes `report.md`, `index.html` and the figures into `inputs.out`.
+/// Writes `report.md`, `index.html` and the figures into `inputs.out`: the paper's tables
+/// where the profile has every role, the Sensitivity section where it is a sweep.
 pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
     let (out, prof) = (inputs.out, inputs.profile);
+    let mut written = Vec::new();
+    let mut b = Vec::new();
+    b.push(Block::Heading(
+        1,
+        format!("ductbench reproduction report — profile `{}`", prof.name),
+    ));
+    let mut ppo_spec = spec_of(prof, Role::Ppo);
+    if prof.is_sweep() {
+        let (blocks, pick) = crate::sensitivity::section(out, prof)?;
+        b.extend(blocks);
+        ppo_spec = pick;
+    }
+    if prof.has_tables() {
+        tables(inputs, ppo_spec, &mut b, &mut written)?;
+    }
+    b.push(Block::Heading(2, "Provenance".into()));
+    let mut prov = inputs.provenance.clone();
+    for (r, s) in &prof.specs {
+        prov.push((
+            format!("spec {} ({})", s.name, r.label()),
+            format!("hash {}", s.hash()),
+        ));
+        prov.push((
+            format!("dynamics of {}", s.name),
+            s.dynamics.describe(&s.vehicle),
+        ));
+    }
+    b.push(Block::Table(
+        vec!["Item".into(), "Value".into()],
+        prov.into_iter().map(|(k, v)| vec![k, v]).collect(),
+    ));
+
+    let md = to_markdown(&b);
+    let html = to_html(&format!("ductbench report — {}", prof.name), &b);
+    crate::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    crate::io::write_atomic(&out.join("index.html"), html.as_bytes())?;
+    written.push(out.join("report.md"));
+    written.push(out.join("index.html"));
+    Ok(written)
+}
+
+/// The paper's Tables II and III beside ours, the scripted row, statistics, the reward audit,
+/// the claims, curves and trajectories; PPO from `ppo_spec`.
+fn tables(
+    inputs: &ReportInputs,
+    ppo_spec: &Spec,
+    b: &mut Vec<Block>,
+    written: &mut Vec<PathBuf>,
+) -> Result<()> {
+    let (out, prof) = (inputs.out, inputs.profile);
     let paper = load_paper_tables(inputs.root)?;
-    let ppo_spec = spec_of(prof, Role::Ppo);
     let sac_spec = spec_of(prof, Role::Sac);
     let abl_spec = spec_of(prof, Role::SacAblation);
     let scr_spec = spec_of(prof, Role::Scripted);
@@ -455,12 +501,6 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
     let sac = learner_data(out, sac_spec, &prof.seeds)?;
     let abl = learner_data(out, abl_spec, &prof.seeds)?;
     let total = ppo_spec.duct.segments;
-    let mut written = Vec::new();
-    let mut b = Vec::new();
-    b.push(Block::Heading(
-        1,
-        format!("ductbench reproduction report — profile `{}`", prof.name),
-    ));
     b.push(Block::Para(format!(
         "Tayar et al., \"Autonomous UAV Flight Navigation in Confined Spaces: A Reinforcement Learning Approach\": Tables II and III \
          reproduced from fixed seeds ({} seeds: {}). Cells are our mean ± std over seeds, the paper's value in parentheses. \
@@ -561,10 +601,16 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
     para.push_str(&ppo_vs_audit(&ppo, ppo_spec));
     b.push(Block::Para(para));
     b.push(Block::Table(
-        ["Behaviour", "Per step", "Steps", "Episode return"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect(),
+        [
+            "Behaviour",
+            "Per step",
+            "Steps",
+            "Episode return",
+            "Discounted return",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
         rows,
     ));
     b.push(Block::Heading(
@@ -627,8 +673,7 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
         2,
         "Best trajectories (paper Figs. 4 and 5)".into(),
     ));
-    for (role, d, label) in [(Role::Ppo, &ppo, "PPO"), (Role::Sac, &sac, "SAC")] {
-        let spec = spec_of(prof, role);
+    for (spec, d, label) in [(ppo_spec, &ppo, "PPO"), (sac_spec, &sac, "SAC")] {
         if let Some((seed, ck)) = best_run(d, &prof.seeds) {
             let file = format!("best-{}.svg", label.to_lowercase());
             match best_trajectory_svg(
@@ -650,30 +695,7 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
             }
         }
     }
-    b.push(Block::Heading(2, "Provenance".into()));
-    let mut prov = inputs.provenance.clone();
-    for (r, s) in &prof.specs {
-        prov.push((
-            format!("spec {} ({})", s.name, r.label()),
-            format!("hash {}", s.hash()),
-        ));
-        prov.push((
-            format!("dynamics of {}", s.name),
-            s.dynamics.describe(&s.vehicle),
-        ));
-    }
-    b.push(Block::Table(
-        vec!["Item".into(), "Value".into()],
-        prov.into_iter().map(|(k, v)| vec![k, v]).collect(),
-    ));
-
-    let md = to_markdown(&b);
-    let html = to_html(&format!("ductbench report — {}", prof.name), &b);
-    crate::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
-    crate::io::write_atomic(&out.join("index.html"), html.as_bytes())?;
-    written.push(out.join("report.md"));
-    written.push(out.join("index.html"));
-    Ok(written)
+    Ok(())
 }
 
 /// (seed, checkpoint) with the highest evaluation return.
@@ -718,31 +740,67 @@ pub fn best_trajectory_svg(
     ))
 }
 
-/// The returns of two idealised behaviours under a spec's reward (SPEC §5): hovering level on
-/// the centerline facing the waypoint until the time limit, and flying the mean duct at v*
-/// along the centerline to the finish. Table rows and an explanatory paragraph.
+/// The returns of three idealised behaviours under a spec's reward (SPEC §5), undiscounted
+/// and discounted (γ = the PPO spec's `gamma`, the objective PPO optimises): hovering level
+/// on the centerline facing the waypoint until the time limit; flying at v* along the
+/// centerline to the first waypoint and crashing there; flying the mean duct at v* to the
+/// finish. The start speed of the spec's start state is not modelled (flights are at v*
+/// throughout). Table rows (behaviour, per step, steps, return, discounted return) and an
+/// explanatory paragraph.
 pub fn reward_audit(spec: &Spec) -> (Vec<Vec<String>>, String) {
     let w = &spec.reward;
     let e = &spec.env;
     let dt = spec.dynamics.dt_s;
+    let g = spec.ppo.gamma;
+    // Σ_{k<n} γ^k: the discounted value of n steps of a constant per-step reward.
+    let geo = |n: f64| {
+        if g < 1.0 {
+            (1.0 - libm::pow(g, n)) / (1.0 - g)
+        } else {
+            n
+        }
+    };
+    let at = |k: f64| libm::pow(g, k - 1.0); // the discount of the reward of step k (1-based)
     let hover = w.orientation + w.velocity * libm::exp(-e.beta_v * e.target_speed_m_s);
     let fly = w.orientation + w.velocity + w.progress * e.target_speed_m_s * dt;
     let t = e.episode_steps as f64;
-    let mean_len = spec.duct.segments as f64
-        * 0.5
-        * (spec.duct.segment_length_m[0] + spec.duct.segment_length_m[1])
-        - e.start_offset_m
-        - e.waypoint_radius_factor * spec.duct.side_m;
-    let fly_steps = (mean_len / (e.target_speed_m_s * dt)).ceil();
-    let bonus = spec.duct.segments as f64 * w.waypoint + w.finish;
-    let hover_ret = hover * t;
-    let fly_ret = fly * fly_steps + bonus;
+    let seg_mean = 0.5 * (spec.duct.segment_length_m[0] + spec.duct.segment_length_m[1]);
+    let reach = e.waypoint_radius_factor * spec.duct.side_m;
+    let mean_len = spec.duct.segments as f64 * seg_mean - e.start_offset_m - reach;
+    let steps_for = |m: f64| (m / (e.target_speed_m_s * dt)).ceil().min(t);
+    let fly_steps = steps_for(mean_len);
+    let first_steps = steps_for(seg_mean - e.start_offset_m - reach);
+    let n_wp = spec.duct.segments as f64;
+    let bonus = n_wp * w.waypoint + w.finish;
+    // Waypoint k passed after the first pass's steps plus (k − 1) mean segments.
+    let seg_steps = steps_for(seg_mean);
+    let bonus_disc: f64 = (1..=spec.duct.segments)
+        .map(|k| w.waypoint * at((first_steps + (k - 1) as f64 * seg_steps).min(fly_steps)))
+        .sum::<f64>()
+        + w.finish * at(fly_steps);
     let rows = vec![
         vec![
             "hover level on the centerline, facing the waypoint, until the time limit".into(),
             format!("{hover:.2}"),
             format!("{t:.0}"),
-            format!("{hover_ret:.0}"),
+            format!("{:.0}", hover * t),
+            format!("{:.0}", hover * geo(t)),
+        ],
+        vec![
+            format!(
+                "fly at v* = {} m/s to the first waypoint, pass it, crash at the corner",
+                e.target_speed_m_s
+            ),
+            format!(
+                "{fly:.2} (+ {:.0} pass, − {:.0} crash)",
+                w.waypoint, w.crash
+            ),
+            format!("{first_steps:.0}"),
+            format!("{:.0}", fly * first_steps + w.waypoint - w.crash),
+            format!(
+                "{:.0}",
+                fly * geo(first_steps) + (w.waypoint - w.crash) * at(first_steps)
+            ),
         ],
         vec![
             format!(
@@ -751,20 +809,45 @@ pub fn reward_audit(spec: &Spec) -> (Vec<Vec<String>>, String) {
             ),
             format!("{fly:.2} (+ {bonus:.0} in bonuses)"),
             format!("{fly_steps:.0}"),
-            format!("{fly_ret:.0}"),
+            format!("{:.0}", fly * fly_steps + bonus),
+            format!("{:.0}", fly * geo(fly_steps) + bonus_disc),
         ],
     ];
+    let hover_ret = hover * t;
+    let fly_ret = fly * fly_steps + bonus;
     let verdict = if hover_ret > fly_ret {
         "hovering earns more than finishing: a return-maximising learner has no reason to fly the course, and \
          crashing costs it the rest of the episode's per-step reward, far more than the crash penalty"
     } else {
         "finishing earns more than hovering"
     };
+    let hover_d = hover * geo(t);
+    let crash_d = fly * geo(first_steps) + (w.waypoint - w.crash) * at(first_steps);
+    let fin_d = fly * geo(fly_steps) + bonus_disc;
+    let (lo, hi) = (
+        hover_d.min(crash_d).min(fin_d),
+        hover_d.max(crash_d).max(fin_d),
+    );
+    let disc = if hi <= 1.2 * lo {
+        "they lie within 20% of each other, so the gradient out of hovering is flat"
+    } else if fin_d > 1.2 * hover_d.max(crash_d) && crash_d < hover_d {
+        "finishing is worth clearly more, even discounted, but flying and crashing at the first corner, the \
+         step between hovering and finishing, is worth less than hovering: the way out of hovering runs \
+         downhill first"
+    } else if fin_d > 1.2 * hover_d.max(crash_d) {
+        "finishing is worth clearly more, even discounted"
+    } else {
+        "finishing is not worth clearly more than the alternatives"
+    };
     let para = format!(
         "Computed from the PPO spec's weights and MDP constants (`{}`), not from a run. The orientation term pays \
          ≈{:.0} per step to a level drone that merely faces the waypoint, whatever it does, and the episode runs \
-         {} steps unless it ends: {verdict}.",
-        spec.name, w.orientation, e.episode_steps
+         {} steps unless it ends: {verdict}. Under the discounted objective PPO optimises (γ = {g}, a horizon of \
+         ≈{:.0} steps) the three behaviours are worth {hover_d:.0}, {crash_d:.0} and {fin_d:.0}: {disc}.",
+        spec.name,
+        w.orientation,
+        e.episode_steps,
+        if g < 1.0 { 1.0 / (1.0 - g) } else { t },
     );
     (rows, para)
 }
@@ -777,7 +860,7 @@ fn ppo_vs_audit(ppo: &LearnerData, spec: &Spec) -> String {
         return String::new();
     };
     let (rows, _) = reward_audit(spec);
-    let fly: f64 = rows[1][3].parse().unwrap_or(f64::NAN);
+    let fly: f64 = rows[2][3].parse().unwrap_or(f64::NAN);
     format!(
         " Our PPO's best checkpoint ({}) returns {:.0} on average with {:.0}% of the ducts finished{}.",
         ppo.checkpoints[k],

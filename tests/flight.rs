@@ -3,7 +3,7 @@
 
 use ductbench::batch::VecEnv;
 use ductbench::env::{Env, EpisodeKey};
-use ductbench::flight::{DuctFlight, Event, FlightState, OBS_DIM, TERM_NAMES};
+use ductbench::flight::{DuctFlight, Event, FlightState, Violation, OBS_DIM, TERM_NAMES};
 use ductbench::math::{Quat, Vec3};
 use ductbench::spec::Spec;
 use std::path::Path;
@@ -174,19 +174,98 @@ fn tilt_beyond_90_degrees_and_leaving_through_the_entrance_are_violations() {
     let mut s = env.reset(&EpisodeKey::eval(3, 2));
     s.dynamics.q = Quat::from_axis_angle(Vec3::X, 2.0);
     let (_, info) = env.step_info(&s, &[0.0; 4]);
-    assert_eq!(info.event, Event::Violation);
+    assert_eq!(info.event, Event::Violation(Violation::Tilt));
+    assert_eq!(info.event.as_str(), "violation:tilt");
     assert_eq!(info.terms[8], -17.0);
     let mut s = env.reset(&EpisodeKey::eval(3, 2));
     let seg = env.duct(&s).segments()[0];
     s.dynamics.p = seg.start - seg.dir * 0.05;
     s.dynamics.v = -seg.dir * 1.0;
     let (_, info) = env.step_info(&s, &[0.0; 4]);
-    assert_eq!(info.event, Event::Violation);
+    assert_eq!(info.event, Event::Violation(Violation::Entrance));
     let mut s = env.reset(&EpisodeKey::eval(3, 2));
     s.dynamics.v = Vec3::new(f64::NAN, 0.0, 0.0);
     let (_, info) = env.step_info(&s, &[0.0; 4]);
-    assert_eq!(info.event, Event::Violation);
+    assert_eq!(info.event, Event::Violation(Violation::NonFinite));
     assert!(info.step.reward.is_finite());
+}
+
+/// The no-progress violation on: 1.0 s window, 0.2 m, 0.5 s grace.
+const STALL: &str =
+    "no_progress_window_s = 1.0\nno_progress_min_m = 0.2\nno_progress_grace_s = 0.5\n";
+
+#[test]
+fn a_hovering_drone_stalls_right_after_the_grace_and_a_flying_one_does_not() {
+    let env = env_with(&format!("{EXACT_HOVER}[env]\n{STALL}"));
+    let mut s = env.reset(&EpisodeKey::eval(3, 1));
+    assert_eq!(s.arc_ring.len(), 100);
+    for k in 1..=51 {
+        let (n, info) = env.step_info(&s, &[0.0; 4]);
+        // Not checked in the first 0.5 s (50 steps); hovering gains nothing along the duct.
+        assert_eq!(info.step.terminated, k == 51, "step {k}");
+        if k == 51 {
+            assert_eq!(info.event, Event::Violation(Violation::Stall));
+            assert_eq!(info.event.as_str(), "violation:stall");
+            assert_eq!(info.terms[8], -17.0);
+        }
+        s = n;
+    }
+    // The same start moving at 1 m/s along segment 1 gains 1 m per second: no stall before
+    // it leaves the first segment's straight.
+    let env = env_with(&format!(
+        "{EXACT_HOVER}[env]\n{STALL}start_speed_m_s = 1.0\n"
+    ));
+    let mut s = env.reset(&EpisodeKey::eval(3, 1));
+    let seg = env.duct(&s).segments()[0];
+    assert_eq!(s.dynamics.v, seg.dir * 1.0);
+    for _ in 0..150 {
+        let (n, info) = env.step_info(&s, &[0.0; 4]);
+        if info.step.terminated {
+            assert_ne!(info.event, Event::Violation(Violation::Stall));
+            break;
+        }
+        s = n;
+    }
+}
+
+#[test]
+fn stepping_in_place_and_by_value_keep_the_same_arc_ring() {
+    let env = env_with(&format!("[env]\n{STALL}start_speed_m_s = 0.5\n"));
+    let mut a = env.reset(&EpisodeKey::train(9, 0, 0));
+    let mut b = a.clone();
+    for k in 0..130 {
+        let act = [0.1, -0.05, 0.02, ((k % 5) as f32 - 2.0) / 40.0];
+        let (n, ia) = env.step_info(&a, &act);
+        let ib = env.step_info_mut(&mut b, &act);
+        assert_eq!(ia, ib);
+        assert_eq!(n.arc_ring, b.arc_ring);
+        a = n;
+        if ia.step.terminated || ia.step.truncated {
+            break;
+        }
+    }
+}
+
+#[test]
+fn the_velocity_heading_pays_level_only_at_rest_and_heading_along_the_velocity() {
+    // At rest, facing the waypoint: toward_waypoint pays the full 10, velocity only the
+    // level half (d_h = 0 below 0.1 m/s).
+    let t = env_with(EXACT_HOVER);
+    let v = env_with(&format!("{EXACT_HOVER}[env]\nheading = \"velocity\"\n"));
+    let s = t.reset(&EpisodeKey::eval(3, 1));
+    let (_, it) = t.step_info(&s, &[0.0; 4]);
+    let (_, iv) = v.step_info(&s, &[0.0; 4]);
+    assert!((it.terms[3] - 10.0).abs() < 1e-9, "{}", it.terms[3]);
+    assert!((iv.terms[3] - 5.0).abs() < 1e-9, "{}", iv.terms[3]);
+    // Moving sideways (body y) at 1 m/s: the velocity heading is perpendicular to the nose.
+    let mut s2 = s.clone();
+    s2.dynamics.v = s.dynamics.q.rotate(Vec3::new(0.0, 1.0, 0.0));
+    let (_, iv2) = v.step_info(&s2, &[0.0; 4]);
+    assert!((iv2.terms[3] - 5.0).abs() < 1e-6, "{}", iv2.terms[3]);
+    // Moving along the nose: full alignment again.
+    s2.dynamics.v = s.dynamics.q.rotate(Vec3::new(1.0, 0.0, 0.0));
+    let (_, iv3) = v.step_info(&s2, &[0.0; 4]);
+    assert!((iv3.terms[3] - 10.0).abs() < 1e-6, "{}", iv3.terms[3]);
 }
 
 fn run_batch(

@@ -17,7 +17,7 @@ fn scripted_pilot_finishes_95_percent_of_100_eval_ducts_without_collision() {
     let env = DuctFlight::new(&spec);
     let pilot = Pilot::new(&env);
     let (m, res) = evaluate(&env, &pilot, 20250822);
-    let clean = res.iter().filter(|r| r.finished && !r.crashed).count();
+    let clean = res.iter().filter(|r| r.finished && !r.crashed()).count();
     eprintln!("{}\n{}", Metrics::header(), m.csv("x"));
     for (i, r) in res.iter().enumerate() {
         if !r.finished {

@@ -36,6 +36,11 @@ pub struct DuctArgs {
     /// Duct index K (the env index of the stream), 0..=65535.
     #[arg(long, value_name = "K", default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..65536))]
     pub index: u32,
+    /// Override a spec field before validation, `section.field=value` (repeatable; TOML
+    /// values, a bare word is a string), e.g. `--set env.episode_steps=1500`. The spec hash
+    /// and the run folder's spec.toml are of the result.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Output format.
     #[arg(long, value_enum)]
     pub format: DuctFormat,
@@ -46,7 +51,7 @@ pub struct DuctArgs {
 
 /// Runs `ductbench duct`.
 pub fn run(args: DuctArgs) -> Result<()> {
-    let spec = Spec::load(&args.spec)?;
+    let spec = Spec::load_with(&args.spec, &args.set)?;
     let bytes = render(&spec, args.seed, args.index, args.format).map_err(|e| match e {
         Error::Usage(m) => Error::Invalid {
             path: args.spec.clone(),

@@ -31,14 +31,19 @@ pub struct FlyArgs {
     /// are byte-identical to the full run's).
     #[arg(long, value_parser = clap::value_parser!(u64).range(0..(1u64 << 40)))]
     pub episode: Option<u64>,
-    /// Output folder: eval.csv, ducts.json, trajectories.csv, trajectory.svg.
+    /// Override a spec field before validation, `section.field=value` (repeatable; TOML
+    /// values, a bare word is a string), e.g. `--set env.episode_steps=1500`. The spec hash
+    /// and the run folder's spec.toml are of the result.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
+    /// Output folder: eval.csv, ducts.json, trajectories.csv, trajectory.svg, spec.toml.
     #[arg(long)]
     pub out: PathBuf,
 }
 
 /// Runs `ductbench fly`.
 pub fn run(a: FlyArgs) -> Result<()> {
-    let spec = Spec::load(&a.spec)?;
+    let spec = Spec::load_with(&a.spec, &a.set)?;
     let policy = load_policy(&a.policy, &spec)?;
     // Both ranges are checked: the flag's by clap, the spec's when it loads.
     let n = a.episodes.unwrap_or(spec.eval.episodes);
@@ -78,8 +83,9 @@ pub fn load_policy_file(path: &Path) -> Result<Box<dyn Policy>> {
     Ok(Box::new(p))
 }
 
-/// Flies `episodes` and writes the four outputs into `out` (eval.csv last, so its presence
-/// marks a complete folder).
+/// Flies `episodes` and writes the outputs into `out`: spec.toml (the effective spec),
+/// ducts.json, trajectories.csv, trajectory.svg and eval.csv (last, so its presence marks a
+/// complete folder).
 pub fn fly_to_dir(
     spec: &Spec,
     seed: u64,
@@ -131,6 +137,9 @@ pub fn fly_to_dir(
         metrics.csv(&hash)
     ));
 
+    // The effective spec (after any --set), as train writes it.
+    let spec_toml = toml::to_string(spec).expect("a spec serialises to TOML");
+    write_atomic(&out.join("spec.toml"), spec_toml.as_bytes())?;
     write_atomic(&out.join("ducts.json"), json.as_bytes())?;
     write_atomic(&out.join("trajectories.csv"), traj.as_bytes())?;
     write_atomic(&out.join("trajectory.svg"), svg.as_bytes())?;
@@ -173,7 +182,7 @@ pub fn best_episode_svg(
             r.ret,
             r.waypoints,
             env.spec().duct.segments,
-            if r.crashed { ", crashed" } else { "" }
+            if r.crashed() { ", crashed" } else { "" }
         ),
         ..SvgOptions::default()
     };

@@ -24,6 +24,11 @@ pub struct ReproduceArgs {
     /// Total threads.
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Override a spec field before validation, `section.field=value` (repeatable; TOML
+    /// values, a bare word is a string), e.g. `--set env.episode_steps=1500`. The spec hash
+    /// and the run folder's spec.toml are of the result.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Output folder: <spec>/seed-<s>/ run folders, report.md, index.html, figures/.
     #[arg(long)]
     pub out: PathBuf,
@@ -197,7 +202,7 @@ fn git_commit() -> String {
 pub fn run_reproduce(a: ReproduceArgs) -> Result<()> {
     check_counts(a.jobs, a.threads)?;
     let root = Path::new(".");
-    let profile = load(root, &a.profile, a.seeds.as_deref())?;
+    let profile = load(root, &a.profile, a.seeds.as_deref(), &a.set)?;
     let t0 = Instant::now();
     let runs = run_profile(&profile, &a.out, a.jobs, a.threads)?;
     let wall = t0.elapsed().as_secs_f64();
@@ -299,7 +304,7 @@ fn derive(profile: &Profile, jobs: usize) -> Result<PathBuf> {
 /// Runs `ductbench verify`.
 pub fn run_verify(a: VerifyArgs) -> Result<()> {
     check_counts(a.jobs, 2)?;
-    let profile = load(Path::new("."), &a.profile, None)?;
+    let profile = load(Path::new("."), &a.profile, None, &[])?;
     if !a.golden.is_dir() {
         return Err(Error::Read {
             path: a.golden.clone(),
@@ -389,7 +394,7 @@ fn files_under(dir: &Path) -> Vec<PathBuf> {
 /// Runs `ductbench bless`.
 pub fn run_bless(a: BlessArgs) -> Result<()> {
     check_counts(a.jobs, 2)?;
-    let profile = load(Path::new("."), &a.profile, None)?;
+    let profile = load(Path::new("."), &a.profile, None, &[])?;
     let tmp = derive(&profile, a.jobs)?;
     let mut n = 0;
     for (_, spec) in &profile.specs {

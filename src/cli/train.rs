@@ -22,6 +22,11 @@ pub struct TrainArgs {
     /// and version, checked against its run.id); one writer at a time.
     #[arg(long)]
     pub out: PathBuf,
+    /// Override a spec field before validation, `section.field=value` (repeatable; TOML
+    /// values, a bare word is a string), e.g. `--set env.episode_steps=1500`. The spec hash
+    /// and the run folder's spec.toml are of the result.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
     /// Threads (results are byte-identical for any count).
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
@@ -45,7 +50,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
             a.threads
         )));
     }
-    let spec = Spec::load(&a.spec)?;
+    let spec = Spec::load_with(&a.spec, &a.set)?;
     crate::flight::catch_duct_failure(&a.spec, || {
         train_spec(
             &spec, a.seed, &a.out, a.threads, a.resume, !a.quiet, a.force,
