@@ -75,6 +75,11 @@ pub trait Env: Sync {
     fn reset_into(&self, key: &EpisodeKey, s: &mut Self::State) {
         *s = self.reset(key);
     }
+    /// Checks a state read from a file (a checkpoint) before it is used: `Err` says what is
+    /// out of range. Default: every state is acceptable.
+    fn check_state(&self, _s: &Self::State) -> std::result::Result<(), String> {
+        Ok(())
+    }
     /// Writes the observation of `s` into `obs` (length `obs_dim`).
     fn observe(&self, s: &Self::State, obs: &mut [f32]);
     /// One control step from `s` under `action` (length `act_dim`).

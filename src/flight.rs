@@ -692,6 +692,34 @@ impl Env for DuctFlight {
         self.start_state(*key, Arc::new(self.duct_for(key)))
     }
 
+    fn check_state(&self, s: &FlightState) -> Result<(), String> {
+        let segments = self.spec.duct.segments;
+        if s.target >= segments {
+            return Err(format!(
+                "target waypoint {} (a running episode's is 0..{segments})",
+                s.target
+            ));
+        }
+        if s.steps >= self.spec.env.episode_steps {
+            return Err(format!(
+                "{} steps taken (a running episode's are 0..{})",
+                s.steps, self.spec.env.episode_steps
+            ));
+        }
+        if s.arc_ring.len() != self.np_window as usize || !s.arc_ring.iter().all(|x| x.is_finite())
+        {
+            return Err(format!(
+                "a no-progress ring of {} values (this spec's window holds {}, all finite)",
+                s.arc_ring.len(),
+                self.np_window
+            ));
+        }
+        if !s.dynamics.is_finite() || !s.prev_action.iter().all(|a| (-1.0..=1.0).contains(a)) {
+            return Err("a non-finite vehicle state or an action outside [-1, 1]".into());
+        }
+        Ok(())
+    }
+
     fn state_memory(&self, s: &FlightState, f: &mut dyn FnMut(*const u8, usize)) {
         let d = self.duct(s);
         f(Arc::as_ptr(d) as *const u8, std::mem::size_of::<Duct>());

@@ -272,7 +272,11 @@ fn load_state<E: Env>(
     }
     let mut states = Vec::with_capacity(n);
     for _ in 0..n {
-        states.push(get_value::<E::State>(&mut r)?);
+        let s = get_value::<E::State>(&mut r)?;
+        if let Err(m) = venv.env().check_state(&s) {
+            return Err(r.err(&format!("env {} of the batch: {m}", states.len())));
+        }
+        states.push(s);
     }
     let episodes = r.u64s()?;
     if episodes.len() != n {

@@ -203,7 +203,11 @@ impl<E: Env> Run<'_, '_, E> {
         }
         let mut states = Vec::with_capacity(n);
         for _ in 0..n {
-            states.push(get_value::<E::State>(&mut r)?);
+            let s = get_value::<E::State>(&mut r)?;
+            if let Err(m) = self.venv.env().check_state(&s) {
+                return Err(r.err(&format!("env {} of the batch: {m}", states.len())));
+            }
+            states.push(s);
         }
         let episodes = r.u64s()?;
         if episodes.len() != n {
