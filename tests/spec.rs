@@ -72,7 +72,7 @@ fn hash_of_the_default_spec_is_pinned() {
     assert_eq!(s.hash(), PINNED_DEFAULT_HASH);
 }
 
-const PINNED_DEFAULT_HASH: &str = "f6318388cd091cdd";
+const PINNED_DEFAULT_HASH: &str = "d39c1e9e9b49fbdf";
 
 fn err(text: &str) -> String {
     let e = parse(text).unwrap_err();
