@@ -133,3 +133,53 @@ mod tests {
         let _ = std::fs::remove_dir_all(&d);
     }
 }
+
+/// The memory the OS says a new allocation can have now (`MemAvailable` of
+/// `/proc/meminfo`), bytes; `None` where it cannot be read (then nothing is refused).
+pub fn mem_available_bytes() -> Option<u64> {
+    let text = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = text.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kib: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kib * 1024)
+}
+
+/// Refuses (exit 2, naming `field` of `path`) a run that would hold `bytes` in memory when
+/// the machine has less available: better a clear error at the start than the OOM killer an
+/// hour in. An admission check only: it never changes a result.
+pub fn check_memory(path: &Path, field: &str, value: String, bytes: u64) -> Result<()> {
+    match mem_available_bytes() {
+        Some(avail) if bytes > avail => Err(Error::Invalid {
+            path: path.to_path_buf(),
+            field: field.to_string(),
+            value,
+            allowed: format!(
+                "a size that fits in memory: it needs ≈{:.1} GiB, this machine has {:.1} GiB \
+                 available",
+                bytes as f64 / (1u64 << 30) as f64,
+                avail as f64 / (1u64 << 30) as f64
+            ),
+        }),
+        _ => Ok(()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_size_beyond_the_machine_is_refused_naming_the_field() {
+        if super::mem_available_bytes().is_none() {
+            eprintln!("skipped: /proc/meminfo is not readable here");
+            return;
+        }
+        let e = super::check_memory(
+            std::path::Path::new("s.toml"),
+            "sac.buffer_size",
+            "1".into(),
+            u64::MAX / 2,
+        )
+        .unwrap_err();
+        assert!(e.to_string().contains("sac.buffer_size"), "{e}");
+        assert_eq!(e.exit_code(), 2);
+        assert!(super::check_memory(std::path::Path::new("s.toml"), "x", "1".into(), 1).is_ok());
+    }
+}

@@ -206,3 +206,34 @@ fn a_saved_checkpoint_policy_flies_and_matches_its_checkpoint_row() {
         "checkpoint row vs fly of the saved policy"
     );
 }
+
+#[test]
+fn fly_refuses_more_trajectory_rows_than_memory_holds_before_writing() {
+    if ductbench::io::mem_available_bytes().is_none() {
+        eprintln!("skipped: /proc/meminfo is not readable here, so no memory check runs");
+        return;
+    }
+    let d = tempfile::tempdir().unwrap();
+    let s = spec(d.path(), "");
+    let out = d.path().join("big");
+    // 100,000 episodes of up to 10^7 steps: ≈465 TiB of rows.
+    let o = bin()
+        .args(["fly", "--spec"])
+        .arg(&s)
+        .args([
+            "--seed",
+            "5",
+            "--episodes",
+            "100000",
+            "--set",
+            "env.episode_steps=10000000",
+            "--out",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(err.contains("--episodes") && err.contains("GiB"), "{err}");
+    assert!(!out.exists());
+}

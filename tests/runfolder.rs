@@ -340,3 +340,185 @@ fn sigterm_then_resume_gives_the_uninterrupted_runs_files() {
         assert!(x == y, "{n} differs after a SIGTERM and a resume");
     }
 }
+
+/// Every file under `dir`, recursively.
+fn all_files(dir: &Path) -> Vec<PathBuf> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        if e.path().is_dir() {
+            out.extend(all_files(&e.path()));
+        } else {
+            out.push(e.path());
+        }
+    }
+    out
+}
+
+#[test]
+fn a_full_disk_mid_run_exits_1_naming_the_file_and_leaves_no_partial_file() {
+    // A full disk, simulated by the file-size limit (`ulimit -f`, SIGXFSZ ignored so the
+    // write fails with EFBIG as it would with ENOSPC): the first policy file does not fit.
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("s.toml");
+    std::fs::write(&spec, ci_ppo()).unwrap();
+    let out = dir.path().join("run");
+    let o = Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -f 64 && trap '' XFSZ && exec \"$0\" \"$@\"")
+        .arg(BIN)
+        .args([
+            "train",
+            "--quiet",
+            "--threads",
+            "1",
+            "--seed",
+            "1",
+            "--spec",
+        ])
+        .arg(&spec)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    assert!(
+        err.contains("ckpt-") && err.contains(&out.display().to_string()),
+        "{err}"
+    );
+    let files = all_files(&out);
+    assert!(
+        files.iter().all(|f| !f.to_string_lossy().ends_with(".tmp")),
+        "temporary files left: {files:?}"
+    );
+    // What is there is whole: no policy or state was written, and the run resumes once the
+    // disk has room, to the bytes of an uninterrupted run.
+    assert!(files
+        .iter()
+        .all(|f| !f.to_string_lossy().ends_with(".policy")
+            && !f.to_string_lossy().ends_with(".state")));
+    let o = train(&spec, 1, &out, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let clean = dir.path().join("clean");
+    assert!(train(&spec, 1, &clean, &[]).status.success());
+    for f in ["checkpoints.csv", "train.csv"] {
+        assert_eq!(
+            std::fs::read(out.join(f)).unwrap(),
+            std::fs::read(clean.join(f)).unwrap(),
+            "{f}"
+        );
+    }
+}
+
+#[test]
+fn verify_removes_the_temporary_folder_a_killed_verify_left() {
+    let tmp = tempfile::tempdir().unwrap();
+    // A folder named as verify names its own, by a process that no longer runs (pid above
+    // Linux's maximum), and one of a live process (this test) that must stay.
+    let dead = tmp.path().join("ductbench-ci-4194399-17");
+    let live = tmp
+        .path()
+        .join(format!("ductbench-ci-{}-18", std::process::id()));
+    for d in [&dead, &live] {
+        std::fs::create_dir_all(d.join("ci-ppo/seed-1")).unwrap();
+        std::fs::write(d.join("ci-ppo/seed-1/checkpoints.csv"), "partial").unwrap();
+    }
+    let o = Command::new(BIN)
+        .args(["verify", "--profile", "ci", "--jobs", "2"])
+        .current_dir(root())
+        .env("TMPDIR", tmp.path())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(!dead.exists(), "the dead process's folder is removed");
+    assert!(live.exists(), "a live process's folder is kept");
+    assert!(stderr(&o).contains("no longer runs"), "{}", stderr(&o));
+    // verify's own folder is gone too.
+    let left: Vec<_> = std::fs::read_dir(tmp.path())
+        .unwrap()
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    assert_eq!(left, vec![live]);
+}
+
+/// SAC's stop path: SIGTERM between checkpoints saves a resume point at the timestep reached;
+/// the resumed run ends with exactly the uninterrupted run's files.
+#[test]
+fn sac_sigterm_then_resume_gives_the_uninterrupted_runs_files() {
+    let dir = tempfile::tempdir().unwrap();
+    let spec = dir.path().join("sac.toml");
+    let text = std::fs::read_to_string(root().join("bench-spec/ci-sac.toml"))
+        .unwrap()
+        .replace("timesteps = 160", "timesteps = 400")
+        .replace(
+            "checkpoints = [20, 40, 60, 80, 100, 120, 140, 160]",
+            "checkpoints = [100, 200, 300, 400]",
+        );
+    std::fs::write(&spec, text).unwrap();
+    let full = dir.path().join("full");
+    let o = train(&spec, 6, &full, &[]);
+    assert!(o.status.success(), "{}", stderr(&o));
+
+    let part = dir.path().join("part");
+    let child = Command::new(BIN)
+        .args(["train", "--quiet", "--threads", "1", "--seed", "6"])
+        .arg("--spec")
+        .arg(&spec)
+        .arg("--out")
+        .arg(&part)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Past the first checkpoint (timestep 100; a train.csv row every 10 timesteps).
+    let rows = |d: &Path| {
+        std::fs::read_to_string(d.join("train.csv")).map_or(0, |t| t.lines().count().max(1) - 1)
+    };
+    let t0 = Instant::now();
+    while rows(&part) < 12 {
+        assert!(
+            t0.elapsed() < Duration::from_secs(120),
+            "the run never got going"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    assert!(Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()
+        .unwrap()
+        .success());
+    let o = child.wait_with_output().unwrap();
+    assert_eq!(o.status.code(), Some(143), "{}", stderr(&o));
+    assert!(stderr(&o).contains("--resume"), "{}", stderr(&o));
+    assert!(!part.join("done").exists());
+    let points: Vec<u64> = std::fs::read_dir(&part)
+        .unwrap()
+        .flatten()
+        .filter_map(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.strip_prefix("ckpt-")?
+                .strip_suffix(".state")?
+                .parse()
+                .ok()
+        })
+        .filter(|k| ![100, 200, 300, 400].contains(k))
+        .collect();
+    assert_eq!(
+        points.len(),
+        1,
+        "one resume point between checkpoints: {points:?}"
+    );
+    assert!(points[0] > 100 && points[0] < 400, "{points:?}");
+
+    let o = train(&spec, 6, &part, &["--resume"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (a, b) = (results(&full), results(&part));
+    assert_eq!(
+        a.iter().map(|x| &x.0).collect::<Vec<_>>(),
+        b.iter().map(|x| &x.0).collect::<Vec<_>>()
+    );
+    for ((n, x), (_, y)) in a.iter().zip(&b) {
+        assert!(x == y, "{n} differs after a SIGTERM and a resume");
+    }
+}

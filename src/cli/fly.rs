@@ -51,6 +51,19 @@ pub fn run(a: FlyArgs) -> Result<()> {
         Some(k) => vec![k],
         None => (0..n as u64).collect(),
     };
+    // Every step of every episode is kept for trajectories.csv: ≈512 bytes a step (the row
+    // and its text), at most `episode_steps` steps an episode.
+    let steps = episodes.len() as u64 * spec.env.episode_steps as u64;
+    crate::io::check_memory(
+        &a.spec,
+        "--episodes",
+        format!(
+            "{} (× env.episode_steps = {})",
+            episodes.len(),
+            spec.env.episode_steps
+        ),
+        steps.saturating_mul(512),
+    )?;
     crate::flight::catch_duct_failure(&a.spec, || {
         fly_to_dir(&spec, a.seed, policy.as_ref(), &episodes, &a.out, &a.policy)
     })

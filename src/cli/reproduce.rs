@@ -289,8 +289,41 @@ fn temp_dir(tag: &str) -> PathBuf {
     std::env::temp_dir().join(format!("ductbench-{tag}-{}-{nanos}", std::process::id()))
 }
 
+/// Removes the temporary folders ([`temp_dir`]) of `verify` / `bless` processes that no
+/// longer run (killed with SIGKILL, or a power loss): each name carries its writer's pid.
+/// Returns how many were removed.
+pub fn remove_stale_temp_dirs() -> usize {
+    let Ok(rd) = std::fs::read_dir(std::env::temp_dir()) else {
+        return 0;
+    };
+    let mut n = 0;
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let Some(rest) = name.strip_prefix("ductbench-") else {
+            continue;
+        };
+        let mut it = rest.rsplitn(3, '-');
+        let (Some(nanos), Some(pid), Some(_tag)) = (it.next(), it.next(), it.next()) else {
+            continue;
+        };
+        let (Ok(_), Ok(pid)) = (nanos.parse::<u128>(), pid.parse::<u32>()) else {
+            continue;
+        };
+        let alive = Path::new(&format!("/proc/{pid}")).exists();
+        if !alive && pid != std::process::id() && std::fs::remove_dir_all(e.path()).is_ok() {
+            eprintln!(
+                "removed {} (left by process {pid}, which no longer runs)",
+                e.path().display()
+            );
+            n += 1;
+        }
+    }
+    n
+}
+
 /// Re-derives every golden file of `profile` into a temporary folder; returns it.
 fn derive(profile: &Profile, jobs: usize) -> Result<PathBuf> {
+    remove_stale_temp_dirs();
     let tmp = temp_dir(&profile.name);
     match run_profile(profile, &tmp, jobs, jobs.max(2)) {
         Ok(_) => Ok(tmp),

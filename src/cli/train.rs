@@ -95,6 +95,19 @@ pub fn train_spec(
             Ok(())
         }
         Algo::Sac => {
+            // The replay buffer grows to min(buffer_size, timesteps × num_envs) transitions of
+            // (obs, action, reward, next obs) f32 and one flag byte.
+            let c = &spec.sac;
+            let n = c
+                .buffer_size
+                .min(c.timesteps.saturating_mul(c.num_envs as u64));
+            let row = (2 * crate::flight::OBS_DIM + crate::flight::ACT_DIM + 1) as u64 * 4 + 1;
+            crate::io::check_memory(
+                Path::new(&format!("spec {}", spec.name)),
+                "sac.buffer_size",
+                c.buffer_size.to_string(),
+                n.saturating_mul(row),
+            )?;
             let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, seed);
             crate::train_sac::train_sac(&env, &spec.sac, seed, &opts, &mut ev)?;
             Ok(())
