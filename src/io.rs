@@ -164,7 +164,7 @@ pub fn check_memory(path: &Path, field: &str, value: String, bytes: u64) -> Resu
 }
 
 #[cfg(test)]
-mod tests {
+mod memory_tests {
     #[test]
     fn a_size_beyond_the_machine_is_refused_naming_the_field() {
         if super::mem_available_bytes().is_none() {
