@@ -227,4 +227,45 @@ fn reproduce_writes_a_report_matching_its_csvs_and_resumes_to_the_same_bytes() {
             p.display()
         );
     }
+    // `bless --from` takes the goldens from the complete runs: the committed ci goldens.
+    let g = d.path().join("golden");
+    let o = bin()
+        .args(["bless", "--profile", "ci", "--from"])
+        .arg(&full)
+        .arg("--golden")
+        .arg(&g)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let committed = tree(
+        Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("golden")
+            .as_path(),
+    );
+    let blessed = tree(&g);
+    let ci: Vec<_> = committed
+        .iter()
+        .filter(|(p, _)| p.to_string_lossy().starts_with("ci-"))
+        .collect();
+    assert_eq!(ci.len(), blessed.len());
+    for ((p, x), (q, y)) in ci.iter().zip(&blessed) {
+        assert!(
+            p == q && x == y,
+            "{} differs from bless --from",
+            p.display()
+        );
+    }
+    // An incomplete run is refused, and nothing is written.
+    std::fs::remove_file(full.join("ci-ppo/seed-7340113/done")).unwrap();
+    let g2 = d.path().join("golden2");
+    let o = bin()
+        .args(["bless", "--profile", "ci", "--from"])
+        .arg(&full)
+        .arg("--golden")
+        .arg(&g2)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not complete"));
+    assert!(!g2.exists());
 }

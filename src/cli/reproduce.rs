@@ -60,6 +60,12 @@ pub struct BlessArgs {
     /// Runs at once.
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
+    /// Take the golden files from the complete runs of this `reproduce --out` folder instead
+    /// of re-deriving them (for profiles that take hours: `paper`, `mdp-sweep`). Every run
+    /// must be complete and record the identity (spec hash, seed, learner, version) this
+    /// build gives it; otherwise nothing is written.
+    #[arg(long, value_name = "DIR")]
+    pub from: Option<PathBuf>,
 }
 
 /// Is the run of `spec` in `dir` complete?
@@ -428,7 +434,28 @@ fn files_under(dir: &Path) -> Vec<PathBuf> {
 pub fn run_bless(a: BlessArgs) -> Result<()> {
     check_counts(a.jobs, 2)?;
     let profile = load(Path::new("."), &a.profile, None, &[])?;
-    let tmp = derive(&profile, a.jobs)?;
+    let tmp = match &a.from {
+        Some(from) => {
+            for (_, spec) in &profile.specs {
+                for &seed in &profile.seeds {
+                    let dir = run_dir(from, spec, seed);
+                    run_identity(spec, seed).check(&dir)?;
+                    if RunId::read(&dir)?.is_none() || !run_complete(spec, &dir) {
+                        return Err(Error::Usage(format!(
+                            "bless --from {}: the run {} is not complete (run `ductbench \
+                             reproduce --profile {} --out {}` to finish it)",
+                            from.display(),
+                            dir.display(),
+                            profile.name,
+                            from.display()
+                        )));
+                    }
+                }
+            }
+            from.clone()
+        }
+        None => derive(&profile, a.jobs)?,
+    };
     let mut n = 0;
     for (_, spec) in &profile.specs {
         for &seed in &profile.seeds {
@@ -452,7 +479,9 @@ pub fn run_bless(a: BlessArgs) -> Result<()> {
             }
         }
     }
-    let _ = std::fs::remove_dir_all(&tmp);
+    if a.from.is_none() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
     println!(
         "bless --profile {}: {n} golden files written under {}",
         profile.name,
