@@ -20,6 +20,10 @@ pub struct ProfileEntry {
     /// controls). Default none.
     #[serde(default)]
     pub controls: Vec<String>,
+    /// A sweep's second stage: candidates rerun at a larger batch when none of `ppo` passed
+    /// (reported and picked after them). Default none.
+    #[serde(default)]
+    pub rerun: Vec<String>,
     /// SAC spec name with the paper's settings (Table III). The three of `sac`,
     /// `sac_ablation`, `scripted` come together or not at all (a sweep-only profile).
     pub sac: Option<String>,
@@ -85,6 +89,8 @@ pub struct Profile {
     pub seeds: Vec<u64>,
     /// (role, spec) in report order; several `Ppo` entries in a sweep.
     pub specs: Vec<(Role, Spec)>,
+    /// Names of the `Ppo` specs that are a sweep's second stage (`rerun`).
+    pub rerun: Vec<String>,
 }
 
 impl Profile {
@@ -182,6 +188,7 @@ pub fn load(root: &Path, name: &str, seeds: Option<&Path>, sets: &[String]) -> R
         });
     }
     let mut named: Vec<(Role, String)> = ppo.into_iter().map(|s| (Role::Ppo, s)).collect();
+    named.extend(e.rerun.iter().map(|s| (Role::Ppo, s.clone())));
     named.extend(e.controls.iter().map(|s| (Role::Control, s.clone())));
     for (role, s) in [
         (Role::Sac, &e.sac),
@@ -232,6 +239,7 @@ pub fn load(root: &Path, name: &str, seeds: Option<&Path>, sets: &[String]) -> R
         name: name.into(),
         seeds,
         specs,
+        rerun: e.rerun.clone(),
     })
 }
 

@@ -28,6 +28,8 @@ pub struct CandidateRow<'a> {
     pub spec: &'a Spec,
     /// A control (never picked)?
     pub control: bool,
+    /// A second-stage rerun (the profile's `rerun`)?
+    pub rerun: bool,
     /// metric → per-seed values.
     pub values: Vec<(&'static str, Vec<f64>)>,
 }
@@ -79,32 +81,51 @@ pub fn candidate<'a>(
     Ok(CandidateRow {
         spec,
         control,
+        rerun: false,
         values,
     })
 }
 
+/// The non-control rows, best first by mean finish rate, ties by mean waypoints passed, then
+/// in profile order.
+pub fn ranked(rows: &[CandidateRow]) -> Vec<usize> {
+    let mut v: Vec<usize> = (0..rows.len()).filter(|&i| !rows[i].control).collect();
+    let key = |i: usize| {
+        (
+            mean(rows[i].get("finish_rate")),
+            mean(rows[i].get("avg_waypoints_passed")),
+        )
+    };
+    v.sort_by(|&a, &b| {
+        let (ka, kb) = (key(a), key(b));
+        kb.0.total_cmp(&ka.0).then(kb.1.total_cmp(&ka.1))
+    });
+    v
+}
+
 /// Index of the rule's pick among `rows` and whether it passed: the first passing
-/// non-control row, else the non-control row with the highest mean finish rate (first on
-/// ties).
+/// non-control row, else the first of [`ranked`] among the reruns (where there are any) or
+/// among all.
 pub fn pick(rows: &[CandidateRow]) -> (usize, bool) {
     if let Some(i) = rows.iter().position(|r| !r.control && r.passes()) {
         return (i, true);
     }
-    let mut best = None::<(usize, f64)>;
-    for (i, r) in rows.iter().enumerate().filter(|(_, r)| !r.control) {
-        let f = mean(r.get("finish_rate"));
-        if best.is_none_or(|(_, b)| f > b) {
-            best = Some((i, f));
-        }
-    }
-    (best.map(|b| b.0).unwrap_or(0), false)
+    let r = ranked(rows);
+    let best = r
+        .iter()
+        .copied()
+        .find(|&i| rows[i].rerun)
+        .or(r.first().copied());
+    (best.unwrap_or(0), false)
 }
 
 /// The section's blocks and the picked spec.
 pub fn section<'a>(out: &Path, prof: &'a Profile) -> Result<(Vec<Block>, &'a Spec)> {
     let mut rows = Vec::new();
     for s in prof.of(Role::Ppo) {
-        rows.push(candidate(out, s, &prof.seeds, false)?);
+        let mut r = candidate(out, s, &prof.seeds, false)?;
+        r.rerun = prof.rerun.contains(&s.name);
+        rows.push(r);
     }
     for s in prof.of(Role::Control) {
         rows.push(candidate(out, s, &prof.seeds, true)?);
@@ -141,7 +162,15 @@ pub fn section<'a>(out: &Path, prof: &'a Profile) -> Result<(Vec<Block>, &'a Spe
             crate::hash::fnv1a64(format!("sensitivity/{}", r.spec.name).as_bytes()),
         );
         table.push(vec![
-            format!("`{}`", r.spec.name),
+            format!(
+                "`{}`{}",
+                r.spec.name,
+                if r.rerun {
+                    " (rerun, larger batch)"
+                } else {
+                    ""
+                }
+            ),
             r.spec.description.clone(),
             format!("{:.2} [{:.2}, {:.2}]", fin.iqm, fin.ci_lo, fin.ci_hi),
             format!("{:.2}", iqm(r.get("avg_collisions"))),
@@ -173,24 +202,80 @@ pub fn section<'a>(out: &Path, prof: &'a Profile) -> Result<(Vec<Block>, &'a Spe
         table,
     ));
     let name = &rows[k].spec.name;
+    let reran = rows.iter().any(|r| r.rerun);
     b.push(Block::Para(if passed {
         format!("**Decision:** `{name}` is the first candidate that passes the rule.")
+    } else if reran {
+        format!(
+            "**Decision: no candidate passes, at either batch.** By the rule, `{name}`, the best rerun by mean \
+             finish rate (ties by mean waypoints passed), becomes the default, and the paper's PPO claim is \
+             **not reproduced**."
+        )
     } else {
-        let mut by_fin: Vec<usize> = (0..rows.len()).filter(|&i| !rows[i].control).collect();
-        by_fin.sort_by(|&a, &b| {
-            mean(rows[b].get("finish_rate")).total_cmp(&mean(rows[a].get("finish_rate")))
-        });
-        let two: Vec<String> = by_fin
+        let two: Vec<String> = ranked(&rows)
             .iter()
             .take(2)
             .map(|&i| format!("`{}`", rows[i].spec.name))
             .collect();
         format!(
             "**Decision: no candidate passes.** The rule's next step is to double the batch once (same 500 \
-             updates) and rerun the two best by mean finish rate ({}); until then `{name}`, the best by mean \
-             finish rate, is shown below, and the paper's PPO claim is **not reproduced** at this budget.",
+             updates) and rerun the two best by mean finish rate, ties broken by mean waypoints passed ({}); until \
+             then `{name}`, the best by that order, is shown below, and the paper's PPO claim is **not reproduced** at this budget.",
             two.join(", ")
         )
     }));
     Ok((b, rows[k].spec))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row<'a>(
+        spec: &'a Spec,
+        fin: &[f64],
+        col: &[f64],
+        wp: f64,
+        control: bool,
+    ) -> CandidateRow<'a> {
+        CandidateRow {
+            spec,
+            control,
+            rerun: false,
+            values: vec![
+                ("finish_rate", fin.to_vec()),
+                ("avg_collisions", col.to_vec()),
+                ("avg_waypoints_passed", vec![wp; fin.len()]),
+            ],
+        }
+    }
+
+    #[test]
+    fn the_rule_passes_on_iqm_and_picks_in_order_else_the_best_by_finish_then_waypoints() {
+        let s = Spec::default();
+        // IQM of [0.8, 0.95, 1.0] over 3 seeds: 0.25·0.8 … weights 0.25, 1, 0.25 → 0.9333.
+        let pass = row(&s, &[0.8, 0.95, 1.0], &[0.0, 0.1, 0.0], 7.0, false);
+        assert!(pass.passes());
+        let few = row(&s, &[0.5, 0.95, 1.0], &[0.0, 0.0, 0.0], 7.0, false);
+        assert!(!few.passes(), "IQM {}", iqm(few.get("finish_rate")));
+        let crashy = row(&s, &[1.0, 1.0, 1.0], &[0.1, 0.1, 0.0], 7.0, false);
+        assert!(!crashy.passes());
+        let ctrl = row(&s, &[1.0, 1.0, 1.0], &[0.0, 0.0, 0.0], 7.0, true);
+        // A control never counts; the first passing candidate in order wins.
+        assert_eq!(
+            pick(&[ctrl.clone(), few.clone(), pass.clone(), pass.clone()]),
+            (2, true)
+        );
+        // None passes: the best by mean finish rate, ties by waypoints, then order.
+        let a = row(&s, &[0.0, 0.0, 0.0], &[1.0; 3], 2.0, false);
+        let b = row(&s, &[0.0, 0.0, 0.0], &[1.0; 3], 3.5, false);
+        let c = row(&s, &[0.1, 0.0, 0.0], &[1.0; 3], 1.0, false);
+        assert_eq!(pick(&[a.clone(), b.clone(), ctrl.clone()]), (1, false));
+        assert_eq!(pick(&[a.clone(), b.clone(), c.clone()]), (2, false));
+        assert_eq!(ranked(&[a.clone(), b.clone(), c.clone()]), vec![2, 1, 0]);
+        // After a rerun stage, the pick is the best rerun even if a first-stage row ranks higher.
+        let mut r = a.clone();
+        r.rerun = true;
+        assert_eq!(pick(&[c, b, r]), (2, false));
+    }
 }
