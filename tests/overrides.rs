@@ -22,8 +22,8 @@ fn sets(s: &[&str]) -> Vec<String> {
 #[test]
 fn an_override_changes_the_field_and_the_hash_and_the_file_value_keeps_it() {
     let plain = Spec::load(ci_ppo()).unwrap();
-    let same = Spec::load_with(ci_ppo(), &sets(&["env.episode_steps=2000"])).unwrap();
-    assert_eq!(plain.env.episode_steps, 2000);
+    let has = format!("env.episode_steps={}", plain.env.episode_steps);
+    let same = Spec::load_with(ci_ppo(), &sets(&[&has])).unwrap();
     assert_eq!(
         same.hash(),
         plain.hash(),
