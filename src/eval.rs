@@ -334,3 +334,48 @@ impl Policy for crate::policy::MeanPolicy {
         crate::policy::MeanPolicy::act(self, obs, out);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_ending_is_counted_in_its_own_column() {
+        let ep = |f: fn(&mut EpisodeResult)| {
+            let mut r = EpisodeResult {
+                steps: 10,
+                ..Default::default()
+            };
+            f(&mut r);
+            r
+        };
+        let res = [
+            ep(|r| r.collided = true),
+            ep(|r| r.collided = true),
+            ep(|r| r.violated = true),
+            ep(|r| r.timed_out = true),
+            ep(|r| {
+                r.finished = true;
+                r.loiter_steps = 10;
+            }),
+        ];
+        let m = Metrics::from_results(&res, 7);
+        assert_eq!(
+            (m.avg_collisions, m.avg_violations, m.timeout_rate, m.finish_rate),
+            (0.4, 0.2, 0.2, 0.2)
+        );
+        assert_eq!(m.loiter_fraction, 10.0 / 50.0);
+        assert!(res[2].crashed() && res[0].crashed() && !res[3].crashed());
+        // The CSV cells follow the header.
+        let h = Metrics::header();
+        let cells = m.csv("h");
+        let at = |name: &str| {
+            let i = h.split(',').position(|c| c == name).unwrap();
+            cells.split(',').nth(i).unwrap().to_string()
+        };
+        assert_eq!(at("avg_collisions"), "0.400000");
+        assert_eq!(at("avg_violations"), "0.200000");
+        assert_eq!(at("timeout_rate"), "0.200000");
+        assert_eq!(at("loiter_fraction"), "0.200000");
+    }
+}
