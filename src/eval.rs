@@ -361,7 +361,12 @@ mod tests {
         ];
         let m = Metrics::from_results(&res, 7);
         assert_eq!(
-            (m.avg_collisions, m.avg_violations, m.timeout_rate, m.finish_rate),
+            (
+                m.avg_collisions,
+                m.avg_violations,
+                m.timeout_rate,
+                m.finish_rate
+            ),
             (0.4, 0.2, 0.2, 0.2)
         );
         assert_eq!(m.loiter_fraction, 10.0 / 50.0);

@@ -849,6 +849,18 @@ pub fn reward_audit(spec: &Spec) -> (Vec<Vec<String>>, String) {
         e.episode_steps,
         if g < 1.0 { 1.0 / (1.0 - g) } else { t },
     );
+    let mut para = para;
+    if e.no_progress_window_s > 0.0 {
+        let _ = write!(
+            para,
+            " This spec ends an episode that gains less than {} m along the duct in {} s (after the first {} s) \
+             with the crash penalty: the hover row is out of reach under it (a hover ends after ≈{:.0} steps).",
+            e.no_progress_min_m,
+            e.no_progress_window_s,
+            e.no_progress_grace_s,
+            (e.no_progress_grace_s / dt).round() + 1.0
+        );
+    }
     (rows, para)
 }
 
