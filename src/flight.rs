@@ -1011,8 +1011,8 @@ mod tests {
 
     #[test]
     fn lanes_step_and_observe_equal_the_scalar_ones_bit_for_bit() {
-        // The paper's MDP, and one with the velocity heading and the no-progress violation.
-        lanes_equal_scalar("bench-spec/paper-ppo.toml", 6);
+        // The literal MDP, and one with the velocity heading and the no-progress violation.
+        lanes_equal_scalar("bench-spec/literal-ppo.toml", 6);
         lanes_equal_scalar("bench-spec/mdp-c4.toml", 7);
     }
 
