@@ -19,6 +19,7 @@
 pub mod batch;
 pub mod cli;
 pub mod collision;
+pub mod doc;
 pub mod duct;
 pub mod dynamics;
 pub mod env;

@@ -9,9 +9,9 @@
 //! departures first); controls are never picked. When none passes, the best by mean finish
 //! rate is shown as the provisional pick and the section names the rule's next step.
 
+use crate::doc::{Block, Csv};
 use crate::error::Result;
 use crate::profile::{run_dir, Profile, Role};
-use crate::report::{Block, Csv};
 use crate::spec::Spec;
 use crate::stats::{iqm, mean, summarize};
 use std::path::Path;
