@@ -170,11 +170,59 @@ impl<'a, E: Env> VecEnv<'a, E> {
         self.use_huge_pages();
     }
 
+    /// Restarts every env: env `i` on its episode `episodes[i]` of master seed `master`
+    /// (`EpisodeKey::train(master, i, episodes[i])`), and later auto-resets go on from there
+    /// under `master`. The batch's buffers are reused (their addresses do not change); the
+    /// last step's results are cleared. `VecEnv::new(env, n, master, t)` is this with all
+    /// episodes 0: the same states and observations.
+    ///
+    /// # Panics
+    /// If `episodes.len()` is not the batch's length.
+    pub fn reset_all(&mut self, master: u64, episodes: &[u64]) {
+        assert_eq!(episodes.len(), self.len(), "one episode index per env");
+        let od = self.env.obs_dim();
+        self.master = master;
+        for (i, (s, &e)) in self.states.iter_mut().zip(episodes).enumerate() {
+            self.env
+                .reset_into(&EpisodeKey::train(master, i as u32, e), s);
+        }
+        self.episodes.copy_from_slice(episodes);
+        for (s, o) in self.states.iter().zip(self.obs.chunks_exact_mut(od)) {
+            self.env.observe(s, o);
+        }
+        self.steps.fill(Step::default());
+    }
+
+    /// The master seed the batch's episodes are drawn under.
+    pub fn master(&self) -> u64 {
+        self.master
+    }
+
     /// Steps every env with `actions` (`[N × act_dim]`), auto-resetting finished ones.
     pub fn step(&mut self, actions: &[f32]) {
+        let env = self.env;
+        let mut none = vec![(); self.len()];
+        self.step_with(actions, &mut none, &|s, a, o, _| env.step_many(s, a, o));
+    }
+
+    /// [`step`](Self::step) with the stepping of each block of envs done by `f(states,
+    /// actions, out, extra)` instead of [`Env::step_many`]: `f` must leave the states and
+    /// `out` as `step_many` would (then the batch's results are `step`'s, bit for bit); it may
+    /// also write a per-env record into `extra` (`extra` is split with the states: entry `i`
+    /// belongs to env `i`). It sees the states after the step and before any auto-reset, so
+    /// it can read how an episode ended. Called from the batch's threads, each block once.
+    ///
+    /// # Panics
+    /// If `actions` is not `[N × act_dim]` or `extra` not `N` long.
+    pub fn step_with<I, F>(&mut self, actions: &[f32], extra: &mut [I], f: &F)
+    where
+        I: Send,
+        F: Fn(&mut [E::State], &[f32], &mut [Step], &mut [I]) + Sync,
+    {
         let n = self.len();
         let (od, ad) = (self.env.obs_dim(), self.env.act_dim());
         assert_eq!(actions.len(), n * ad, "actions must be [N × act_dim]");
+        assert_eq!(extra.len(), n, "one record per env");
         let env = self.env;
         let master = self.master;
         let work = |base: usize,
@@ -182,7 +230,8 @@ impl<'a, E: Env> VecEnv<'a, E> {
                     episodes: &mut [u64],
                     obs: &mut [f32],
                     fobs: &mut [f32],
-                    steps: &mut [Step]| {
+                    steps: &mut [Step],
+                    extra: &mut [I]| {
             let len = states.len();
             let mut j = 0;
             while j < len {
@@ -204,10 +253,11 @@ impl<'a, E: Env> VecEnv<'a, E> {
                     }
                 }
                 let i0 = base + j;
-                env.step_many(
+                f(
                     &mut states[j..j + b],
                     &actions[i0 * ad..(i0 + b) * ad],
                     &mut steps[j..j + b],
+                    &mut extra[j..j + b],
                 );
                 for q in j..j + b {
                     let st = steps[q];
@@ -231,6 +281,7 @@ impl<'a, E: Env> VecEnv<'a, E> {
                 &mut self.obs,
                 &mut self.final_obs,
                 &mut self.steps,
+                extra,
             );
             return;
         }
@@ -239,21 +290,23 @@ impl<'a, E: Env> VecEnv<'a, E> {
         // up the batch; shrinking towards the end (`chunk_sizes`), so the thread that runs out
         // of work first waits little for the other's last chunk. Each chunk's slices sit
         // behind their own lock.
-        type Chunk<'c, S> = (
+        type Chunk<'c, S, I> = (
             usize,
             &'c mut [S],
             &'c mut [u64],
             &'c mut [f32],
             &'c mut [f32],
             &'c mut [Step],
+            &'c mut [I],
         );
-        let mut chunks: Vec<std::sync::Mutex<Chunk<'_, E::State>>> = Vec::new();
-        let (mut s, mut e, mut o, mut f, mut st) = (
+        let mut chunks: Vec<std::sync::Mutex<Chunk<'_, E::State, I>>> = Vec::new();
+        let (mut s, mut e, mut o, mut f, mut st, mut x) = (
             &mut self.states[..],
             &mut self.episodes[..],
             &mut self.obs[..],
             &mut self.final_obs[..],
             &mut self.steps[..],
+            extra,
         );
         let mut base = 0;
         for c in chunk_sizes(n, self.threads) {
@@ -262,8 +315,9 @@ impl<'a, E: Env> VecEnv<'a, E> {
             let (o0, o1) = o.split_at_mut(c * od);
             let (f0, f1) = f.split_at_mut(c * od);
             let (t0, t1) = st.split_at_mut(c);
-            chunks.push(std::sync::Mutex::new((base, s0, e0, o0, f0, t0)));
-            (s, e, o, f, st) = (s1, e1, o1, f1, t1);
+            let (x0, x1) = x.split_at_mut(c);
+            chunks.push(std::sync::Mutex::new((base, s0, e0, o0, f0, t0, x0)));
+            (s, e, o, f, st, x) = (s1, e1, o1, f1, t1, x1);
             base += c;
         }
         let next = std::sync::atomic::AtomicUsize::new(0);
@@ -271,8 +325,8 @@ impl<'a, E: Env> VecEnv<'a, E> {
             let c = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             let Some(m) = chunks.get(c) else { break };
             let mut guard = m.lock().expect("a chunk is taken by one thread only");
-            let (base, s, e, o, f, st) = &mut *guard;
-            work(*base, s, e, o, f, st);
+            let (base, s, e, o, f, st, x) = &mut *guard;
+            work(*base, s, e, o, f, st, x);
         });
     }
 }
@@ -280,6 +334,58 @@ impl<'a, E: Env> VecEnv<'a, E> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The batch's observations, rewards, flags, episode counters and final observations as
+    /// bits.
+    fn digest<E: Env>(v: &VecEnv<'_, E>) -> Vec<u64> {
+        let mut d: Vec<u64> = v.obs().iter().map(|x| x.to_bits() as u64).collect();
+        d.extend(v.final_obs().iter().map(|x| x.to_bits() as u64));
+        for s in v.steps() {
+            d.extend([s.reward.to_bits(), s.terminated as u64, s.truncated as u64]);
+        }
+        d.extend(v.episodes());
+        d
+    }
+
+    #[test]
+    fn step_with_and_reset_all_give_steps_and_news_bytes() {
+        use crate::flight::{DuctFlight, StepInfo};
+        let spec = crate::spec::Spec::load(std::path::Path::new("bench-spec/ci-ppo.toml"))
+            .expect("the ci spec loads");
+        let env = DuctFlight::new(&spec);
+        let n = 37;
+        let actions: Vec<f32> = (0..n * 4 * 50)
+            .map(|i| ((i * 7919 % 2001) as f32 / 1000.0) - 1.0)
+            .collect();
+        let act = |k: usize| &actions[(k % 50) * n * 4..(k % 50 + 1) * n * 4];
+        for threads in [1, 2] {
+            let mut plain = VecEnv::new(&env, n, 5, threads);
+            // Another master first, then back to 5's episode 0 of every env.
+            let mut with = VecEnv::new(&env, n, 9, threads);
+            with.step(act(0));
+            with.reset_all(5, &vec![0; n]);
+            assert_eq!(with.master(), 5);
+            assert_eq!(digest(&with)[..n * 20], digest(&plain)[..n * 20]);
+            let mut info = vec![StepInfo::default(); n];
+            let mut ends = 0;
+            for k in 0..1500 {
+                plain.step(act(k));
+                with.step_with(act(k), &mut info, &|s, a, o, x| {
+                    env.step_many_info(s, a, o, x)
+                });
+                assert_eq!(digest(&with), digest(&plain), "{threads} threads, step {k}");
+                for (i, s) in info.iter().zip(plain.steps()) {
+                    assert_eq!(i.step.reward.to_bits(), s.reward.to_bits());
+                    assert_eq!(
+                        (i.step.terminated, i.step.truncated),
+                        (s.terminated, s.truncated)
+                    );
+                    ends += (s.terminated || s.truncated) as usize;
+                }
+            }
+            assert!(ends > n, "{ends} episode ends: the test covers auto-resets");
+        }
+    }
 
     #[test]
     fn chunks_cover_the_batch_shrink_and_split_small_batches() {

@@ -879,6 +879,32 @@ impl DuctFlight {
         }
     }
 
+    /// [`Env::step_many`] that also reports each state's breakdown into `info` (same length
+    /// as `states`): the same states and `out` as `step_many` (the SIMD lanes for a block of
+    /// four where the dynamics allow), and `info[k]` equal to what
+    /// [`step_info_mut`](Self::step_info_mut) returns for state `k`, bit for bit.
+    pub fn step_many_info(
+        &self,
+        states: &mut [FlightState],
+        actions: &[f32],
+        out: &mut [Step],
+        info: &mut [StepInfo],
+    ) {
+        if states.len() == LANES && self.model.lanes_apply() {
+            self.advance4(states, actions, out, |k, i| info[k] = *i);
+            return;
+        }
+        for (k, ((s, o), inf)) in states
+            .iter_mut()
+            .zip(out.iter_mut())
+            .zip(info.iter_mut())
+            .enumerate()
+        {
+            *inf = self.step_info_mut(s, &actions[k * ACT_DIM..(k + 1) * ACT_DIM]);
+            *o = inf.step;
+        }
+    }
+
     /// Control step length, s.
     pub fn dt(&self) -> f64 {
         self.dt
@@ -1007,6 +1033,41 @@ mod tests {
             }
         }
         (states, actions)
+    }
+
+    #[test]
+    fn step_many_info_equals_step_info_mut_bit_for_bit() {
+        let spec = Spec::load(Path::new("bench-spec/mdp-c4.toml")).unwrap();
+        let env = DuctFlight::new(&spec);
+        let (states, actions) = cases(&env, 403);
+        // Blocks of four (the lanes) and a short last block (one by one).
+        let mut stepped = states.clone();
+        let mut out = vec![Step::default(); states.len()];
+        let mut info = vec![StepInfo::default(); states.len()];
+        for (b, s) in stepped.chunks_mut(LANES).enumerate() {
+            let r = b * LANES..b * LANES + s.len();
+            env.step_many_info(
+                s,
+                &actions[r.start * ACT_DIM..r.end * ACT_DIM],
+                &mut out[r.clone()],
+                &mut info[r],
+            );
+        }
+        for (k, s0) in states.iter().enumerate() {
+            let mut s = s0.clone();
+            let want = env.step_info_mut(&mut s, &actions[k * ACT_DIM..(k + 1) * ACT_DIM]);
+            assert_eq!(bits(&stepped[k].dynamics), bits(&s.dynamics), "state {k}");
+            assert_eq!((stepped[k].target, stepped[k].steps), (s.target, s.steps));
+            let got = info[k];
+            assert_eq!(got.terms.map(f64::to_bits), want.terms.map(f64::to_bits));
+            assert_eq!(got.step.reward.to_bits(), want.step.reward.to_bits());
+            assert_eq!(out[k].reward.to_bits(), want.step.reward.to_bits());
+            assert_eq!(got.deviation_m.to_bits(), want.deviation_m.to_bits());
+            assert_eq!(
+                (got.event, out[k].terminated, out[k].truncated),
+                (want.event, want.step.terminated, want.step.truncated)
+            );
+        }
     }
 
     #[test]

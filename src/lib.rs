@@ -49,6 +49,7 @@ pub mod spec;
 pub mod stats;
 pub mod stop;
 pub mod svg;
+pub mod tensorboard;
 pub mod toy;
 pub mod train;
 pub mod train_sac;
