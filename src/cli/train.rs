@@ -40,6 +40,12 @@ pub struct TrainArgs {
     /// file of the same name replaces them).
     #[arg(long)]
     pub force: bool,
+    /// Also write TensorBoard event files into DIR (default `<out>/tb`): train.csv's columns
+    /// under skrl's tag names and each checkpoint's evaluation metrics as `Eval / <column>`,
+    /// at step env_steps, updated as the run goes. They carry wall-clock times (never
+    /// goldens); the CSVs are the same with or without them.
+    #[arg(long, value_name = "DIR", num_args = 0..=1)]
+    pub tensorboard: Option<Option<PathBuf>>,
 }
 
 /// Runs `ductbench train`.
@@ -51,11 +57,80 @@ pub fn run(a: TrainArgs) -> Result<()> {
         )));
     }
     let spec = Spec::load_with(&a.spec, &a.set)?;
-    crate::flight::catch_duct_failure(&a.spec, || {
-        train_spec(
-            &spec, a.seed, &a.out, a.threads, a.resume, !a.quiet, a.force,
-        )
-    })
+    let train = || {
+        crate::flight::catch_duct_failure(&a.spec, || {
+            train_spec(
+                &spec, a.seed, &a.out, a.threads, a.resume, !a.quiet, a.force,
+            )
+        })
+    };
+    match &a.tensorboard {
+        None => train(),
+        Some(dir) => {
+            let dir = dir.clone().unwrap_or_else(|| a.out.join("tb"));
+            with_tensorboard(&a.out, &dir, train)
+        }
+    }
+}
+
+/// Runs `train` while a thread mirrors the run folder's CSVs into TensorBoard event files in
+/// `dir` ([`crate::tensorboard::Mirror`]) about once a second, then once more at the end. While
+/// it runs, the mirror reads only a `train.csv` written since the command started (a folder
+/// the run refuses, holding another run, is never mirrored); at the end, only if the run
+/// succeeded or stopped at a resume point. The training's result comes first; a failure to
+/// write the event files is reported after it.
+fn with_tensorboard(out: &Path, dir: &Path, train: impl FnOnce() -> Result<()>) -> Result<()> {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let started = std::time::SystemTime::now() - std::time::Duration::from_secs(1);
+    let done = AtomicBool::new(false);
+    let mirror = std::sync::Mutex::new(crate::tensorboard::Mirror::new(out, dir));
+    let fresh = || {
+        std::fs::metadata(out.join("train.csv"))
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| t >= started)
+    };
+    let (result, live) = std::thread::scope(|scope| {
+        let poll = scope.spawn(|| -> Result<()> {
+            while !done.load(Ordering::Relaxed) {
+                for _ in 0..10 {
+                    if done.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    std::thread::sleep(std::time::Duration::from_millis(100));
+                }
+                if fresh() {
+                    mirror.lock().expect("one user at a time").sync()?;
+                }
+            }
+            Ok(())
+        });
+        let r = train();
+        done.store(true, Ordering::Relaxed);
+        (r, poll.join().expect("the mirror thread does not panic"))
+    });
+    let finish = || -> Result<()> {
+        live?;
+        let mut m = mirror.into_inner().expect("the thread is done");
+        m.sync()?;
+        if let Some(p) = m.path() {
+            eprintln!(
+                "TensorBoard: {} (tensorboard --logdir {})",
+                p.display(),
+                dir.display()
+            );
+        }
+        Ok(())
+    };
+    match result {
+        Ok(()) => finish(),
+        Err(e @ Error::Stopped { .. }) => {
+            if let Err(m) = finish() {
+                eprintln!("warning: TensorBoard files: {m}");
+            }
+            Err(e)
+        }
+        Err(e) => Err(e),
+    }
 }
 
 /// The metrics of `policy` on the evaluation ducts as `checkpoints.csv` columns.
