@@ -32,6 +32,7 @@ pub mod hash;
 pub(crate) mod hugepages;
 pub mod io;
 pub(crate) mod lanes;
+pub mod manifest;
 pub mod math;
 pub mod nn;
 pub mod pilot;

@@ -1,6 +1,7 @@
 //! Command-line interface: one file per subcommand, each with its clap `Args` and `run`.
 
 pub mod bench;
+pub mod cluster;
 pub mod duct;
 pub mod dynamics;
 pub mod export;
@@ -40,6 +41,14 @@ pub enum Command {
     Verify(reproduce::VerifyArgs),
     /// Rewrite the golden CSVs of a profile (never run by tests or CI).
     Bless(reproduce::BlessArgs),
+    /// Write a profile's task manifest (one line per spec × seed run folder) for a scheduler.
+    Plan(cluster::PlanArgs),
+    /// Run (or resume) one task of a manifest; the task defaults to `$SLURM_ARRAY_TASK_ID`.
+    Run(cluster::RunArgs),
+    /// Write (and with --submit, submit) a profile as a Slurm job array plus a report job.
+    Slurm(cluster::SlurmArgs),
+    /// (Re)build the report of a run folder from the runs that are complete.
+    Report(cluster::ReportArgs),
 }
 
 /// Runs the parsed command.
@@ -54,5 +63,9 @@ pub fn run(cli: Cli) -> crate::error::Result<()> {
         Command::Reproduce(a) => reproduce::run_reproduce(a),
         Command::Verify(a) => reproduce::run_verify(a),
         Command::Bless(a) => reproduce::run_bless(a),
+        Command::Plan(a) => cluster::run_plan(a),
+        Command::Run(a) => cluster::run_run(a),
+        Command::Slurm(a) => cluster::run_slurm(a),
+        Command::Report(a) => cluster::run_report(a),
     }
 }

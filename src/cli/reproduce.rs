@@ -204,15 +204,10 @@ fn git_commit() -> String {
         .unwrap_or_else(|| "unknown".into())
 }
 
-/// Runs `ductbench reproduce`.
-pub fn run_reproduce(a: ReproduceArgs) -> Result<()> {
-    check_counts(a.jobs, a.threads)?;
-    let root = Path::new(".");
-    let profile = load(root, &a.profile, a.seeds.as_deref(), &a.set)?;
-    let t0 = Instant::now();
-    let runs = run_profile(&profile, &a.out, a.jobs, a.threads)?;
-    let wall = t0.elapsed().as_secs_f64();
-    let mut prov = vec![
+/// The report's provenance rows common to every way of making it: crate, git commit,
+/// profile, seeds, machine, and `made by` (the command).
+pub fn provenance(profile: &Profile, made_by: &str) -> Vec<(String, String)> {
+    vec![
         (
             "crate".to_string(),
             format!("ductbench {}", env!("CARGO_PKG_VERSION")),
@@ -229,10 +224,6 @@ pub fn run_reproduce(a: ReproduceArgs) -> Result<()> {
                 .join(", "),
         ),
         (
-            "threads / jobs".to_string(),
-            format!("{} / {}", a.threads, a.jobs),
-        ),
-        (
             "machine".to_string(),
             format!(
                 "{} logical CPUs, {}",
@@ -242,11 +233,30 @@ pub fn run_reproduce(a: ReproduceArgs) -> Result<()> {
                 std::env::consts::ARCH
             ),
         ),
+        ("made by".to_string(), made_by.to_string()),
+    ]
+}
+
+/// Runs `ductbench reproduce`.
+pub fn run_reproduce(a: ReproduceArgs) -> Result<()> {
+    check_counts(a.jobs, a.threads)?;
+    let root = Path::new(".");
+    let profile = load(root, &a.profile, a.seeds.as_deref(), &a.set)?;
+    let t0 = Instant::now();
+    let runs = run_profile(&profile, &a.out, a.jobs, a.threads)?;
+    let wall = t0.elapsed().as_secs_f64();
+    let mut prov = provenance(&profile, "reproduce");
+    prov.insert(
+        4,
         (
-            "wall-clock of this invocation".to_string(),
-            format!("{wall:.1} s"),
+            "threads / jobs".to_string(),
+            format!("{} / {}", a.threads, a.jobs),
         ),
-    ];
+    );
+    prov.push((
+        "wall-clock of this invocation".to_string(),
+        format!("{wall:.1} s"),
+    ));
     for (name, seed, secs, skipped) in &runs {
         prov.push((
             format!("run {name} seed {seed}"),
