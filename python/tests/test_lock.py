@@ -18,5 +18,6 @@ def test_shared_crates_are_at_the_root_lock_versions():
     root, py = versions("Cargo.lock"), versions("python/Cargo.lock")
     shared = set(root) & set(py) - {"ductbench"}
     assert {"parry3d", "wide", "libm", "rand_chacha"} <= shared
-    differ = {n: (root[n], py[n]) for n in shared if root[n] != py[n]}
-    assert not differ, f"python/Cargo.lock differs from Cargo.lock: {differ}"
+    # The root may hold more versions of a crate (its dev-dependencies); the module no other.
+    differ = {n: (root[n], py[n]) for n in shared if not py[n] <= root[n]}
+    assert not differ, f"python/Cargo.lock has versions Cargo.lock lacks: {differ}"
