@@ -2,11 +2,11 @@
 //! the closest-centerline query (default spec, seed 1, index 0).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use ductbench::collision::DroneShape;
-use ductbench::duct::{Duct, DuctSpec};
+use ductbench::base::math::{Quat, Vec3};
+use ductbench::base::seed::{stream, Component};
 use ductbench::env::CollisionMode;
-use ductbench::math::{Quat, Vec3};
-use ductbench::seed::{stream, Component};
+use ductbench::sim::collision::DroneShape;
+use ductbench::sim::duct::{Duct, DuctSpec};
 use std::hint::black_box;
 
 /// Query points near the walls along the duct, with tilted attitudes.

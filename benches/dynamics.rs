@@ -8,8 +8,10 @@
 //! `cargo bench --bench dynamics -- --warm-up-time 1 --measurement-time 3`
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use ductbench::dynamics::{DynamicsSpec, Integrator, Model, QuadrotorParams, State, WallPlane};
-use ductbench::math::Vec3;
+use ductbench::base::math::Vec3;
+use ductbench::sim::dynamics::{
+    DynamicsSpec, Integrator, Model, QuadrotorParams, State, WallPlane,
+};
 use std::hint::black_box;
 
 const STEPS: usize = 1000;

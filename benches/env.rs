@@ -5,11 +5,11 @@
 //! `cargo bench --bench env -- --warm-up-time 1 --measurement-time 3`
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use ductbench::batch::VecEnv;
+use ductbench::base::seed::{stream, Component};
+use ductbench::env::batch::VecEnv;
 use ductbench::env::{Env, EpisodeKey};
+use ductbench::experiment::spec::Spec;
 use ductbench::flight::DuctFlight;
-use ductbench::seed::{stream, Component};
-use ductbench::spec::Spec;
 use std::hint::black_box;
 
 const N: usize = 4096;

@@ -3,9 +3,9 @@
 //! `ductbench bench nn` prints the GFLOP/s table with the faer reference.
 
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use ductbench::nn::bench::{fwd_bwd_flops, NETS};
+use ductbench::base::seed::{stream, Component};
+use ductbench::bench::nn::{fwd_bwd_flops, NETS};
 use ductbench::nn::{Adam, Mlp, Workspace};
-use ductbench::seed::{stream, Component};
 
 fn fwd_bwd(c: &mut Criterion) {
     for (name, sizes) in NETS {

@@ -16,41 +16,12 @@
 //! MLP engine), [`ppo`] and [`sac`] (learners), [`spec`] (bench-spec files), [`export`] (a policy as C).
 #![warn(missing_docs)]
 
-pub mod batch;
+pub mod base;
+pub mod bench;
 pub mod cli;
-pub mod collision;
-pub mod doc;
-pub mod duct;
-pub mod dynamics;
 pub mod env;
-pub mod error;
-pub mod eval;
-pub mod export;
+pub mod experiment;
 pub mod flight;
-pub mod golden;
-pub mod hash;
-pub(crate) mod hugepages;
-pub mod io;
-pub(crate) mod lanes;
-pub mod manifest;
-pub mod math;
+pub mod learn;
 pub mod nn;
-pub mod pilot;
-pub mod plot;
-pub mod policy;
-pub mod ppo;
-pub mod profile;
-pub mod report;
-pub mod runfolder;
-pub mod sac;
-pub mod scaler;
-pub mod seed;
-pub mod sensitivity;
-pub mod spec;
-pub mod stats;
-pub mod stop;
-pub mod svg;
-pub mod tensorboard;
-pub mod toy;
-pub mod train;
-pub mod train_sac;
+pub mod sim;

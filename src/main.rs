@@ -4,7 +4,7 @@ use clap::Parser;
 
 fn main() {
     ductbench::flight::quiet_duct_failures();
-    ductbench::stop::install();
+    ductbench::base::stop::install();
     let cli = ductbench::cli::Cli::parse();
     if let Err(e) = ductbench::cli::run(cli) {
         eprintln!("error: {e}");

@@ -52,7 +52,7 @@ fn a_plan_is_the_same_bytes_every_time_and_another_plan_is_refused() {
     let rows: Vec<&str> = text.lines().filter(|l| !l.starts_with('#')).collect();
     assert_eq!(rows[0], "index\tspec\tseed\trun\tspec_hash\tspec_file");
     assert_eq!(rows.len(), 9);
-    let h = ductbench::spec::Spec::load(Path::new("bench-spec/ci-ppo.toml"))
+    let h = ductbench::experiment::spec::Spec::load(Path::new("bench-spec/ci-ppo.toml"))
         .unwrap()
         .hash();
     assert_eq!(

@@ -56,9 +56,9 @@ fn writes_json() {
             assert_eq!(s[key].as_array().unwrap().len(), 3, "{key}");
         }
     }
-    let spec = ductbench::spec::Spec::load(&paper_spec()).unwrap();
+    let spec = ductbench::experiment::spec::Spec::load(&paper_spec()).unwrap();
     assert_eq!(v["spec_hash"], spec.hash());
-    let rec: ductbench::duct::DuctRecord = serde_json::from_str(&text).unwrap();
+    let rec: ductbench::sim::duct::DuctRecord = serde_json::from_str(&text).unwrap();
     assert_eq!(rec.segments.len(), 7);
     // no temporary file left behind
     assert!(no_tmp(&dir.path().join("sub")));
@@ -122,20 +122,23 @@ fn writes_svg() {
 
 #[test]
 fn svg_overlay_is_drawn() {
-    let spec = ductbench::duct::DuctSpec::default();
-    let d = ductbench::duct::Duct::for_index(&spec, 1, 0).unwrap();
+    let spec = ductbench::sim::duct::DuctSpec::default();
+    let d = ductbench::sim::duct::Duct::for_index(&spec, 1, 0).unwrap();
     let pts: Vec<_> = (0..50)
         .map(|k| d.centerline_point(k as f64 * 0.1).0)
         .collect();
     let vals: Vec<f64> = (0..50).map(|k| k as f64 * 0.02).collect();
-    let o = ductbench::svg::Overlay {
+    let o = ductbench::experiment::svg::Overlay {
         points: &pts,
         values: &vals,
     };
-    let svg = ductbench::svg::duct_svg(&d, &Default::default(), &[o]);
+    let svg = ductbench::experiment::svg::duct_svg(&d, &Default::default(), &[o]);
     assert!(balanced(&svg));
-    assert!(svg.contains(&ductbench::svg::ramp(0.0)) && svg.contains("speed, m/s"));
-    assert_eq!(svg, ductbench::svg::duct_svg(&d, &Default::default(), &[o]));
+    assert!(svg.contains(&ductbench::experiment::svg::ramp(0.0)) && svg.contains("speed, m/s"));
+    assert_eq!(
+        svg,
+        ductbench::experiment::svg::duct_svg(&d, &Default::default(), &[o])
+    );
 }
 
 #[test]

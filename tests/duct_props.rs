@@ -1,10 +1,10 @@
 //! Properties of the duct generator, its queries and the collision tests (issue 2).
 
-use ductbench::collision::DroneShape;
-use ductbench::duct::{segment_distance, Duct, DuctRecord, DuctSpec, Location, TurnAxis};
+use ductbench::base::math::{Quat, Vec3};
+use ductbench::base::seed::{stream, Component, Stream};
 use ductbench::env::CollisionMode;
-use ductbench::math::{Quat, Vec3};
-use ductbench::seed::{stream, Component, Stream};
+use ductbench::sim::collision::DroneShape;
+use ductbench::sim::duct::{segment_distance, Duct, DuctRecord, DuctSpec, Location, TurnAxis};
 use proptest::prelude::*;
 
 fn spec_strategy() -> impl Strategy<Value = DuctSpec> {

@@ -2,11 +2,11 @@
 //! Genesis' own trajectories is in `genesis_parity.rs`.
 #![allow(clippy::needless_range_loop)]
 
-use ductbench::dynamics::{
+use ductbench::base::math::{Quat, Vec3};
+use ductbench::sim::dynamics::{
     action_to_rpm, exp_map, step, DynamicsSpec, Integrator, Model, QuadrotorParams, State,
     WallPlane,
 };
-use ductbench::math::{Quat, Vec3};
 use proptest::prelude::*;
 
 fn cf2() -> QuadrotorParams {

@@ -93,7 +93,7 @@ fn output_has_the_documented_header_and_one_row_per_step_plus_t0() {
     assert!(lines[1].starts_with("0.0000000000000000e0,0.0000000000000000e0,"));
     assert!(lines.iter().skip(1).all(|l| l.split(',').count() == 20));
     // Every row ends with the spec's hash and the crate version (SPEC §2).
-    let spec = ductbench::spec::Spec::load(&data("genesis.toml")).unwrap();
+    let spec = ductbench::experiment::spec::Spec::load(&data("genesis.toml")).unwrap();
     let tail = format!(",{},{}", spec.hash(), env!("CARGO_PKG_VERSION"));
     assert!(lines.iter().skip(1).all(|l| l.ends_with(&tail)));
     // Row 5's action (1.5, -1.2, 0, 1) is clipped: rotors at 1.8, 0.2, 1.0, 1.8 ω_hover.

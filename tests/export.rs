@@ -4,10 +4,10 @@
 //! Needs a host C compiler (`cc`) and, for the size check, `arm-none-eabi-gcc` (installed by
 //! `.ci/install-arm-gcc`); each part says SKIP and why when its tool is missing.
 
-use ductbench::policy::MeanPolicy;
-use ductbench::ppo::net::Mlp;
-use ductbench::scaler::RunningStandardScaler;
-use ductbench::seed::{stream, Component};
+use ductbench::base::seed::{stream, Component};
+use ductbench::learn::policy::MeanPolicy;
+use ductbench::learn::scaler::RunningStandardScaler;
+use ductbench::nn::shape::Mlp;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 

@@ -1,11 +1,11 @@
 //! The duct-flight env: a Gymnasium-style checker, each reward term on hand-made states,
 //! termination and truncation, and batch determinism across thread counts.
 
-use ductbench::batch::VecEnv;
+use ductbench::base::math::{Quat, Vec3};
+use ductbench::env::batch::VecEnv;
 use ductbench::env::{Env, EpisodeKey};
+use ductbench::experiment::spec::Spec;
 use ductbench::flight::{DuctFlight, Event, FlightState, Violation, OBS_DIM, TERM_NAMES};
-use ductbench::math::{Quat, Vec3};
-use ductbench::spec::Spec;
 use std::path::Path;
 
 fn env_with(extra: &str) -> DuctFlight {

@@ -10,7 +10,7 @@ fn bin() -> Command {
 fn spec(dir: &Path, extra: &str) -> std::path::PathBuf {
     let p = dir.join(format!(
         "s{:016x}.toml",
-        ductbench::hash::fnv1a64(extra.as_bytes())
+        ductbench::base::hash::fnv1a64(extra.as_bytes())
     ));
     std::fs::write(&p, format!("name = \"s\"\n[eval]\nepisodes = 4\n{extra}")).unwrap();
     p
@@ -209,7 +209,7 @@ fn a_saved_checkpoint_policy_flies_and_matches_its_checkpoint_row() {
 
 #[test]
 fn fly_refuses_more_trajectory_rows_than_memory_holds_before_writing() {
-    if ductbench::io::mem_available_bytes().is_none() {
+    if ductbench::base::io::mem_available_bytes().is_none() {
         eprintln!("skipped: /proc/meminfo is not readable here, so no memory check runs");
         return;
     }

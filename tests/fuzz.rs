@@ -4,10 +4,13 @@
 //! file, the policy decoder (mutations of a valid file with its checksum recomputed, so the
 //! decoder itself is reached), and the `dynamics` command's action and init CSVs.
 
-use ductbench::policy::MeanPolicy;
-use ductbench::ppo::net::Mlp;
-use ductbench::seed::{stream, Component};
-use ductbench::spec::Spec;
+#[allow(dead_code)] // fuzz uses only the toy tasks
+mod common;
+
+use ductbench::base::seed::{stream, Component};
+use ductbench::experiment::spec::Spec;
+use ductbench::learn::policy::MeanPolicy;
+use ductbench::nn::shape::Mlp;
 use proptest::prelude::*;
 use std::path::Path;
 
@@ -86,7 +89,7 @@ fn tiny_policy() -> Vec<u8> {
     MeanPolicy {
         params: actor.init(&mut s),
         actor,
-        scaler: Some(ductbench::scaler::RunningStandardScaler::new(3)),
+        scaler: Some(ductbench::learn::scaler::RunningStandardScaler::new(3)),
         log_std: vec![0.0; 2],
         tanh: false,
     }
@@ -97,13 +100,13 @@ fn tiny_policy() -> Vec<u8> {
 fn reseal(mut bytes: Vec<u8>) -> Vec<u8> {
     if bytes.len() >= 16 {
         let body = bytes.len() - 8;
-        let h = ductbench::hash::fnv1a64(&bytes[..body]);
+        let h = ductbench::base::hash::fnv1a64(&bytes[..body]);
         bytes[body..].copy_from_slice(&h.to_le_bytes());
     }
     bytes
 }
 
-fn dynamics(dir: &Path, actions: &str, init: Option<&str>) -> ductbench::error::Result<()> {
+fn dynamics(dir: &Path, actions: &str, init: Option<&str>) -> ductbench::base::error::Result<()> {
     let a = dir.join("a.csv");
     std::fs::write(&a, actions).unwrap();
     let init = init.map(|t| {
@@ -137,7 +140,7 @@ proptest! {
         let d = tempfile::tempdir().unwrap();
         let p = d.path().join("s.txt");
         std::fs::write(&p, &text).unwrap();
-        if let Err(e) = ductbench::profile::read_seeds(&p) {
+        if let Err(e) = ductbench::experiment::profile::read_seeds(&p) {
             prop_assert_eq!(e.exit_code(), 2);
         }
     }
@@ -191,8 +194,8 @@ proptest! {
 
 /// A tiny PPO run on the point-mass task stopped after update 3, its checkpoint-2 state as
 /// bytes, and the config.
-fn tiny_ppo_state(dir: &Path) -> (Vec<u8>, ductbench::ppo::PpoConfig) {
-    let cfg = ductbench::ppo::PpoConfig {
+fn tiny_ppo_state(dir: &Path) -> (Vec<u8>, ductbench::learn::ppo::PpoConfig) {
+    let cfg = ductbench::learn::ppo::PpoConfig {
         num_envs: 4,
         rollout_steps: 8,
         updates: 4,
@@ -200,15 +203,16 @@ fn tiny_ppo_state(dir: &Path) -> (Vec<u8>, ductbench::ppo::PpoConfig) {
         hidden: vec![4],
         learning_epochs: 1,
         mini_batches: 2,
-        ..ductbench::ppo::PpoConfig::default()
+        ..ductbench::learn::ppo::PpoConfig::default()
     };
-    let env = ductbench::toy::PointMass::default();
-    let opts = ductbench::train::TrainOptions {
+    let env = common::toy::PointMass::default();
+    let opts = ductbench::learn::train::TrainOptions {
         stop_after_update: Some(3),
-        ..ductbench::train::TrainOptions::new(dir)
+        ..ductbench::learn::train::TrainOptions::new(dir)
     };
-    ductbench::train::train_ppo(&env, &cfg, 1, &opts, &mut |_: &MeanPolicy, _| vec![]).unwrap();
-    let st = ductbench::train::checkpoint_path(dir, 2, "state");
+    ductbench::learn::train::train_ppo(&env, &cfg, 1, &opts, &mut |_: &MeanPolicy, _| vec![])
+        .unwrap();
+    let st = ductbench::learn::train::checkpoint_path(dir, 2, "state");
     (std::fs::read(st).unwrap(), cfg)
 }
 
@@ -227,15 +231,15 @@ proptest! {
             let at = 8 + i.index(b.len() - 16);
             b[at] = *v;
         }
-        let st = ductbench::train::checkpoint_path(d.path(), 2, "state");
+        let st = ductbench::learn::train::checkpoint_path(d.path(), 2, "state");
         std::fs::write(&st, reseal(b)).unwrap();
-        let env = ductbench::toy::PointMass::default();
-        let opts = ductbench::train::TrainOptions {
+        let env = common::toy::PointMass::default();
+        let opts = ductbench::learn::train::TrainOptions {
             resume: true,
-            ..ductbench::train::TrainOptions::new(d.path())
+            ..ductbench::learn::train::TrainOptions::new(d.path())
         };
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            ductbench::train::train_ppo(&env, &cfg, 1, &opts, &mut |_: &MeanPolicy, _| vec![])
+            ductbench::learn::train::train_ppo(&env, &cfg, 1, &opts, &mut |_: &MeanPolicy, _| vec![])
         }));
         match r {
             Ok(Ok(_)) => {}

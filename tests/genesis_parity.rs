@@ -6,8 +6,8 @@
 //! - f32 Genesis (as the paper ran it) is held to what f32 explains, see
 //!   [`f32_trajectories_sit_within_the_f32_solvers_own_bounds`].
 
-use ductbench::dynamics::{DynamicsSpec, Model, QuadrotorParams, State};
-use ductbench::math::{Quat, Vec3};
+use ductbench::base::math::{Quat, Vec3};
+use ductbench::sim::dynamics::{DynamicsSpec, Model, QuadrotorParams, State};
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -153,7 +153,7 @@ fn legacy_euler_model_misses_the_f64_reference() {
         ..QuadrotorParams::crazyflie2()
     };
     let sp = DynamicsSpec {
-        integrator: ductbench::dynamics::Integrator::Euler,
+        integrator: ductbench::sim::dynamics::Integrator::Euler,
         ..DynamicsSpec::default()
     };
     let m = Model::new(&p, &sp);

@@ -1,10 +1,10 @@
 //! Tests of the deterministic NN engine (issue 5): gradients against finite differences,
 //! thread/chunk invariance, a pinned digest, Adam by hand, init, save/load, accuracy.
 
-use ductbench::hash::Fnv1a;
+use ductbench::base::hash::Fnv1a;
+use ductbench::base::seed::{stream, Component, Stream};
 use ductbench::nn::kernels::{elu_backward_inplace, elu_inplace, expm1_nonpos};
 use ductbench::nn::{clip_grad_norm, io, polyak_update, Adam, Mlp, Workspace};
-use ductbench::seed::{stream, Component, Stream};
 use std::path::Path;
 
 const PAPER_ACTOR: [usize; 4] = [20, 256, 128, 4];
@@ -487,13 +487,13 @@ fn save_load_round_trip() {
 
 #[test]
 fn bad_files_are_errors_not_panics() {
-    use ductbench::error::Error;
+    use ductbench::base::error::Error;
     let p = Path::new("x.dbnn");
     let mlp = Mlp::new(&[3, 4, 2], &mut stream(1, Component::Test, 0, 0));
     let good = io::encode(&mlp, Some(&Adam::new(mlp.num_params(), 1e-3)));
     let reseal = |mut b: Vec<u8>| {
         let n = b.len() - 8;
-        let h = ductbench::hash::fnv1a64(&b[..n]);
+        let h = ductbench::base::hash::fnv1a64(&b[..n]);
         b[n..].copy_from_slice(&h.to_le_bytes());
         b
     };
@@ -553,7 +553,7 @@ fn bad_files_are_errors_not_panics() {
 
 #[test]
 fn bench_quick_report_has_the_schema() {
-    let r = ductbench::nn::bench::measure(true);
+    let r = ductbench::bench::nn::measure(true);
     let v = serde_json::to_value(&r).unwrap();
     assert!(v["peak_gflops"].as_f64().unwrap() > 0.0);
     let cases = v["cases"].as_array().unwrap();
@@ -570,5 +570,5 @@ fn bench_quick_report_has_the_schema() {
 #[test]
 #[ignore]
 fn bench_table() {
-    ductbench::nn::bench::run_bench(false, std::env::var("QUICK").is_ok()).unwrap();
+    ductbench::bench::nn::run_bench(false, std::env::var("QUICK").is_ok()).unwrap();
 }

@@ -2,7 +2,7 @@
 //! into the run folder's spec.toml; every bad override exits 2, names its key and writes
 //! nothing.
 
-use ductbench::spec::Spec;
+use ductbench::experiment::spec::Spec;
 use std::path::Path;
 use std::process::Command;
 

@@ -1,9 +1,9 @@
 //! The scripted pilot as a test oracle: the default ducts are flyable.
 
-use ductbench::eval::{evaluate, fly, Metrics};
+use ductbench::experiment::eval::{evaluate, fly, Metrics};
+use ductbench::experiment::spec::Spec;
+use ductbench::flight::pilot::Pilot;
 use ductbench::flight::DuctFlight;
-use ductbench::pilot::Pilot;
-use ductbench::spec::Spec;
 use std::path::Path;
 
 #[test]

@@ -2,16 +2,16 @@
 //! toy tasks, and the determinism / resume contract of the training driver.
 
 mod common;
-use ductbench::batch::VecEnv;
+use common::toy::{eval_return, Balance, PointMass};
+use ductbench::base::io::f6;
+use ductbench::base::seed::{stream, Component};
+use ductbench::env::batch::VecEnv;
 use ductbench::env::{Env, EpisodeKey, Step};
-use ductbench::io::f6;
-use ductbench::policy::{log_prob, MeanPolicy};
-use ductbench::ppo::algo::{gae, loss_and_grad, normalize_advantages, LossWorkspace};
-use ductbench::ppo::{KlAdaptiveLr, Minibatch, PpoConfig, PpoLearner};
-use ductbench::scaler::RunningStandardScaler;
-use ductbench::seed::{stream, Component};
-use ductbench::toy::{eval_return, Balance, PointMass};
-use ductbench::train::{checkpoint_path, is_complete, train_ppo, TrainOptions};
+use ductbench::learn::policy::{log_prob, MeanPolicy};
+use ductbench::learn::ppo::algo::{gae, loss_and_grad, normalize_advantages, LossWorkspace};
+use ductbench::learn::ppo::{KlAdaptiveLr, Minibatch, PpoConfig, PpoLearner};
+use ductbench::learn::scaler::RunningStandardScaler;
+use ductbench::learn::train::{checkpoint_path, is_complete, train_ppo, TrainOptions};
 use std::path::Path;
 use std::time::Instant;
 
@@ -186,7 +186,7 @@ fn fd_check(cfg: &PpoConfig) {
     // Old log-probs: the current ones shifted so ratios sit inside and outside [0.8, 1.2], away
     // from the kinks; old values shifted inside and outside the value clip.
     let (pa, pl, pc) = l.layout.split(&l.params);
-    let mut ws = ductbench::ppo::net::Workspace::default();
+    let mut ws = ductbench::nn::shape::Workspace::default();
     let mean = l.actor.forward(pa, &obs, &mut ws).to_vec();
     let ls: Vec<f64> = pl.iter().map(|&x| x as f64).collect();
     let mut logp = vec![0.0; b];
@@ -356,7 +356,7 @@ fn run_tiny(
     threads: usize,
     resume: bool,
     stop: Option<u32>,
-) -> ductbench::train::TrainSummary {
+) -> ductbench::learn::train::TrainSummary {
     let env = PointMass::default();
     let mut ev = |p: &MeanPolicy, u: u32| {
         vec![

@@ -45,7 +45,9 @@ fn stderr(o: &Output) -> String {
 }
 
 fn hash_of(spec: &Path) -> String {
-    ductbench::spec::Spec::load(spec).unwrap().hash()
+    ductbench::experiment::spec::Spec::load(spec)
+        .unwrap()
+        .hash()
 }
 
 fn snapshot(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
@@ -155,10 +157,10 @@ fn a_second_writer_is_refused_with_the_holders_pid() {
         );
     }
     // The lock is in-process too, and the OS drops it with its holder.
-    assert!(ductbench::runfolder::lock(&out).is_err());
+    assert!(ductbench::learn::runfolder::lock(&out).is_err());
     first.kill().unwrap();
     first.wait().unwrap();
-    assert!(ductbench::runfolder::lock(&out).is_ok());
+    assert!(ductbench::learn::runfolder::lock(&out).is_ok());
 }
 
 /// A copy of the repository's specs, seeds, profiles and paper tables, with one seed for the

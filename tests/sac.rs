@@ -5,16 +5,16 @@
 #![allow(clippy::needless_range_loop)] // index loops mirror the hand-written formulas
 
 mod common;
+use common::toy::{eval_return, PointMass};
+use ductbench::base::io::f6;
 use ductbench::cli::train::eval_columns;
+use ductbench::experiment::spec::Spec;
 use ductbench::flight::DuctFlight;
-use ductbench::io::f6;
+use ductbench::learn::policy::{MeanPolicy, HALF_LN_2PI};
+use ductbench::learn::sac::learner::squashed_log_prob;
+use ductbench::learn::sac::train::{checkpoint_path, is_complete, train_sac, TrainOptions};
+use ductbench::learn::sac::{Batch, SacConfig, SacLearner};
 use ductbench::nn::Mlp;
-use ductbench::policy::{MeanPolicy, HALF_LN_2PI};
-use ductbench::sac::learner::squashed_log_prob;
-use ductbench::sac::{Batch, SacConfig, SacLearner};
-use ductbench::spec::Spec;
-use ductbench::toy::{eval_return, PointMass};
-use ductbench::train_sac::{checkpoint_path, is_complete, train_sac, TrainOptions};
 use std::path::Path;
 use std::time::Instant;
 
@@ -275,7 +275,7 @@ fn run_ci(
     threads: usize,
     resume: bool,
     stop: Option<u32>,
-) -> ductbench::train_sac::SacTrainSummary {
+) -> ductbench::learn::sac::train::SacTrainSummary {
     let env = DuctFlight::new(spec);
     let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, 3);
     let opts = TrainOptions {
@@ -453,7 +453,7 @@ fn actor_step_follows_the_finite_difference_gradient() {
 #[test]
 #[ignore]
 fn bench_sac() {
-    ductbench::sac::bench::run_bench(false, std::env::var_os("SAC_BENCH_QUICK").is_some()).unwrap();
+    ductbench::bench::sac::run_bench(false, std::env::var_os("SAC_BENCH_QUICK").is_some()).unwrap();
 }
 
 /// `SAC_SPEC=bench-spec/quick-sac.toml SAC_OUT=/tmp/x cargo test --release --test sac --

@@ -4,7 +4,7 @@
 //! `src/seed.rs` moves them, every number the harness produces moves too. Change them only
 //! together with a deliberate `ductbench bless` of the goldens, and say why in the commit.
 
-use ductbench::seed::{stream, Component, Stream, StreamId};
+use ductbench::base::seed::{stream, Component, Stream, StreamId};
 
 const ALL: [Component; 11] = [
     Component::DuctGen,

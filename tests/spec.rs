@@ -1,8 +1,8 @@
 //! Bench-spec loading: every shipped spec parses and validates; bad input gives one clear
 //! error naming the file and field; the content hash ignores formatting and description.
 
-use ductbench::error::Error;
-use ductbench::spec::Spec;
+use ductbench::base::error::Error;
+use ductbench::experiment::spec::Spec;
 use std::path::Path;
 
 fn parse(text: &str) -> Result<Spec, Error> {
@@ -54,7 +54,7 @@ fn hash_ignores_formatting_order_comments_and_description() {
 
 #[test]
 fn fnv1a_matches_the_published_test_vectors() {
-    use ductbench::hash::fnv1a64;
+    use ductbench::base::hash::fnv1a64;
     assert_eq!(fnv1a64(b""), 0xcbf29ce484222325);
     assert_eq!(fnv1a64(b"a"), 0xaf63dc4c8601ec8c);
     assert_eq!(fnv1a64(b"foobar"), 0x85944171f73967e8);

@@ -13,14 +13,14 @@
 //! Every number is the core crate's: the same spec, seed and episode give the same bytes as
 //! the command line.
 
-use ductbench::batch::VecEnv;
+use ductbench::env::batch::VecEnv;
 use ductbench::env::{Env, EpisodeKey, Step};
 use ductbench::flight::{
     catch_duct_failure, DuctFlight, Event, FlightState, StepInfo, Violation, ACT_DIM, NUM_TERMS,
     OBS_DIM, TERM_NAMES,
 };
-use ductbench::pilot::Pilot;
-use ductbench::spec::Spec;
+use ductbench::flight::pilot::Pilot;
+use ductbench::experiment::spec::Spec;
 use numpy::ndarray::{ArrayView1, ArrayView2, ShapeBuilder};
 use numpy::{PyArray1, PyArray2, PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::{PyRuntimeError, PyValueError};
@@ -57,7 +57,7 @@ fn ending_code(e: Event) -> u8 {
 
 /// An error of the core crate as the `ValueError` carrying the message the command line
 /// prints after `error: `.
-fn value_error(e: ductbench::error::Error) -> PyErr {
+fn value_error(e: ductbench::base::error::Error) -> PyErr {
     PyValueError::new_err(e.to_string())
 }
 
@@ -78,7 +78,7 @@ fn check_threads(threads: usize) -> PyResult<()> {
 
 /// Checks an episode index against the seed streams' range.
 fn check_episode(field: &str, e: u64) -> PyResult<()> {
-    if e >= ductbench::seed::MAX_EPISODES {
+    if e >= ductbench::base::seed::MAX_EPISODES {
         return Err(PyValueError::new_err(format!(
             "{field} {e}: allowed 0..2^40 (the seed streams' episode address)"
         )));
@@ -576,6 +576,6 @@ fn _ductbench(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("ACT_DIM", ACT_DIM)?;
     m.add("TERM_NAMES", TERM_NAMES.to_vec())?;
     m.add("ENDINGS", ENDINGS.to_vec())?;
-    m.add("CRATE_VERSION", ductbench::io::CRATE_VERSION)?;
+    m.add("CRATE_VERSION", ductbench::base::io::CRATE_VERSION)?;
     Ok(())
 }

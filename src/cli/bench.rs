@@ -1,11 +1,11 @@
 //! `ductbench bench env|nn|ppo|sac`: speed figures measured in the same run as their baselines.
 
-use crate::batch::VecEnv;
+use crate::base::error::Result;
+use crate::base::seed::{stream, Component};
+use crate::env::batch::VecEnv;
 use crate::env::Env;
-use crate::error::Result;
+use crate::experiment::spec::Spec;
 use crate::flight::DuctFlight;
-use crate::seed::{stream, Component};
-use crate::spec::Spec;
 use std::path::PathBuf;
 use std::time::Instant;
 
@@ -90,7 +90,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             envs,
             rollout,
         } => bench_ppo(&spec, updates, threads, envs, rollout),
-        BenchWhat::Sac { quick, format } => crate::sac::bench::run_bench(format == "json", quick),
+        BenchWhat::Sac { quick, format } => crate::bench::sac::run_bench(format == "json", quick),
         BenchWhat::Env {
             spec,
             envs,
@@ -98,7 +98,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
             repeat,
             format,
         } => bench_env(&spec, envs, steps, repeat, format == "json"),
-        BenchWhat::Nn { quick, format } => crate::nn::bench::run_bench(format == "json", quick),
+        BenchWhat::Nn { quick, format } => crate::bench::nn::run_bench(format == "json", quick),
     }
 }
 
@@ -110,17 +110,17 @@ fn bench_env(
     json: bool,
 ) -> Result<()> {
     if n == 0 || n >= 65536 {
-        return Err(crate::error::Error::Usage(format!(
+        return Err(crate::base::error::Error::Usage(format!(
             "--envs {n}: allowed 1..=65535"
         )));
     }
     if steps == 0 {
-        return Err(crate::error::Error::Usage(
+        return Err(crate::base::error::Error::Usage(
             "--steps 0: allowed 1 or more".into(),
         ));
     }
     if !(1..=100).contains(&repeat) {
-        return Err(crate::error::Error::Usage(format!(
+        return Err(crate::base::error::Error::Usage(format!(
             "--repeat {repeat}: allowed 1..=100"
         )));
     }
@@ -247,7 +247,7 @@ fn bench_env(
 
 /// FLOPs of one PPO update (MACs × 2): one actor and one critic forward per collected sample,
 /// and per epoch forward + backward of both on every sample (research/perf.md §5.3).
-pub fn ppo_update_flops(cfg: &crate::ppo::PpoConfig, obs: usize, act: usize) -> f64 {
+pub fn ppo_update_flops(cfg: &crate::learn::ppo::PpoConfig, obs: usize, act: usize) -> f64 {
     let h: Vec<usize> = cfg.hidden.iter().map(|&x| x as usize).collect();
     let macs = |sizes: &[usize]| sizes.windows(2).map(|w| (w[0] * w[1]) as f64).sum::<f64>();
     let net = |out: usize| {
@@ -284,11 +284,11 @@ fn bench_ppo(
     let env = DuctFlight::new(&spec);
     let cfg = &spec.ppo;
     let mut learner =
-        crate::ppo::PpoLearner::new(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM, 1);
+        crate::learn::ppo::PpoLearner::new(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM, 1);
     learner.set_threads(threads);
     let mut venv = VecEnv::new(&env, cfg.num_envs as usize, 1, threads);
     eprintln!("measuring the FMA peak...");
-    let peak = crate::nn::bench::measure_machine_peak(true);
+    let peak = crate::bench::nn::measure_machine_peak(true);
     let flops = ppo_update_flops(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM);
     println!(
         "PPO update: {} envs × {} steps, {} epochs × {} mini-batches, hidden {:?}, {threads} threads",

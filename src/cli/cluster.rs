@@ -1,15 +1,15 @@
 //! `ductbench plan`, `run`, `slurm`, `report`: a profile as independent tasks (one run folder
-//! each, [`crate::manifest`]), run one at a time by a scheduler, and the report built from
+//! each, [`crate::experiment::manifest`]), run one at a time by a scheduler, and the report built from
 //! whatever runs are complete.
 //!
 //! A task resumes its folder when one is there, so a requeued or preempted Slurm task (SIGTERM:
-//! the learner saves at the next update, [`crate::stop`]) continues with the same bytes as an
+//! the learner saves at the next update, [`crate::base::stop`]) continues with the same bytes as an
 //! uninterrupted run.
 
-use crate::error::{Error, Result};
-use crate::manifest::{Manifest, Task, FILE};
-use crate::profile::{load, Profile};
-use crate::spec::Spec;
+use crate::base::error::{Error, Result};
+use crate::experiment::manifest::{Manifest, Task, FILE};
+use crate::experiment::profile::{load, Profile};
+use crate::experiment::spec::Spec;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `ductbench plan`.
@@ -134,7 +134,7 @@ pub fn plan(
         path: out.to_path_buf(),
         source,
     })?;
-    crate::io::write_atomic(&path, text.as_bytes())?;
+    crate::base::io::write_atomic(&path, text.as_bytes())?;
     Ok(m)
 }
 
@@ -194,11 +194,11 @@ pub fn run_task(path: &Path, index: usize, threads: usize) -> Result<(Task, bool
         )));
     }
     let dir = path.parent().unwrap_or(Path::new(".")).join(&t.run);
-    crate::runfolder::admit(&dir, &super::reproduce::run_identity(&spec, t.seed), false)?;
+    crate::learn::runfolder::admit(&dir, &super::reproduce::run_identity(&spec, t.seed), false)?;
     if super::reproduce::run_complete(&spec, &dir) {
         return Ok((t, false));
     }
-    if let Some(k) = crate::train::checkpoints_in(&dir).last() {
+    if let Some(k) = crate::learn::train::checkpoints_in(&dir).last() {
         eprintln!(
             "resuming {} from its saved state at update {k}",
             dir.display()
@@ -408,8 +408,8 @@ pub fn run_slurm(a: SlurmArgs) -> Result<()> {
         source,
     })?;
     let (pa, pr) = (out.join("array.sbatch"), out.join("report.sbatch"));
-    crate::io::write_atomic(&pa, array.as_bytes())?;
-    crate::io::write_atomic(&pr, report.as_bytes())?;
+    crate::base::io::write_atomic(&pa, array.as_bytes())?;
+    crate::base::io::write_atomic(&pr, report.as_bytes())?;
     println!(
         "{}: {} tasks; {} and {}",
         out.join(FILE).display(),
@@ -467,14 +467,17 @@ pub fn run_report(a: ReportArgs) -> Result<()> {
     for &seed in &p.seeds {
         let mut all = true;
         for (_, spec) in &p.specs {
-            let dir = crate::profile::run_dir(&a.out, spec, seed);
+            let dir = crate::experiment::profile::run_dir(&a.out, spec, seed);
             let done = super::reproduce::run_identity(spec, seed)
                 .check(&dir)
                 .is_ok()
-                && crate::runfolder::RunId::read(&dir).ok().flatten().is_some()
+                && crate::learn::runfolder::RunId::read(&dir)
+                    .ok()
+                    .flatten()
+                    .is_some()
                 && super::reproduce::run_complete(spec, &dir);
             if done {
-                let secs = crate::io::read_to_string(&dir.join("wallclock_s.txt"))
+                let secs = crate::base::io::read_to_string(&dir.join("wallclock_s.txt"))
                     .ok()
                     .and_then(|t| t.trim().parse::<f64>().ok());
                 prov.push((
@@ -510,12 +513,13 @@ pub fn run_report(a: ReportArgs) -> Result<()> {
             missing.join(", "),
         ));
     }
-    let written = crate::report::write_report(&crate::report::ReportInputs {
-        root: Path::new("."),
-        out: &a.out,
-        profile: &p,
-        provenance,
-    })?;
+    let written =
+        crate::experiment::report::write_report(&crate::experiment::report::ReportInputs {
+            root: Path::new("."),
+            out: &a.out,
+            profile: &p,
+            provenance,
+        })?;
     eprintln!(
         "report: {} ({} files; seeds {}; {} runs missing)",
         a.out.join("report.md").display(),

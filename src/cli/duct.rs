@@ -1,8 +1,8 @@
 //! `ductbench duct`: generate one duct and write it as JSON, SVG or OBJ.
 
-use crate::duct::{Duct, DuctRecord};
-use crate::error::{Error, Result};
-use crate::spec::Spec;
+use crate::base::error::{Error, Result};
+use crate::experiment::spec::Spec;
+use crate::sim::duct::{Duct, DuctRecord};
 use std::path::PathBuf;
 
 /// Output format of `ductbench duct`.
@@ -61,7 +61,7 @@ pub fn run(args: DuctArgs) -> Result<()> {
         },
         e => e,
     })?;
-    crate::io::write_atomic(&args.out, bytes.as_bytes())?;
+    crate::base::io::write_atomic(&args.out, bytes.as_bytes())?;
     eprintln!("wrote {}", args.out.display());
     Ok(())
 }
@@ -74,18 +74,18 @@ pub fn render(spec: &Spec, seed: u64, index: u32, format: DuctFormat) -> Result<
     Ok(match format {
         DuctFormat::Json => DuctRecord::new(&duct, &hash, seed, index).to_json(),
         DuctFormat::Svg => {
-            let opts = crate::svg::SvgOptions {
+            let opts = crate::experiment::svg::SvgOptions {
                 title: format!(
                     "duct: spec {} ({}), seed {seed}, index {index}, {} segments, {} m, side {} m",
                     spec.name,
                     hash,
                     duct.segments().len(),
-                    crate::io::fixed(duct.length_m(), 2),
+                    crate::base::io::fixed(duct.length_m(), 2),
                     duct.side_m()
                 ),
                 ..Default::default()
             };
-            crate::svg::duct_svg(&duct, &opts, &[])
+            crate::experiment::svg::duct_svg(&duct, &opts, &[])
         }
         DuctFormat::Obj => duct.to_obj(&[
             format!("ductbench {} duct", env!("CARGO_PKG_VERSION")),

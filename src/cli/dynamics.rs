@@ -19,10 +19,10 @@
 //!   back as an init state), `-0` as `0`; the last two columns name what produced the file
 //!   (SPEC §2).
 
-use crate::dynamics::{Model, State, WallPlane};
-use crate::error::{Error, Result};
-use crate::math::{Quat, Vec3};
-use crate::spec::Spec;
+use crate::base::error::{Error, Result};
+use crate::base::math::{Quat, Vec3};
+use crate::experiment::spec::Spec;
+use crate::sim::dynamics::{Model, State, WallPlane};
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -82,13 +82,13 @@ pub fn run(args: DynamicsArgs) -> Result<()> {
     let mut out = String::with_capacity(64 + (actions.len() + 1) * 18 * 24);
     out.push_str(OUT_HEADER);
     out.push('\n');
-    let prov = crate::io::provenance(&spec.hash());
+    let prov = crate::base::io::provenance(&spec.hash());
     write_row(&mut out, 0.0, &state, &prov);
     for (k, a) in actions.iter().enumerate() {
         state = model.step(state, model.action_to_rpm(*a), &walls);
         write_row(&mut out, (k + 1) as f64 * dt, &state, &prov);
     }
-    crate::io::write_atomic(&args.out, out.as_bytes())?;
+    crate::base::io::write_atomic(&args.out, out.as_bytes())?;
     println!(
         "wrote {} ({} steps, spec {} hash {}, ductbench {})",
         args.out.display(),
@@ -144,7 +144,7 @@ fn read_table<T: Copy>(
     lengths: &[usize],
     parse: impl Fn(&str) -> Option<T>,
 ) -> Result<Vec<(u64, Vec<T>)>> {
-    let text = crate::io::read_to_string(path)?;
+    let text = crate::base::io::read_to_string(path)?;
     let mut rdr = csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)

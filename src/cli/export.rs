@@ -1,8 +1,8 @@
-//! `ductbench export`: a saved policy as C for the Crazyflie firmware ([`crate::export`]).
+//! `ductbench export`: a saved policy as C for the Crazyflie firmware ([`crate::learn::export`]).
 
-use crate::error::{Error, Result};
-use crate::export::{to_c, Provenance, C_NAME};
-use crate::policy::MeanPolicy;
+use crate::base::error::{Error, Result};
+use crate::learn::export::{to_c, Provenance, C_NAME};
+use crate::learn::policy::MeanPolicy;
 use std::path::{Path, PathBuf};
 
 /// Output format of `ductbench export`.
@@ -111,7 +111,7 @@ pub fn run(args: ExportArgs) -> Result<()> {
         .and_then(|_| std::fs::remove_file(&probe))
         .map_err(|e| bad_out(format!("cannot write there: {e}")))?;
     for (rel, text) in &files {
-        crate::io::write_atomic(&args.out.join(rel), text.as_bytes())?;
+        crate::base::io::write_atomic(&args.out.join(rel), text.as_bytes())?;
     }
     eprintln!(
         "wrote {} ({C_NAME}.h/.c and crazyflie-app/)",

@@ -1,15 +1,15 @@
 //! `ductbench fly`: fly a policy on the evaluation ducts and write metrics, ducts,
 //! trajectories and a trajectory figure.
 
-use crate::duct::DuctRecord;
+use crate::base::error::{Error, Result};
+use crate::base::io::write_atomic;
 use crate::env::EpisodeKey;
-use crate::error::{Error, Result};
-use crate::eval::{fly, traj_header, EpisodeResult, Metrics, Policy, TrajRow};
+use crate::experiment::eval::{fly, traj_header, EpisodeResult, Metrics, Policy, TrajRow};
+use crate::experiment::spec::Spec;
+use crate::experiment::svg::{duct_svg, Overlay, SvgOptions};
+use crate::flight::pilot::Pilot;
 use crate::flight::DuctFlight;
-use crate::io::write_atomic;
-use crate::pilot::Pilot;
-use crate::spec::Spec;
-use crate::svg::{duct_svg, Overlay, SvgOptions};
+use crate::sim::duct::DuctRecord;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `ductbench fly`.
@@ -54,7 +54,7 @@ pub fn run(a: FlyArgs) -> Result<()> {
     // Every step of every episode is kept for trajectories.csv: ≈512 bytes a step (the row
     // and its text), at most `episode_steps` steps an episode.
     let steps = episodes.len() as u64 * spec.env.episode_steps as u64;
-    crate::io::check_memory(
+    crate::base::io::check_memory(
         &a.spec,
         "--episodes",
         format!(
@@ -80,7 +80,7 @@ pub fn load_policy(name: &str, spec: &Spec) -> Result<Box<dyn Policy>> {
 
 /// Loads a saved mean-action policy (`ckpt-<k>.policy`) and checks it fits the duct env.
 pub fn load_policy_file(path: &Path) -> Result<Box<dyn Policy>> {
-    let p = crate::policy::MeanPolicy::load(path)?;
+    let p = crate::learn::policy::MeanPolicy::load(path)?;
     if p.obs_dim() != crate::flight::OBS_DIM || p.act_dim() != crate::flight::ACT_DIM {
         return Err(Error::Parse {
             path: path.to_path_buf(),
@@ -128,7 +128,7 @@ pub fn fly_to_dir(
     json.push('\n');
 
     let mut traj = traj_header();
-    let prov = crate::io::provenance(&hash);
+    let prov = crate::base::io::provenance(&hash);
     for r in &rows {
         traj.push_str(&r.csv(&prov));
     }

@@ -52,7 +52,7 @@ pub enum Command {
 }
 
 /// Runs the parsed command.
-pub fn run(cli: Cli) -> crate::error::Result<()> {
+pub fn run(cli: Cli) -> crate::base::error::Result<()> {
     match cli.command {
         Command::Duct(a) => duct::run(a),
         Command::Dynamics(a) => dynamics::run(a),

@@ -1,9 +1,9 @@
 //! `ductbench reproduce`, `verify`, `bless`: whole profiles, goldens and the report.
 
-use crate::error::{Error, Result};
-use crate::profile::{golden_files, load, run_dir, Profile};
-use crate::runfolder::{self, RunId};
-use crate::spec::{Algo, Spec};
+use crate::base::error::{Error, Result};
+use crate::experiment::profile::{golden_files, load, run_dir, Profile};
+use crate::experiment::spec::{Algo, Spec};
+use crate::learn::runfolder::{self, RunId};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -72,13 +72,17 @@ pub struct BlessArgs {
 pub fn run_complete(spec: &Spec, dir: &Path) -> bool {
     match spec.algo {
         Algo::Scripted => dir.join("eval.csv").is_file(),
-        _ => crate::train::is_complete(dir),
+        _ => crate::learn::train::is_complete(dir),
     }
 }
 
-/// The identity of the run of `spec` with `seed` ([`crate::runfolder`]).
+/// The identity of the run of `spec` with `seed` ([`crate::learn::runfolder`]).
 pub fn run_identity(spec: &Spec, seed: u64) -> RunId {
-    RunId::new(&spec.hash(), seed, crate::report::algo_label(spec))
+    RunId::new(
+        &spec.hash(),
+        seed,
+        crate::experiment::report::algo_label(spec),
+    )
 }
 
 /// Runs (or resumes) one spec × seed into `dir`; returns wall-clock seconds. A duct that cannot
@@ -109,7 +113,7 @@ fn run_one_inner(
         _ => crate::cli::train::train_spec(spec, seed, dir, threads, true, progress, false)?,
     }
     let secs = t0.elapsed().as_secs_f64();
-    crate::io::write_atomic(
+    crate::base::io::write_atomic(
         &dir.join("wallclock_s.txt"),
         format!("{secs:.3}\n").as_bytes(),
     )?;
@@ -151,7 +155,7 @@ pub fn run_profile(
                     break;
                 }
                 if run_complete(spec, &dir) {
-                    let secs = crate::io::read_to_string(&dir.join("wallclock_s.txt"))
+                    let secs = crate::base::io::read_to_string(&dir.join("wallclock_s.txt"))
                         .ok()
                         .and_then(|t| t.trim().parse().ok())
                         .unwrap_or(f64::NAN);
@@ -270,12 +274,13 @@ pub fn run_reproduce(a: ReproduceArgs) -> Result<()> {
             ),
         ));
     }
-    let written = crate::report::write_report(&crate::report::ReportInputs {
-        root,
-        out: &a.out,
-        profile: &profile,
-        provenance: prov,
-    })?;
+    let written =
+        crate::experiment::report::write_report(&crate::experiment::report::ReportInputs {
+            root,
+            out: &a.out,
+            profile: &profile,
+            provenance: prov,
+        })?;
     eprintln!(
         "report: {} ({} files, {wall:.1} s)",
         a.out.join("report.md").display(),
@@ -369,7 +374,7 @@ pub fn run_verify(a: VerifyArgs) -> Result<()> {
                 let g = run_dir(&a.golden, spec, seed).join(f);
                 let d = run_dir(&tmp, spec, seed).join(f);
                 checked += 1;
-                if let Err(e) = crate::golden::check_file(&g, &d) {
+                if let Err(e) = crate::experiment::golden::check_file(&g, &d) {
                     failures.push(e.to_string());
                 }
             }
@@ -484,7 +489,7 @@ pub fn run_bless(a: BlessArgs) -> Result<()> {
                         if old.is_some() { "changed" } else { "new" }
                     );
                 }
-                crate::io::write_atomic(&dst, &bytes)?;
+                crate::base::io::write_atomic(&dst, &bytes)?;
                 n += 1;
             }
         }

@@ -1,11 +1,11 @@
 //! `ductbench train`: train PPO or SAC on a spec, evaluating at its checkpoints.
 
-use crate::error::{Error, Result};
-use crate::eval::{evaluate, Metrics};
+use crate::base::error::{Error, Result};
+use crate::experiment::eval::{evaluate, Metrics};
+use crate::experiment::spec::{Algo, Spec};
 use crate::flight::DuctFlight;
-use crate::policy::MeanPolicy;
-use crate::spec::{Algo, Spec};
-use crate::train::{train_ppo, TrainOptions};
+use crate::learn::policy::MeanPolicy;
+use crate::learn::train::{train_ppo, TrainOptions};
 use std::path::{Path, PathBuf};
 
 /// Arguments of `ductbench train`.
@@ -74,7 +74,7 @@ pub fn run(a: TrainArgs) -> Result<()> {
 }
 
 /// Runs `train` while a thread mirrors the run folder's CSVs into TensorBoard event files in
-/// `dir` ([`crate::tensorboard::Mirror`]) about once a second, then once more at the end. While
+/// `dir` ([`crate::experiment::tensorboard::Mirror`]) about once a second, then once more at the end. While
 /// it runs, the mirror reads only a `train.csv` written since the command started (a folder
 /// the run refuses, holding another run, is never mirrored); at the end, only if the run
 /// succeeded or stopped at a resume point. The training's result comes first; a failure to
@@ -83,7 +83,7 @@ fn with_tensorboard(out: &Path, dir: &Path, train: impl FnOnce() -> Result<()>) 
     use std::sync::atomic::{AtomicBool, Ordering};
     let started = std::time::SystemTime::now() - std::time::Duration::from_secs(1);
     let done = AtomicBool::new(false);
-    let mirror = std::sync::Mutex::new(crate::tensorboard::Mirror::new(out, dir));
+    let mirror = std::sync::Mutex::new(crate::experiment::tensorboard::Mirror::new(out, dir));
     let fresh = || {
         std::fs::metadata(out.join("train.csv"))
             .and_then(|m| m.modified())
@@ -145,7 +145,7 @@ pub fn eval_columns(env: &DuctFlight, policy: &MeanPolicy, seed: u64) -> Vec<(St
 }
 
 /// Trains `spec` with `seed` into `out` (the learner the spec names); `out` must be new, empty
-/// or hold this run, or, with `force`, hold other files and no run ([`crate::runfolder`]).
+/// or hold this run, or, with `force`, hold other files and no run ([`crate::learn::runfolder`]).
 pub fn train_spec(
     spec: &Spec,
     seed: u64,
@@ -177,14 +177,14 @@ pub fn train_spec(
                 .buffer_size
                 .min(c.timesteps.saturating_mul(c.num_envs as u64));
             let row = (2 * crate::flight::OBS_DIM + crate::flight::ACT_DIM + 1) as u64 * 4 + 1;
-            crate::io::check_memory(
+            crate::base::io::check_memory(
                 Path::new(&format!("spec {}", spec.name)),
                 "sac.buffer_size",
                 c.buffer_size.to_string(),
                 n.saturating_mul(row),
             )?;
             let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, seed);
-            crate::train_sac::train_sac(&env, &spec.sac, seed, &opts, &mut ev)?;
+            crate::learn::sac::train::train_sac(&env, &spec.sac, seed, &opts, &mut ev)?;
             Ok(())
         }
         Algo::Scripted => Err(Error::Invalid {

@@ -17,8 +17,8 @@
 
 use super::adam::Adam;
 use super::mlp::Mlp;
-use crate::error::{Error, Result};
-use crate::hash::fnv1a64;
+use crate::base::error::{Error, Result};
+use crate::base::hash::fnv1a64;
 use std::path::Path;
 
 /// File magic.
@@ -187,7 +187,7 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<(Mlp, Option<Adam>)> {
 
 /// Writes a network (and optional optimiser state) to `path` atomically.
 pub fn save(path: &Path, mlp: &Mlp, adam: Option<&Adam>) -> Result<()> {
-    crate::io::write_atomic(path, &encode(mlp, adam))
+    crate::base::io::write_atomic(path, &encode(mlp, adam))
 }
 
 /// Reads a file written by [`save`]: [`Error::Read`] if it cannot be read, [`Error::Parse`]

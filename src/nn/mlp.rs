@@ -3,7 +3,7 @@
 
 use super::kernels::{self, gemm, gemm_elu, Init, Scratch, View, ViewMut, KC, MR, NR};
 use super::par::{split, team};
-use crate::seed::Stream;
+use crate::base::seed::Stream;
 use std::sync::Mutex;
 
 /// Default rows per cache chunk of [`Workspace`] (a multiple of [`KC`]).

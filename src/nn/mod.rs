@@ -1,7 +1,7 @@
 //! Deterministic MLP engine (SPEC §2, §6): forward/backward, Adam, grad clipping, save/load.
 //!
 //! * [`Mlp`]: `in → hidden… → out`, ELU (α = 1) on hidden layers, linear output, PyTorch
-//!   default init from a [`crate::seed::Stream`], parameters and gradients as one flat `f32`
+//!   default init from a [`crate::base::seed::Stream`], parameters and gradients as one flat `f32`
 //!   vector each.
 //! * [`Mlp::forward`] + [`Mlp::backward`] with a reusable [`Workspace`]; [`Mlp::infer`] for
 //!   forward-only use. All take `threads` (1 = the calling thread only).
@@ -19,11 +19,11 @@
 //! The crate's baseline is x86-64-v3 (AVX2 + FMA): `mul_add` is then one instruction.
 
 pub mod adam;
-pub mod bench;
 pub mod io;
 pub mod kernels;
 pub mod mlp;
 pub(crate) mod par;
+pub mod shape;
 
 pub use adam::{clip_grad_norm, polyak_update, Adam};
 pub use mlp::{Mlp, Workspace, DEFAULT_CHUNK_ROWS};

@@ -1,5 +1,7 @@
 //! Helpers shared by the integration tests.
 
+pub mod toy;
+
 use std::path::Path;
 
 /// Renames the `crate_version` column inside a checkpoint state's stored copy of
@@ -15,7 +17,7 @@ pub fn rename_stored_train_column(state: &Path) {
         .expect("the stored train.csv header");
     bytes[at..at + pat.len()].copy_from_slice(b"spec_hash,crate_versioX");
     let body = bytes.len() - 8;
-    let h = ductbench::hash::fnv1a64(&bytes[..body]);
+    let h = ductbench::base::hash::fnv1a64(&bytes[..body]);
     bytes[body..].copy_from_slice(&h.to_le_bytes());
     std::fs::write(state, &bytes).unwrap();
 }

@@ -1,0 +1,419 @@
+//! A vectorised batch of independent envs with auto-reset (SPEC §5).
+//!
+//! Env `i` plays episodes `0, 1, 2, …` of slot `i`, each addressed by
+//! `EpisodeKey::train(master, i, episode)`, so its ducts come from its own streams. Observations
+//! live in one contiguous `[N × obs_dim]` f32 buffer. Stepping splits the envs into contiguous
+//! chunks that the threads take as they come free; each env's step is independent, so 1, 2 or
+//! N threads give the same bytes as stepping the envs one by one.
+
+use crate::base::hugepages::HugeRegions;
+use crate::env::{Env, EpisodeKey, Step};
+
+/// Envs handed to [`Env::step_many`] at once (the duct-flight env's SIMD lanes).
+const BLOCK: usize = 4;
+/// How many envs ahead [`VecEnv::step`] asks for the first level of an env's data.
+const PREFETCH_FAR: usize = 8;
+/// How many envs ahead it asks for the second level.
+const PREFETCH_NEAR: usize = 4;
+/// How many envs ahead it asks for an env's state itself (which the first level reads).
+const PREFETCH_STATE: usize = 16;
+
+/// The largest unit of work a thread takes when several step the batch (a multiple of
+/// [`BLOCK`]).
+const CHUNK_MAX_ENVS: usize = 512;
+/// The smallest (a multiple of [`BLOCK`]; each unit's first envs miss their prefetch, so not
+/// much smaller).
+const CHUNK_MIN_ENVS: usize = 32;
+
+/// The chunk sizes for `n` envs on `threads` threads, in order: each a share of what is left
+/// (`remaining / 2·threads`, "guided" scheduling) within [`CHUNK_MIN_ENVS`] (or `n / threads`
+/// if less, so a small batch still splits) and [`CHUNK_MAX_ENVS`], and a multiple of
+/// [`BLOCK`] but the last; they sum to `n`.
+fn chunk_sizes(n: usize, threads: usize) -> Vec<usize> {
+    let t = threads.max(1);
+    let least = CHUNK_MIN_ENVS.min(n.div_ceil(t)).max(1);
+    let mut sizes = Vec::new();
+    let mut left = n;
+    while left > 0 {
+        let c = (left / (2 * t)).clamp(least, CHUNK_MAX_ENVS);
+        let c = (c.div_ceil(BLOCK) * BLOCK).min(left);
+        sizes.push(c);
+        left -= c;
+    }
+    sizes
+}
+
+/// Batches of at least this many envs ask for huge pages ([`crate::base::hugepages`]); smaller
+/// ones fit the TLB anyway.
+const HUGE_PAGE_MIN_ENVS: usize = 256;
+
+/// N envs stepped as a batch.
+pub struct VecEnv<'a, E: Env> {
+    env: &'a E,
+    master: u64,
+    states: Vec<E::State>,
+    episodes: Vec<u64>,
+    obs: Vec<f32>,
+    steps: Vec<Step>,
+    /// Observation of the state that ended an episode (before auto-reset), per env;
+    /// valid where the last step's `terminated || truncated`.
+    final_obs: Vec<f32>,
+    threads: usize,
+    /// 2 MiB regions moved onto huge pages, of those asked for ([`VecEnv::huge_pages`]).
+    huge: (usize, usize),
+}
+
+impl<'a, E: Env> VecEnv<'a, E> {
+    /// `n` envs under master seed `master`, all reset to their episode 0; `threads >= 1`.
+    pub fn new(env: &'a E, n: usize, master: u64, threads: usize) -> Self {
+        assert!(
+            n > 0 && n < (1 << 16),
+            "env count {n} out of range 1..65536"
+        );
+        let od = env.obs_dim();
+        let states: Vec<E::State> = (0..n)
+            .map(|i| env.reset(&EpisodeKey::train(master, i as u32, 0)))
+            .collect();
+        let mut obs = vec![0.0; n * od];
+        for (s, o) in states.iter().zip(obs.chunks_exact_mut(od)) {
+            env.observe(s, o);
+        }
+        let mut v = VecEnv {
+            env,
+            master,
+            states,
+            episodes: vec![0; n],
+            obs,
+            steps: vec![Step::default(); n],
+            final_obs: vec![0.0; n * od],
+            threads: threads.max(1),
+            huge: (0, 0),
+        };
+        v.use_huge_pages();
+        v
+    }
+
+    /// Asks for huge pages under the batch's memory and what its states own (a hint; see
+    /// [`crate::base::hugepages`]), for batches of [`HUGE_PAGE_MIN_ENVS`] or more.
+    fn use_huge_pages(&mut self) {
+        if self.len() < HUGE_PAGE_MIN_ENVS {
+            self.huge = (0, 0);
+            return;
+        }
+        let mut r = HugeRegions::default();
+        r.add_slice(&self.states);
+        r.add_slice(&self.episodes);
+        r.add_slice(&self.obs);
+        r.add_slice(&self.steps);
+        r.add_slice(&self.final_obs);
+        for s in &self.states {
+            self.env.state_memory(s, &mut |p, n| r.add(p, n));
+        }
+        self.huge = r.collapse();
+    }
+
+    /// How many 2 MiB regions under the batch's memory the kernel put on huge pages at the
+    /// last build or [`restore`](Self::restore), of how many were asked for: `(0, 0)` below
+    /// 256 envs (not asked) and on systems other than Linux. A hint's outcome: no result
+    /// depends on it, only speed.
+    pub fn huge_pages(&self) -> (usize, usize) {
+        self.huge
+    }
+
+    /// Number of envs.
+    pub fn len(&self) -> usize {
+        self.states.len()
+    }
+    /// Always false (a batch has at least one env).
+    pub fn is_empty(&self) -> bool {
+        false
+    }
+    /// The current observations, `[N × obs_dim]`.
+    pub fn obs(&self) -> &[f32] {
+        &self.obs
+    }
+    /// The last step's results, one per env.
+    pub fn steps(&self) -> &[Step] {
+        &self.steps
+    }
+    /// The observations at episode end (before reset), `[N × obs_dim]`; see the field docs.
+    pub fn final_obs(&self) -> &[f32] {
+        &self.final_obs
+    }
+    /// The current states.
+    pub fn states(&self) -> &[E::State] {
+        &self.states
+    }
+    /// The episode counter of each env.
+    pub fn episodes(&self) -> &[u64] {
+        &self.episodes
+    }
+    /// The wrapped env.
+    pub fn env(&self) -> &E {
+        self.env
+    }
+    /// Sets the thread count (results do not depend on it).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.threads = threads.max(1);
+    }
+
+    /// Restores the batch from saved states and episode counters (checkpoint resume).
+    pub fn restore(&mut self, states: Vec<E::State>, episodes: Vec<u64>) {
+        assert_eq!(states.len(), self.len());
+        assert_eq!(episodes.len(), self.len());
+        let od = self.env.obs_dim();
+        for (s, o) in states.iter().zip(self.obs.chunks_exact_mut(od)) {
+            self.env.observe(s, o);
+        }
+        self.states = states;
+        self.episodes = episodes;
+        self.use_huge_pages();
+    }
+
+    /// Restarts every env: env `i` on its episode `episodes[i]` of master seed `master`
+    /// (`EpisodeKey::train(master, i, episodes[i])`), and later auto-resets go on from there
+    /// under `master`. The batch's buffers are reused (their addresses do not change); the
+    /// last step's results are cleared. `VecEnv::new(env, n, master, t)` is this with all
+    /// episodes 0: the same states and observations.
+    ///
+    /// # Panics
+    /// If `episodes.len()` is not the batch's length.
+    pub fn reset_all(&mut self, master: u64, episodes: &[u64]) {
+        assert_eq!(episodes.len(), self.len(), "one episode index per env");
+        let od = self.env.obs_dim();
+        self.master = master;
+        for (i, (s, &e)) in self.states.iter_mut().zip(episodes).enumerate() {
+            self.env
+                .reset_into(&EpisodeKey::train(master, i as u32, e), s);
+        }
+        self.episodes.copy_from_slice(episodes);
+        for (s, o) in self.states.iter().zip(self.obs.chunks_exact_mut(od)) {
+            self.env.observe(s, o);
+        }
+        self.steps.fill(Step::default());
+    }
+
+    /// The master seed the batch's episodes are drawn under.
+    pub fn master(&self) -> u64 {
+        self.master
+    }
+
+    /// Steps every env with `actions` (`[N × act_dim]`), auto-resetting finished ones.
+    pub fn step(&mut self, actions: &[f32]) {
+        let env = self.env;
+        let mut none = vec![(); self.len()];
+        self.step_with(actions, &mut none, &|s, a, o, _| env.step_many(s, a, o));
+    }
+
+    /// [`step`](Self::step) with the stepping of each block of envs done by `f(states,
+    /// actions, out, extra)` instead of [`Env::step_many`]: `f` must leave the states and
+    /// `out` as `step_many` would (then the batch's results are `step`'s, bit for bit); it may
+    /// also write a per-env record into `extra` (`extra` is split with the states: entry `i`
+    /// belongs to env `i`). It sees the states after the step and before any auto-reset, so
+    /// it can read how an episode ended. Called from the batch's threads, each block once.
+    ///
+    /// # Panics
+    /// If `actions` is not `[N × act_dim]` or `extra` not `N` long.
+    pub fn step_with<I, F>(&mut self, actions: &[f32], extra: &mut [I], f: &F)
+    where
+        I: Send,
+        F: Fn(&mut [E::State], &[f32], &mut [Step], &mut [I]) + Sync,
+    {
+        let n = self.len();
+        let (od, ad) = (self.env.obs_dim(), self.env.act_dim());
+        assert_eq!(actions.len(), n * ad, "actions must be [N × act_dim]");
+        assert_eq!(extra.len(), n, "one record per env");
+        let env = self.env;
+        let master = self.master;
+        let work = |base: usize,
+                    states: &mut [E::State],
+                    episodes: &mut [u64],
+                    obs: &mut [f32],
+                    fobs: &mut [f32],
+                    steps: &mut [Step],
+                    extra: &mut [I]| {
+            let len = states.len();
+            let mut j = 0;
+            while j < len {
+                let b = BLOCK.min(len - j);
+                // Out-of-line env data (a duct per env) is fetched ahead: the batch is
+                // otherwise bound by the latency of those cache misses.
+                for q in j..j + b {
+                    if q + PREFETCH_STATE < len {
+                        crate::sim::duct::prefetch_span(
+                            &states[q + PREFETCH_STATE] as *const E::State as *const u8,
+                            std::mem::size_of::<E::State>(),
+                        );
+                    }
+                    if q + PREFETCH_FAR < len {
+                        env.prefetch(&states[q + PREFETCH_FAR], false);
+                    }
+                    if q + PREFETCH_NEAR < len {
+                        env.prefetch(&states[q + PREFETCH_NEAR], true);
+                    }
+                }
+                let i0 = base + j;
+                f(
+                    &mut states[j..j + b],
+                    &actions[i0 * ad..(i0 + b) * ad],
+                    &mut steps[j..j + b],
+                    &mut extra[j..j + b],
+                );
+                for q in j..j + b {
+                    let st = steps[q];
+                    if st.terminated || st.truncated {
+                        let i = base + q;
+                        env.observe(&states[q], &mut fobs[q * od..(q + 1) * od]);
+                        episodes[q] += 1;
+                        let key = EpisodeKey::train(master, i as u32, episodes[q]);
+                        env.reset_into(&key, &mut states[q]);
+                    }
+                }
+                env.observe_many(&states[j..j + b], &mut obs[j * od..(j + b) * od]);
+                j += b;
+            }
+        };
+        if self.threads == 1 || n < 2 {
+            work(
+                0,
+                &mut self.states,
+                &mut self.episodes,
+                &mut self.obs,
+                &mut self.final_obs,
+                &mut self.steps,
+                extra,
+            );
+            return;
+        }
+        // Chunks taken in order by whichever team thread is free (the NN engine's persistent
+        // worker team: no thread spawned per step), so a thread the host pauses does not hold
+        // up the batch; shrinking towards the end (`chunk_sizes`), so the thread that runs out
+        // of work first waits little for the other's last chunk. Each chunk's slices sit
+        // behind their own lock.
+        type Chunk<'c, S, I> = (
+            usize,
+            &'c mut [S],
+            &'c mut [u64],
+            &'c mut [f32],
+            &'c mut [f32],
+            &'c mut [Step],
+            &'c mut [I],
+        );
+        let mut chunks: Vec<std::sync::Mutex<Chunk<'_, E::State, I>>> = Vec::new();
+        let (mut s, mut e, mut o, mut f, mut st, mut x) = (
+            &mut self.states[..],
+            &mut self.episodes[..],
+            &mut self.obs[..],
+            &mut self.final_obs[..],
+            &mut self.steps[..],
+            extra,
+        );
+        let mut base = 0;
+        for c in chunk_sizes(n, self.threads) {
+            let (s0, s1) = s.split_at_mut(c);
+            let (e0, e1) = e.split_at_mut(c);
+            let (o0, o1) = o.split_at_mut(c * od);
+            let (f0, f1) = f.split_at_mut(c * od);
+            let (t0, t1) = st.split_at_mut(c);
+            let (x0, x1) = x.split_at_mut(c);
+            chunks.push(std::sync::Mutex::new((base, s0, e0, o0, f0, t0, x0)));
+            (s, e, o, f, st, x) = (s1, e1, o1, f1, t1, x1);
+            base += c;
+        }
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        crate::nn::par::team(self.threads.min(chunks.len()), |_, _| loop {
+            let c = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            let Some(m) = chunks.get(c) else { break };
+            let mut guard = m.lock().expect("a chunk is taken by one thread only");
+            let (base, s, e, o, f, st, x) = &mut *guard;
+            work(*base, s, e, o, f, st, x);
+        });
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The batch's observations, rewards, flags, episode counters and final observations as
+    /// bits.
+    fn digest<E: Env>(v: &VecEnv<'_, E>) -> Vec<u64> {
+        let mut d: Vec<u64> = v.obs().iter().map(|x| x.to_bits() as u64).collect();
+        d.extend(v.final_obs().iter().map(|x| x.to_bits() as u64));
+        for s in v.steps() {
+            d.extend([s.reward.to_bits(), s.terminated as u64, s.truncated as u64]);
+        }
+        d.extend(v.episodes());
+        d
+    }
+
+    #[test]
+    fn step_with_and_reset_all_give_steps_and_news_bytes() {
+        use crate::flight::{DuctFlight, StepInfo};
+        let spec =
+            crate::experiment::spec::Spec::load(std::path::Path::new("bench-spec/ci-ppo.toml"))
+                .expect("the ci spec loads");
+        let env = DuctFlight::new(&spec);
+        let n = 37;
+        let actions: Vec<f32> = (0..n * 4 * 50)
+            .map(|i| ((i * 7919 % 2001) as f32 / 1000.0) - 1.0)
+            .collect();
+        let act = |k: usize| &actions[(k % 50) * n * 4..(k % 50 + 1) * n * 4];
+        for threads in [1, 2] {
+            let mut plain = VecEnv::new(&env, n, 5, threads);
+            // Another master first, then back to 5's episode 0 of every env.
+            let mut with = VecEnv::new(&env, n, 9, threads);
+            with.step(act(0));
+            with.reset_all(5, &vec![0; n]);
+            assert_eq!(with.master(), 5);
+            assert_eq!(digest(&with)[..n * 20], digest(&plain)[..n * 20]);
+            let mut info = vec![StepInfo::default(); n];
+            let mut ends = 0;
+            for k in 0..1500 {
+                plain.step(act(k));
+                with.step_with(act(k), &mut info, &|s, a, o, x| {
+                    env.step_many_info(s, a, o, x)
+                });
+                assert_eq!(digest(&with), digest(&plain), "{threads} threads, step {k}");
+                for (i, s) in info.iter().zip(plain.steps()) {
+                    assert_eq!(i.step.reward.to_bits(), s.reward.to_bits());
+                    assert_eq!(
+                        (i.step.terminated, i.step.truncated),
+                        (s.terminated, s.truncated)
+                    );
+                    ends += (s.terminated || s.truncated) as usize;
+                }
+            }
+            assert!(ends > n, "{ends} episode ends: the test covers auto-resets");
+        }
+    }
+
+    #[test]
+    fn chunks_cover_the_batch_shrink_and_split_small_batches() {
+        for (n, t) in [
+            (4096, 2),
+            (4096, 3),
+            (1000, 2),
+            (16, 2),
+            (9, 2),
+            (5, 3),
+            (1, 2),
+        ] {
+            let c = chunk_sizes(n, t);
+            assert_eq!(c.iter().sum::<usize>(), n, "{n} {t}: {c:?}");
+            assert!(c.iter().all(|&x| x > 0), "{n} {t}: {c:?}");
+            // Multiples of BLOCK but the last; never growing.
+            assert!(
+                c[..c.len() - 1].iter().all(|&x| x % BLOCK == 0),
+                "{n} {t}: {c:?}"
+            );
+            assert!(c.windows(2).all(|w| w[1] <= w[0]), "{n} {t}: {c:?}");
+            if n >= 2 * BLOCK {
+                assert!(c.len() >= 2, "{n} {t}: {c:?}");
+            }
+        }
+        let c = chunk_sizes(4096, 2);
+        assert_eq!(c[0], 512, "{c:?}");
+        assert!(*c.last().unwrap() <= 32 && c.len() < 24, "{c:?}");
+    }
+}

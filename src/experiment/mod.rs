@@ -1,0 +1,16 @@
+//! Experiments: the bench-spec `Spec` that assembles every section, profiles and task
+//! manifests, evaluation metrics, goldens, statistics, the report (Markdown, HTML, SVG figures,
+//! the sweep's Sensitivity section) and TensorBoard output.
+
+pub mod doc;
+pub mod eval;
+pub mod golden;
+pub mod manifest;
+pub mod plot;
+pub mod profile;
+pub mod report;
+pub mod sensitivity;
+pub mod spec;
+pub mod stats;
+pub mod svg;
+pub mod tensorboard;

@@ -1,0 +1,740 @@
+//! The reproduction report: the paper's Tables II and III beside ours (mean ± std over seeds),
+//! the scripted pilot's row, the SAC ablation, rliable-style statistics, learning curves,
+//! best trajectories, a verdict per paper claim computed from the data, and provenance.
+//! Written as `report.md` and `index.html` (the same content) plus SVG figures.
+
+use crate::base::error::{Error, Result};
+use crate::experiment::profile::{run_dir, Profile, Role};
+use crate::experiment::spec::{Algo, Spec};
+use crate::experiment::stats::{mean, std, summarize};
+use serde::Deserialize;
+use std::collections::BTreeMap;
+use std::fmt::Write;
+use std::path::{Path, PathBuf};
+
+pub use crate::experiment::doc::{to_html, to_markdown, Block, Csv};
+
+/// One table of the paper, transcribed in `reports/paper-tables.toml`.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperTable {
+    /// Caption.
+    pub caption: String,
+    /// Unit of the checkpoint labels.
+    pub checkpoint_unit: String,
+    /// Checkpoint labels.
+    pub checkpoints: Vec<f64>,
+    /// Average reward per checkpoint.
+    pub avg_reward: Vec<f64>,
+    /// Waypoints passed per checkpoint.
+    pub avg_waypoints_passed: Vec<f64>,
+    /// Waypoints per duct.
+    pub waypoints_total: u32,
+    /// Collisions per episode.
+    pub avg_collisions: Vec<f64>,
+    /// Average deviation, m.
+    pub avg_deviation_m: Vec<f64>,
+    /// Maximum deviation, m.
+    pub max_deviation_m: Vec<f64>,
+}
+
+/// Both tables.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PaperTables {
+    /// Table II.
+    pub ppo: PaperTable,
+    /// Table III.
+    pub sac: PaperTable,
+}
+
+impl PaperTable {
+    fn row(&self, metric: &str) -> &[f64] {
+        match metric {
+            "avg_reward" => &self.avg_reward,
+            "avg_waypoints_passed" => &self.avg_waypoints_passed,
+            "avg_collisions" => &self.avg_collisions,
+            "avg_deviation_m" => &self.avg_deviation_m,
+            "max_deviation_m" => &self.max_deviation_m,
+            _ => &[],
+        }
+    }
+}
+
+/// Loads `reports/paper-tables.toml` under `root`.
+pub fn load_paper_tables(root: &Path) -> Result<PaperTables> {
+    let p = root.join("reports/paper-tables.toml");
+    let t = crate::base::io::read_to_string(&p)?;
+    toml::from_str(&t).map_err(|e| Error::Parse {
+        path: p,
+        message: e.to_string(),
+    })
+}
+
+/// The per-checkpoint metrics of one learner spec over all seeds.
+#[derive(Clone, Debug)]
+pub struct LearnerData {
+    /// Checkpoint labels (updates or timesteps).
+    pub checkpoints: Vec<f64>,
+    /// Env steps per checkpoint (first seed's).
+    pub env_steps: Vec<f64>,
+    /// metric → per checkpoint → values over seeds.
+    pub metrics: BTreeMap<String, Vec<Vec<f64>>>,
+}
+
+/// Metrics shown in the tables, with their labels.
+pub const TABLE_METRICS: [(&str, &str); 6] = [
+    ("avg_reward", "Average reward"),
+    ("avg_waypoints_passed", "Avg. waypoints passed"),
+    ("avg_collisions", "Avg. collisions / episode"),
+    ("finish_rate", "Course finish rate"),
+    ("avg_deviation_m", "Average deviation (m)"),
+    ("max_deviation_m", "Maximum deviation (m)"),
+];
+
+/// Reads `checkpoints.csv` of every seed of a learner spec.
+pub fn learner_data(out: &Path, spec: &Spec, seeds: &[u64]) -> Result<LearnerData> {
+    let mut d = LearnerData {
+        checkpoints: Vec::new(),
+        env_steps: Vec::new(),
+        metrics: BTreeMap::new(),
+    };
+    for (i, &s) in seeds.iter().enumerate() {
+        let c = Csv::read(&run_dir(out, spec, s).join("checkpoints.csv"))?;
+        if i == 0 {
+            d.checkpoints = c.col("checkpoint");
+            d.env_steps = c.col("env_steps");
+        }
+        for (m, _) in TABLE_METRICS {
+            let col = c.col(m);
+            let e = d
+                .metrics
+                .entry(m.to_string())
+                .or_insert_with(|| vec![Vec::new(); d.checkpoints.len()]);
+            for (k, v) in col.into_iter().enumerate().take(e.len()) {
+                e[k].push(v);
+            }
+        }
+    }
+    Ok(d)
+}
+
+fn fmt_val(metric: &str, x: f64, total: u32) -> String {
+    if !x.is_finite() {
+        return "—".into();
+    }
+    match metric {
+        "avg_reward" if x.abs() >= 1000.0 => format!("{:.1}k", x / 1000.0),
+        "avg_reward" => format!("{x:.0}"),
+        "avg_waypoints_passed" => format!("{x:.1}/{total}"),
+        "finish_rate" => format!("{:.0}%", 100.0 * x),
+        "avg_collisions" => format!("{x:.2}"),
+        _ => format!("{x:.3}"),
+    }
+}
+
+fn fmt_std(metric: &str, x: f64) -> String {
+    match metric {
+        "avg_reward" if x.abs() >= 1000.0 => format!("{:.1}k", x / 1000.0),
+        "avg_reward" => format!("{x:.0}"),
+        "avg_waypoints_passed" => format!("{x:.1}"),
+        "finish_rate" => format!("{:.0}%", 100.0 * x),
+        "avg_collisions" => format!("{x:.2}"),
+        _ => format!("{x:.3}"),
+    }
+}
+
+/// The table of one learner in the paper's layout: rows = metrics, columns = checkpoints;
+/// each cell "ours mean ± std (paper value)".
+pub fn learner_table(d: &LearnerData, paper: Option<&PaperTable>, total: u32, unit: &str) -> Block {
+    let mut h = vec![format!("Checkpoint ({unit})")];
+    h.extend(d.checkpoints.iter().map(|c| format!("{c}")));
+    let mut rows = Vec::new();
+    for (m, label) in TABLE_METRICS {
+        let mut r = vec![label.to_string()];
+        let cells = d.metrics.get(m).cloned().unwrap_or_default();
+        for (k, v) in cells.iter().enumerate() {
+            let mut c = format!("{} ± {}", fmt_val(m, mean(v), total), fmt_std(m, std(v)));
+            if let Some(p) = paper {
+                if let Some(pv) = p.row(m).get(k) {
+                    let _ = write!(c, " (paper {})", fmt_val(m, *pv, p.waypoints_total));
+                }
+            }
+            r.push(c);
+        }
+        rows.push(r);
+    }
+    if let Some(p) = paper {
+        let mut r = vec![format!("Paper's checkpoint ({})", p.checkpoint_unit)];
+        r.extend(
+            p.checkpoints
+                .iter()
+                .take(d.checkpoints.len())
+                .map(|c| format!("{c}")),
+        );
+        rows.push(r);
+    }
+    Block::Table(h, rows)
+}
+
+/// A verdict on one paper claim.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Claim {
+    /// The claim as the paper makes it.
+    pub claim: String,
+    /// Supported by our data?
+    pub supported: bool,
+    /// What our data shows.
+    pub evidence: String,
+}
+
+fn means(d: &LearnerData, m: &str) -> Vec<f64> {
+    d.metrics
+        .get(m)
+        .map(|v| v.iter().map(|x| mean(x)).collect())
+        .unwrap_or_default()
+}
+
+/// The paper's claims, judged on our data (PPO and SAC learner data).
+pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
+    let mut out = Vec::new();
+    let n = ppo.checkpoints.len();
+    // Claim 1: by the 6th of 8 checkpoints (paper: 300 updates) PPO finishes every episode
+    // with no collisions, and stays so.
+    let fin = means(ppo, "finish_rate");
+    let col = means(ppo, "avg_collisions");
+    let clean: Vec<bool> = (0..n).map(|k| fin[k] >= 1.0 && col[k] <= 0.0).collect();
+    let first_clean_from = (0..n).find(|&k| clean[k..].iter().all(|&c| c));
+    let pos = (n * 6).div_ceil(8).saturating_sub(1);
+    out.push(Claim {
+        claim: "PPO completes the course with no collisions by checkpoint 300 (6th of 8) and from then on".into(),
+        supported: first_clean_from.is_some_and(|k| k <= pos),
+        evidence: match first_clean_from {
+            Some(k) => format!(
+                "mean finish rate 100% and 0 collisions from checkpoint {} (column {} of {n}) on",
+                ppo.checkpoints[k],
+                k + 1
+            ),
+            None => format!(
+                "final checkpoint: finish rate {:.0}%, collisions {:.2}",
+                100.0 * fin.last().copied().unwrap_or(f64::NAN),
+                col.last().copied().unwrap_or(f64::NAN)
+            ),
+        },
+    });
+    let wp = means(ppo, "avg_waypoints_passed");
+    out.push(Claim {
+        claim: "PPO passes all 7/7 waypoints at the final checkpoints".into(),
+        supported: n >= 2 && wp[n - 2..].iter().all(|&w| w >= 7.0 - 1e-9),
+        evidence: format!(
+            "mean waypoints at the last two checkpoints: {:?}",
+            wp.iter()
+                .rev()
+                .take(2)
+                .rev()
+                .map(|w| format!("{w:.2}"))
+                .collect::<Vec<_>>()
+        ),
+    });
+    // The deviation claim is about a policy that flies the course: only checkpoints where PPO
+    // finishes at least 90% of the evaluation ducts count.
+    let dev = means(ppo, "avg_deviation_m");
+    let late_min = (pos.min(n.saturating_sub(1))..n)
+        .filter(|&k| fin[k] >= 0.9)
+        .map(|k| dev[k])
+        .fold(f64::INFINITY, f64::min);
+    out.push(Claim {
+        claim: "PPO's average deviation falls to about 0.06 m on completed courses (paper 0.063–0.064 m; we accept 0.034–0.094 m)".into(),
+        supported: (late_min - 0.064).abs() <= 0.03,
+        evidence: if late_min.is_finite() {
+            format!("lowest mean average deviation from the 6th checkpoint on, where PPO finishes ≥ 90%: {late_min:.3} m")
+        } else {
+            "no checkpoint from the 6th on where PPO finishes ≥ 90% of the ducts".to_string()
+        },
+    });
+    let sfin = means(sac, "finish_rate");
+    let scol = means(sac, "avg_collisions");
+    let swp = means(sac, "avg_waypoints_passed");
+    out.push(Claim {
+        claim: "SAC (paper settings) never finishes and collides every episode".into(),
+        supported: sfin.iter().all(|&f| f <= 0.0) && scol.iter().all(|&c| c >= 1.0),
+        evidence: format!(
+            "max finish rate {:.0}%, min collisions/episode {:.2}",
+            100.0 * sfin.iter().copied().fold(0.0, f64::max),
+            scol.iter().copied().fold(f64::INFINITY, f64::min)
+        ),
+    });
+    out.push(Claim {
+        claim: "SAC passes at most 3 of 7 waypoints".into(),
+        supported: swp.iter().all(|&w| w <= 3.0 + 1e-9),
+        evidence: format!(
+            "max mean waypoints passed: {:.2}",
+            swp.iter().copied().fold(0.0, f64::max)
+        ),
+    });
+    out
+}
+
+/// Where the figures of a report go, and what flies the best trajectories.
+pub struct ReportInputs<'a> {
+    /// Project root (for reports/paper-tables.toml).
+    pub root: &'a Path,
+    /// The run folder of `reproduce` (report written there).
+    pub out: &'a Path,
+    /// The profile.
+    pub profile: &'a Profile,
+    /// Provenance lines (crate version, commit, threads, wall-clock...).
+    pub provenance: Vec<(String, String)>,
+}
+
+fn spec_of(p: &Profile, role: Role) -> &Spec {
+    p.of(role)[0]
+}
+
+/// Writes `report.md`, `index.html` and the figures into `inputs.out`: the paper's tables
+/// where the profile has every role, the Sensitivity section where it is a sweep.
+pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
+    let (out, prof) = (inputs.out, inputs.profile);
+    let mut written = Vec::new();
+    let mut b = Vec::new();
+    b.push(Block::Heading(
+        1,
+        format!("ductbench reproduction report — profile `{}`", prof.name),
+    ));
+    let mut ppo_spec = spec_of(prof, Role::Ppo);
+    if prof.is_sweep() {
+        let (blocks, pick) = crate::experiment::sensitivity::section(out, prof)?;
+        b.extend(blocks);
+        ppo_spec = pick;
+    }
+    if prof.has_tables() {
+        tables(inputs, ppo_spec, &mut b, &mut written)?;
+    }
+    b.push(Block::Heading(2, "Provenance".into()));
+    let mut prov = inputs.provenance.clone();
+    for (r, s) in &prof.specs {
+        prov.push((
+            format!("spec {} ({})", s.name, r.label()),
+            format!("hash {}", s.hash()),
+        ));
+        prov.push((
+            format!("dynamics of {}", s.name),
+            s.dynamics.describe(&s.vehicle),
+        ));
+    }
+    b.push(Block::Table(
+        vec!["Item".into(), "Value".into()],
+        prov.into_iter().map(|(k, v)| vec![k, v]).collect(),
+    ));
+
+    let md = to_markdown(&b);
+    let html = to_html(&format!("ductbench report — {}", prof.name), &b);
+    crate::base::io::write_atomic(&out.join("report.md"), md.as_bytes())?;
+    crate::base::io::write_atomic(&out.join("index.html"), html.as_bytes())?;
+    written.push(out.join("report.md"));
+    written.push(out.join("index.html"));
+    Ok(written)
+}
+
+/// The paper's Tables II and III beside ours, the scripted row, statistics, the reward audit,
+/// the claims, curves and trajectories; PPO from `ppo_spec`.
+fn tables(
+    inputs: &ReportInputs,
+    ppo_spec: &Spec,
+    b: &mut Vec<Block>,
+    written: &mut Vec<PathBuf>,
+) -> Result<()> {
+    let (out, prof) = (inputs.out, inputs.profile);
+    let paper = load_paper_tables(inputs.root)?;
+    let sac_spec = spec_of(prof, Role::Sac);
+    let abl_spec = spec_of(prof, Role::SacAblation);
+    let scr_spec = spec_of(prof, Role::Scripted);
+    let ppo = learner_data(out, ppo_spec, &prof.seeds)?;
+    let sac = learner_data(out, sac_spec, &prof.seeds)?;
+    let abl = learner_data(out, abl_spec, &prof.seeds)?;
+    let total = ppo_spec.duct.segments;
+    b.push(Block::Para(format!(
+        "Tayar et al., \"Autonomous UAV Flight Navigation in Confined Spaces: A Reinforcement Learning Approach\": Tables II and III \
+         reproduced from fixed seeds ({} seeds: {}). Cells are our mean ± std over seeds, the paper's value in parentheses. \
+         Checkpoint columns are matched to the paper's by position.",
+        prof.seeds.len(),
+        prof.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+    )));
+    b.push(Block::Heading(
+        2,
+        format!("Table II — PPO (`{}`)", ppo_spec.name),
+    ));
+    b.push(learner_table(&ppo, Some(&paper.ppo), total, "updates"));
+    b.push(Block::Heading(
+        2,
+        format!(
+            "Table III — SAC with the paper's settings (`{}`)",
+            sac_spec.name
+        ),
+    ));
+    b.push(learner_table(&sac, Some(&paper.sac), total, "timesteps"));
+    b.push(Block::Heading(
+        2,
+        format!("SAC ablation: learning rate 3e-4 (`{}`)", abl_spec.name),
+    ));
+    b.push(Block::Para(
+        "The paper's §III-D leaves this run out; its 3e-2 is probably a typo for 3e-4.".into(),
+    ));
+    b.push(learner_table(&abl, None, total, "timesteps"));
+
+    b.push(Block::Heading(
+        2,
+        format!("Reference: scripted pilot (`{}`)", scr_spec.name),
+    ));
+    let mut h = vec!["Metric".to_string()];
+    let mut scripted_vals: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    for &s in &prof.seeds {
+        let c = Csv::read(&run_dir(out, scr_spec, s).join("eval.csv"))?;
+        for (m, _) in TABLE_METRICS {
+            scripted_vals.entry(m).or_default().extend(c.col(m));
+        }
+    }
+    h.push("Scripted pilot (mean ± std over seeds)".into());
+    let rows = TABLE_METRICS
+        .iter()
+        .map(|(m, l)| {
+            let v = &scripted_vals[m];
+            vec![
+                l.to_string(),
+                format!("{} ± {}", fmt_val(m, mean(v), total), fmt_std(m, std(v))),
+            ]
+        })
+        .collect();
+    b.push(Block::Table(h, rows));
+
+    b.push(Block::Heading(
+        2,
+        "Final checkpoint over seeds: mean, std, IQM and its bootstrap 95% CI".into(),
+    ));
+    let mut rows = Vec::new();
+    for (label, d) in [("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)] {
+        for (m, ml) in [
+            TABLE_METRICS[0],
+            TABLE_METRICS[1],
+            TABLE_METRICS[2],
+            TABLE_METRICS[4],
+        ] {
+            let v = d
+                .metrics
+                .get(m)
+                .and_then(|x| x.last())
+                .cloned()
+                .unwrap_or_default();
+            let key = crate::base::hash::fnv1a64(format!("{label}/{m}").as_bytes());
+            let s = summarize(&v, key);
+            rows.push(vec![
+                label.to_string(),
+                ml.to_string(),
+                format!("{:.4}", s.mean),
+                format!("{:.4}", s.std),
+                format!("{:.4}", s.iqm),
+                format!("[{:.4}, {:.4}]", s.ci_lo, s.ci_hi),
+            ]);
+        }
+    }
+    b.push(Block::Table(
+        ["Learner", "Metric", "Mean", "Std", "IQM", "IQM 95% CI"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect(),
+        rows,
+    ));
+
+    b.push(Block::Heading(
+        2,
+        "Reward audit: what the reward pays for hovering vs flying".into(),
+    ));
+    let (rows, mut para) = reward_audit(ppo_spec);
+    para.push_str(&ppo_vs_audit(&ppo, ppo_spec));
+    b.push(Block::Para(para));
+    b.push(Block::Table(
+        [
+            "Behaviour",
+            "Per step",
+            "Steps",
+            "Episode return",
+            "Discounted return",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect(),
+        rows,
+    ));
+    b.push(Block::Heading(
+        2,
+        "The paper's claims, checked against our data".into(),
+    ));
+    let cl = claims(&ppo, &sac);
+    b.push(Block::Table(
+        vec!["Claim".into(), "Our runs".into(), "Evidence".into()],
+        cl.iter()
+            .map(|c| {
+                vec![
+                    c.claim.clone(),
+                    if c.supported {
+                        "**supported**".into()
+                    } else {
+                        "**not supported**".into()
+                    },
+                    c.evidence.clone(),
+                ]
+            })
+            .collect(),
+    ));
+
+    // Figures.
+    let fig = out.join("figures");
+    let mut curves = Vec::new();
+    for (m, label) in [
+        ("avg_reward", "average return"),
+        ("avg_waypoints_passed", "waypoints passed"),
+        ("avg_collisions", "collisions / episode"),
+    ] {
+        let series: Vec<crate::experiment::plot::Series> =
+            [("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)]
+                .iter()
+                .map(|(l, d)| crate::experiment::plot::Series {
+                    label: l.to_string(),
+                    x: d.env_steps.clone(),
+                    ys: d.metrics[m].clone(),
+                })
+                .collect();
+        let svg = crate::experiment::plot::curves_svg(
+            &format!("{label} vs env steps (mean, min–max band over seeds)"),
+            "env steps",
+            label,
+            &series,
+        );
+        let name = format!("curve-{m}.svg");
+        crate::base::io::write_atomic(&fig.join(&name), svg.as_bytes())?;
+        written.push(fig.join(&name));
+        curves.push((name, label));
+    }
+    b.push(Block::Heading(2, "Learning curves".into()));
+    for (name, label) in &curves {
+        b.push(Block::Figure(
+            format!("figures/{name}"),
+            format!("Evaluation {label} at the checkpoints vs env steps"),
+        ));
+    }
+    b.push(Block::Heading(
+        2,
+        "Best trajectories (paper Figs. 4 and 5)".into(),
+    ));
+    for (spec, d, label) in [(ppo_spec, &ppo, "PPO"), (sac_spec, &sac, "SAC")] {
+        if let Some((seed, ck)) = best_run(d, &prof.seeds) {
+            let file = format!("best-{}.svg", label.to_lowercase());
+            match best_trajectory_svg(
+                spec,
+                &run_dir(out, spec, seed),
+                seed,
+                ck,
+                &format!("{label} best: seed {seed}, checkpoint {ck}"),
+            ) {
+                Ok(svg) => {
+                    crate::base::io::write_atomic(&fig.join(&file), svg.as_bytes())?;
+                    written.push(fig.join(&file));
+                    b.push(Block::Figure(
+                        format!("figures/{file}"),
+                        format!("{label}: best evaluation episode of the best checkpoint (seed {seed}, checkpoint {ck}), top and side views, coloured by speed"),
+                    ));
+                }
+                Err(e) => b.push(Block::Para(format!("{label} trajectory not drawn: {e}"))),
+            }
+        }
+    }
+    Ok(())
+}
+
+/// (seed, checkpoint) with the highest evaluation return.
+fn best_run(d: &LearnerData, seeds: &[u64]) -> Option<(u64, u64)> {
+    let r = d.metrics.get("avg_reward")?;
+    let mut best: Option<(f64, u64, u64)> = None;
+    for (k, vals) in r.iter().enumerate() {
+        for (i, &v) in vals.iter().enumerate() {
+            if best.is_none_or(|b| v > b.0) {
+                best = Some((v, seeds[i], d.checkpoints[k] as u64));
+            }
+        }
+    }
+    best.map(|b| (b.1, b.2))
+}
+
+/// The algorithm label of a spec.
+pub fn algo_label(s: &Spec) -> &'static str {
+    match s.algo {
+        Algo::Ppo => "ppo",
+        Algo::Sac => "sac",
+        Algo::Scripted => "scripted",
+    }
+}
+
+/// SVG of the best evaluation episode of checkpoint `ck` of the run in `dir` (its saved
+/// `ckpt-<ck>.policy` flown again on the evaluation ducts of `seed`).
+pub fn best_trajectory_svg(
+    spec: &Spec,
+    dir: &Path,
+    seed: u64,
+    ck: u64,
+    title: &str,
+) -> Result<String> {
+    let policy = crate::cli::fly::load_policy_file(&dir.join(format!("ckpt-{ck}.policy")))?;
+    let env = crate::flight::DuctFlight::new(spec);
+    let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
+    let mut rows = Vec::new();
+    let res = crate::experiment::eval::fly(&env, policy.as_ref(), seed, &eps, Some(&mut rows));
+    Ok(crate::cli::fly::best_episode_svg(
+        &env, seed, &eps, &res, &rows, title,
+    ))
+}
+
+/// The returns of three idealised behaviours under a spec's reward (SPEC §5), undiscounted
+/// and discounted (γ = the PPO spec's `gamma`, the objective PPO optimises): hovering level
+/// on the centerline facing the waypoint until the time limit; flying at v* along the
+/// centerline to the first waypoint and crashing there; flying the mean duct at v* to the
+/// finish. The start speed of the spec's start state is not modelled (flights are at v*
+/// throughout). Table rows (behaviour, per step, steps, return, discounted return) and an
+/// explanatory paragraph.
+pub fn reward_audit(spec: &Spec) -> (Vec<Vec<String>>, String) {
+    let w = &spec.reward;
+    let e = &spec.env;
+    let dt = spec.dynamics.dt_s;
+    let g = spec.ppo.gamma;
+    // Σ_{k<n} γ^k: the discounted value of n steps of a constant per-step reward.
+    let geo = |n: f64| {
+        if g < 1.0 {
+            (1.0 - libm::pow(g, n)) / (1.0 - g)
+        } else {
+            n
+        }
+    };
+    let at = |k: f64| libm::pow(g, k - 1.0); // the discount of the reward of step k (1-based)
+    let hover = w.orientation + w.velocity * libm::exp(-e.beta_v * e.target_speed_m_s);
+    let fly = w.orientation + w.velocity + w.progress * e.target_speed_m_s * dt;
+    let t = e.episode_steps as f64;
+    let seg_mean = 0.5 * (spec.duct.segment_length_m[0] + spec.duct.segment_length_m[1]);
+    let reach = e.waypoint_radius_factor * spec.duct.side_m;
+    let mean_len = spec.duct.segments as f64 * seg_mean - e.start_offset_m - reach;
+    let steps_for = |m: f64| (m / (e.target_speed_m_s * dt)).ceil().min(t);
+    let fly_steps = steps_for(mean_len);
+    let first_steps = steps_for(seg_mean - e.start_offset_m - reach);
+    let n_wp = spec.duct.segments as f64;
+    let bonus = n_wp * w.waypoint + w.finish;
+    // Waypoint k passed after the first pass's steps plus (k − 1) mean segments.
+    let seg_steps = steps_for(seg_mean);
+    let bonus_disc: f64 = (1..=spec.duct.segments)
+        .map(|k| w.waypoint * at((first_steps + (k - 1) as f64 * seg_steps).min(fly_steps)))
+        .sum::<f64>()
+        + w.finish * at(fly_steps);
+    let rows = vec![
+        vec![
+            "hover level on the centerline, facing the waypoint, until the time limit".into(),
+            format!("{hover:.2}"),
+            format!("{t:.0}"),
+            format!("{:.0}", hover * t),
+            format!("{:.0}", hover * geo(t)),
+        ],
+        vec![
+            format!(
+                "fly at v* = {} m/s to the first waypoint, pass it, crash at the corner",
+                e.target_speed_m_s
+            ),
+            format!(
+                "{fly:.2} (+ {:.0} pass, − {:.0} crash)",
+                w.waypoint, w.crash
+            ),
+            format!("{first_steps:.0}"),
+            format!("{:.0}", fly * first_steps + w.waypoint - w.crash),
+            format!(
+                "{:.0}",
+                fly * geo(first_steps) + (w.waypoint - w.crash) * at(first_steps)
+            ),
+        ],
+        vec![
+            format!(
+                "fly the mean duct ({mean_len:.2} m to the last pass) at v* = {} m/s and finish",
+                e.target_speed_m_s
+            ),
+            format!("{fly:.2} (+ {bonus:.0} in bonuses)"),
+            format!("{fly_steps:.0}"),
+            format!("{:.0}", fly * fly_steps + bonus),
+            format!("{:.0}", fly * geo(fly_steps) + bonus_disc),
+        ],
+    ];
+    let hover_ret = hover * t;
+    let fly_ret = fly * fly_steps + bonus;
+    let verdict = if hover_ret > fly_ret {
+        "hovering earns more than finishing: a return-maximising learner has no reason to fly the course, and \
+         crashing costs it the rest of the episode's per-step reward, far more than the crash penalty"
+    } else {
+        "finishing earns more than hovering"
+    };
+    let hover_d = hover * geo(t);
+    let crash_d = fly * geo(first_steps) + (w.waypoint - w.crash) * at(first_steps);
+    let fin_d = fly * geo(fly_steps) + bonus_disc;
+    let (lo, hi) = (
+        hover_d.min(crash_d).min(fin_d),
+        hover_d.max(crash_d).max(fin_d),
+    );
+    let disc = if hi <= 1.2 * lo {
+        "they lie within 20% of each other, so the gradient out of hovering is flat"
+    } else if fin_d > 1.2 * hover_d.max(crash_d) && crash_d < hover_d {
+        "finishing is worth clearly more, even discounted, but flying and crashing at the first corner, the \
+         step between hovering and finishing, is worth less than hovering: the way out of hovering runs \
+         downhill first"
+    } else if fin_d > 1.2 * hover_d.max(crash_d) {
+        "finishing is worth clearly more, even discounted"
+    } else {
+        "finishing is not worth clearly more than the alternatives"
+    };
+    let para = format!(
+        "Computed from the PPO spec's weights and MDP constants (`{}`), not from a run. The orientation term pays \
+         ≈{:.0} per step to a level drone that merely faces the waypoint, whatever it does, and the episode runs \
+         {} steps unless it ends: {verdict}. Under the discounted objective PPO optimises (γ = {g}, a horizon of \
+         ≈{:.0} steps) the three behaviours are worth {hover_d:.0}, {crash_d:.0} and {fin_d:.0}: {disc}.",
+        spec.name,
+        w.orientation,
+        e.episode_steps,
+        if g < 1.0 { 1.0 / (1.0 - g) } else { t },
+    );
+    let mut para = para;
+    if e.no_progress_window_s > 0.0 {
+        let _ = write!(
+            para,
+            " This spec ends an episode that gains less than {} m along the duct in {} s (after the first {} s) \
+             with the crash penalty: the hover row is out of reach under it (a hover ends after ≈{:.0} steps).",
+            e.no_progress_min_m,
+            e.no_progress_window_s,
+            e.no_progress_grace_s,
+            (e.no_progress_grace_s / dt).round() + 1.0
+        );
+    }
+    (rows, para)
+}
+
+/// What our PPO did relative to the audit: its best checkpoint's mean return and finish rate.
+fn ppo_vs_audit(ppo: &LearnerData, spec: &Spec) -> String {
+    let r = means(ppo, "avg_reward");
+    let f = means(ppo, "finish_rate");
+    let Some(k) = (0..r.len()).max_by(|&a, &b| r[a].total_cmp(&r[b])) else {
+        return String::new();
+    };
+    let (rows, _) = reward_audit(spec);
+    let fly: f64 = rows[2][3].parse().unwrap_or(f64::NAN);
+    format!(
+        " Our PPO's best checkpoint ({}) returns {:.0} on average with {:.0}% of the ducts finished{}.",
+        ppo.checkpoints[k],
+        r[k],
+        100.0 * f[k],
+        if r[k] > fly && f[k] < 0.5 {
+            ": more than finishing the mean duct pays, without finishing — the hovering optimum"
+        } else {
+            ""
+        }
+    )
+}

@@ -1,0 +1,1151 @@
+//! The duct-flight MDP (SPEC §5, paper §III-A, Table I): duct + dynamics + reward + termination.
+//!
+//! Step order: clip the action, map it to rotor speeds (paper Eq. 3), integrate the dynamics
+//! one control step, then evaluate against the *current* target waypoint: collision and
+//! violations, the nine reward terms, the waypoint pass (which advances the target), finish and
+//! the time limit. The observation of a state carries the action executed in the step that led
+//! to it (zeros after reset).
+//!
+//! Observation (20 values, f32): `p_rel` (3, world frame, target − position, × `pos_obs_scale`,
+//! clipped to ±1), `p̂_rel^B` (3, unit vector to the target in the body frame), `q` (4, w first,
+//! rotating body vectors into the world frame), `v^B` (3, body-frame velocity × `vel_obs_scale`,
+//! clipped), `ω^B` (3, body rates × `ang_obs_scale`, clipped), `a_{t−1}` (4).
+
+pub mod pilot;
+
+use crate::base::lanes::{F4, LANES, V3};
+use crate::base::math::{Quat, Vec3};
+use crate::base::seed::Component;
+use crate::env::{CollisionMode, Env, EpisodeKey, Heading, Step, HEADING_MIN_SPEED_M_S};
+use crate::experiment::spec::Spec;
+use crate::sim::collision::DroneShape;
+use crate::sim::duct::{Duct, Probe};
+use crate::sim::dynamics::{Model, State as DynState, State4, WallPlane};
+use serde::{Deserialize, Serialize};
+use std::sync::{Arc, OnceLock};
+
+/// Observation length.
+pub const OBS_DIM: usize = 20;
+/// Action length (one per rotor).
+pub const ACT_DIM: usize = 4;
+/// Number of reward terms.
+pub const NUM_TERMS: usize = 9;
+/// Reward term names, in the order of [`Terms`] and of the CSV columns.
+pub const TERM_NAMES: [&str; NUM_TERMS] = [
+    "progress",
+    "deviation",
+    "velocity",
+    "orientation",
+    "angular",
+    "smoothness",
+    "waypoint",
+    "finish",
+    "crash",
+];
+
+/// Why an episode ended (or what happened this step).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Event {
+    /// Nothing notable.
+    #[default]
+    None,
+    /// A waypoint was passed (episode goes on).
+    Waypoint,
+    /// The last waypoint was passed: success (terminated).
+    Finish,
+    /// The drone touched a wall (terminated).
+    Collision,
+    /// A violation of the flight envelope (terminated, with the crash penalty).
+    Violation(Violation),
+    /// Time limit (truncated).
+    Timeout,
+}
+
+/// Which violation ended an episode.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Violation {
+    /// A non-finite state.
+    NonFinite,
+    /// Tilt beyond `env.max_tilt_deg`.
+    Tilt,
+    /// Left the duct through its entrance.
+    Entrance,
+    /// The no-progress violation (`env.no_progress_window_s`).
+    Stall,
+}
+
+impl Event {
+    /// The CSV spelling: empty, `waypoint`, `finish`, `collision`, `violation:nonfinite`,
+    /// `violation:tilt`, `violation:entrance`, `violation:stall`, `timeout`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Event::None => "",
+            Event::Waypoint => "waypoint",
+            Event::Finish => "finish",
+            Event::Collision => "collision",
+            Event::Violation(Violation::NonFinite) => "violation:nonfinite",
+            Event::Violation(Violation::Tilt) => "violation:tilt",
+            Event::Violation(Violation::Entrance) => "violation:entrance",
+            Event::Violation(Violation::Stall) => "violation:stall",
+            Event::Timeout => "timeout",
+        }
+    }
+}
+
+/// Weighted reward terms of one step (w_k · r_k, same order as [`TERM_NAMES`]).
+pub type Terms = [f64; NUM_TERMS];
+
+/// The per-episode duct, generated on first use from the state's key (so a deserialised
+/// state regenerates it) and shared by cheap `Arc` clones.
+#[derive(Clone, Debug, Default)]
+pub struct DuctCell {
+    duct: OnceLock<Arc<Duct>>,
+    /// Address and length in bytes of the duct's step-query data, so a batch can prefetch it
+    /// without first loading the duct (0: unknown, e.g. a deserialised state). A hint only.
+    hint: (usize, usize),
+}
+
+/// The state of one duct-flight episode.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct FlightState {
+    /// The episode's randomness address (its duct comes from it).
+    pub key: EpisodeKey,
+    /// The vehicle.
+    pub dynamics: DynState,
+    /// Index of the target waypoint (= number passed).
+    pub target: u32,
+    /// Control steps taken.
+    pub steps: u32,
+    /// The action executed in the last step (zeros after reset).
+    pub prev_action: [f32; ACT_DIM],
+    /// Arc positions along the centerline (m) of the last `W` steps, entry `k % W` holding
+    /// step `k`'s, for the no-progress violation (`W` its window in steps; empty when it is
+    /// off). Filled with the start's arc position at reset.
+    pub arc_ring: Vec<f64>,
+    #[serde(skip)]
+    duct: DuctCell,
+}
+
+/// What a step's conclusion reads of the state before the step.
+#[derive(Clone, Copy)]
+struct Before {
+    target: u32,
+    steps: u32,
+    prev_action: [f32; ACT_DIM],
+    /// The arc position one window before the step's end (NaN when the check is off).
+    past_arc: f64,
+}
+
+impl FlightState {
+    #[inline(always)]
+    fn before(&self) -> Before {
+        let w = self.arc_ring.len();
+        Before {
+            target: self.target,
+            steps: self.steps,
+            prev_action: self.prev_action,
+            past_arc: if w == 0 {
+                f64::NAN
+            } else {
+                self.arc_ring[(self.steps as usize + 1) % w]
+            },
+        }
+    }
+
+    /// Takes one step's result: the new vehicle state, target, executed action and arc
+    /// position.
+    #[inline(always)]
+    fn apply(&mut self, dynamics: DynState, target: u32, prev_action: [f32; ACT_DIM], arc: f64) {
+        self.dynamics = dynamics;
+        self.target = target;
+        self.steps += 1;
+        self.prev_action = prev_action;
+        self.record_arc(arc);
+    }
+
+    /// Writes the arc position of the step just taken into the ring.
+    #[inline(always)]
+    fn record_arc(&mut self, arc: f64) {
+        let w = self.arc_ring.len();
+        if w != 0 {
+            self.arc_ring[self.steps as usize % w] = arc;
+        }
+    }
+
+    /// Waypoints passed so far.
+    pub fn waypoints_passed(&self) -> u32 {
+        self.target
+    }
+}
+
+/// Everything one step reports beyond [`Step`].
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepInfo {
+    /// The generic step result.
+    pub step: Step,
+    /// Weighted reward terms; they sum to `step.reward` (summed in term order).
+    pub terms: Terms,
+    /// What happened.
+    pub event: Event,
+    /// Distance from the closest centerline point after the step, m.
+    pub deviation_m: f64,
+}
+
+/// The duct-flight environment of a spec. Immutable; `Sync`.
+#[derive(Clone, Debug)]
+pub struct DuctFlight {
+    spec: Spec,
+    model: Model,
+    shape: DroneShape,
+    weights: [f64; NUM_TERMS],
+    wp_radius2: f64,
+    cos_max_tilt: f64,
+    inv_side: f64,
+    dt: f64,
+    /// `shape.bounding_radius()` (the sphere test's radius), m.
+    bounding_radius: f64,
+    /// The spec's ducts are planar: a step reads fewer lines of a probe block (a planar duct
+    /// derives its cross-section axes).
+    planar: bool,
+    /// The no-progress window, control steps (0: off).
+    np_window: u32,
+    /// The no-progress check starts after this many steps.
+    np_grace: u32,
+    /// d_h along the horizontal velocity (else toward the waypoint).
+    heading_velocity: bool,
+}
+
+impl DuctFlight {
+    /// The env of a validated spec.
+    pub fn new(spec: &Spec) -> Self {
+        DuctFlight {
+            spec: spec.clone(),
+            model: Model::new(&spec.vehicle, &spec.dynamics),
+            shape: DroneShape {
+                radius_m: spec.vehicle.collision_radius_m,
+                length_m: spec.vehicle.collision_length_m,
+            },
+            weights: spec.reward.as_array(),
+            wp_radius2: (spec.env.waypoint_radius_factor * spec.duct.side_m).powi(2),
+            cos_max_tilt: libm::cos(spec.env.max_tilt_deg.to_radians()),
+            inv_side: 1.0 / spec.duct.side_m,
+            dt: spec.dynamics.dt_s,
+            bounding_radius: DroneShape {
+                radius_m: spec.vehicle.collision_radius_m,
+                length_m: spec.vehicle.collision_length_m,
+            }
+            .bounding_radius(),
+            planar: spec.duct.axis == crate::sim::duct::TurnAxis::Plane,
+            np_window: spec.env.no_progress_window_steps(spec.dynamics.dt_s),
+            np_grace: (spec.env.no_progress_grace_s / spec.dynamics.dt_s).round() as u32,
+            heading_velocity: spec.env.heading == Heading::Velocity,
+        }
+    }
+
+    /// The spec.
+    pub fn spec(&self) -> &Spec {
+        &self.spec
+    }
+
+    /// The dynamics model.
+    pub fn model(&self) -> &Model {
+        &self.model
+    }
+
+    /// The duct of the episode addressed by `key` (training: `Component::DuctGen`, evaluation:
+    /// `Component::EvalDuct`, at (env, episode)).
+    ///
+    /// # Panics
+    /// If no duct can be drawn (the spec's generation limits are exhausted), with a
+    /// [`DuctFailure`] payload that [`catch_duct_failure`] turns into an error.
+    pub fn duct_for(&self, key: &EpisodeKey) -> Duct {
+        let mut rng = key.stream(Component::DuctGen, Component::EvalDuct);
+        Duct::generate(&self.spec.duct, &mut rng).unwrap_or_else(|e| duct_failure(key, e))
+    }
+
+    /// The duct of state `s`.
+    #[inline]
+    pub fn duct<'a>(&self, s: &'a FlightState) -> &'a Arc<Duct> {
+        s.duct.duct.get_or_init(|| Arc::new(self.duct_for(&s.key)))
+    }
+
+    /// The start state in duct `duct` for `key`: on the centerline `start_offset_m` into
+    /// segment 1, facing along it, level, rotors at hover, moving along it at
+    /// `start_speed_m_s` (default at rest).
+    pub fn start_state(&self, key: EpisodeKey, duct: Arc<Duct>) -> FlightState {
+        let cell = DuctCell::default();
+        let _ = cell.duct.set(duct);
+        self.start_in(key, cell, Vec::new())
+    }
+
+    /// [`start_state`](Self::start_state) in the duct `cell` already holds, reusing `ring`'s
+    /// allocation for the arc ring.
+    fn start_in(&self, key: EpisodeKey, mut cell: DuctCell, mut ring: Vec<f64>) -> FlightState {
+        let duct = cell.duct.get().expect("the cell holds the episode's duct");
+        let s0 = duct.segment(0);
+        let p = s0.start + s0.dir * self.spec.env.start_offset_m.min(s0.length_m);
+        let yaw = libm::atan2(s0.dir.y, s0.dir.x);
+        let mut d = DynState::at_rest(p, &self.spec.vehicle);
+        d.q = Quat::from_axis_angle(Vec3::Z, yaw);
+        if self.spec.env.start_speed_m_s > 0.0 {
+            d.v = s0.dir * self.spec.env.start_speed_m_s;
+        }
+        ring.clear();
+        if self.np_window > 0 {
+            let arc = duct.closest_centerline(p).arc_m;
+            ring.resize(self.np_window as usize, arc);
+        }
+        let (addr, len) = duct.query_data();
+        cell.hint = (addr as usize, len);
+        FlightState {
+            key,
+            dynamics: d,
+            target: 0,
+            steps: 0,
+            prev_action: [0.0; ACT_DIM],
+            arc_ring: ring,
+            duct: cell,
+        }
+    }
+
+    /// The current target waypoint of `s` (the last one once finished).
+    #[inline]
+    pub fn target_point(&self, s: &FlightState) -> Vec3 {
+        let duct = self.duct(s);
+        duct.waypoint((s.target as usize).min(duct.num_segments() - 1))
+    }
+
+    /// One step with the full breakdown (the [`Env::step`] of this env).
+    pub fn step_info(&self, s: &FlightState, action: &[f32]) -> (FlightState, StepInfo) {
+        let (dynamics, target, prev_action, info, arc) = self.advance(s, action);
+        let mut next = FlightState {
+            key: s.key,
+            dynamics,
+            target,
+            steps: s.steps + 1,
+            prev_action,
+            arc_ring: s.arc_ring.clone(),
+            duct: s.duct.clone(),
+        };
+        next.record_arc(arc);
+        (next, info)
+    }
+
+    /// [`step_info`](Self::step_info) in place (no second state, no duct handle copied).
+    pub fn step_info_mut(&self, s: &mut FlightState, action: &[f32]) -> StepInfo {
+        let (dynamics, target, prev_action, info, arc) = self.advance(s, action);
+        s.apply(dynamics, target, prev_action, arc);
+        info
+    }
+
+    /// The step's new vehicle state, target index, executed action, breakdown and arc
+    /// position along the centerline.
+    fn advance(
+        &self,
+        s: &FlightState,
+        action: &[f32],
+    ) -> (DynState, u32, [f32; ACT_DIM], StepInfo, f64) {
+        let duct = self.duct(s);
+        let a = clip_action(action);
+        let cmd = self.model.action_to_rpm(a);
+        let seg_i = (s.target as usize).min(duct.num_segments() - 1);
+        let (seg_start, seg_dir, seg_u, seg_w) = duct.frame(seg_i);
+        let walls;
+        let wall_slice: &[WallPlane] = if self.spec.dynamics.wall_effect {
+            let h = 0.5 * duct.side_m();
+            walls = [
+                WallPlane::new(seg_start + seg_u * h, -seg_u),
+                WallPlane::new(seg_start - seg_u * h, seg_u),
+                WallPlane::new(seg_start + seg_w * h, -seg_w),
+                WallPlane::new(seg_start - seg_w * h, seg_w),
+            ];
+            &walls
+        } else {
+            &[]
+        };
+        let d0 = s.dynamics;
+        let d1 = self.model.step(d0, cmd, wall_slice);
+        let wp = duct.waypoint(seg_i);
+        let env = &self.spec.env;
+        let w = &self.weights;
+
+        let p = d1.p;
+        // One pass over the segments for the deviation, the entrance check and the sphere
+        // collision test (each the single query's value bit for bit; see `Duct::probe`).
+        let probe = duct.probe_near(p, seg_i);
+        let to_wp0 = wp - d0.p;
+        let dist0 = to_wp0.norm();
+        let dir0 = if dist0 > 0.0 {
+            to_wp0 * (1.0 / dist0)
+        } else {
+            Vec3::ZERO
+        };
+        let to_wp = wp - p;
+        let up = d1.q.body_z();
+        let fwd = d1.q.body_x();
+        let (horiz, h_min) = if self.heading_velocity {
+            (Vec3::new(d1.v.x, d1.v.y, 0.0), HEADING_MIN_SPEED_M_S)
+        } else {
+            (Vec3::new(to_wp.x, to_wp.y, 0.0), 0.0)
+        };
+        let hn = horiz.norm();
+        let d_h = if hn > h_min {
+            horiz * (1.0 / hn)
+        } else {
+            Vec3::ZERO
+        };
+        let v_err = d1.v - seg_dir * env.target_speed_m_s;
+
+        let mut r = [0.0; NUM_TERMS];
+        r[0] = w[0] * (p - d0.p).dot(dir0);
+        r[2] = w[2] * libm::exp(-env.beta_v * v_err.norm());
+        r[3] = w[3] * (env.alpha_yaw * fwd.dot(d_h) + env.alpha_level * up.z)
+            / (env.alpha_yaw + env.alpha_level);
+        r[4] = -w[4] * d1.w.norm2();
+        let finite = d1.is_finite();
+        let (target, info) = self.conclude(
+            s.before(),
+            duct,
+            &a,
+            &d1,
+            finite,
+            &probe,
+            r,
+            to_wp.norm2(),
+            up.z,
+        );
+        (d1, target, a, info, probe.closest.arc_m)
+    }
+
+    /// [`advance`](Self::advance) of four states at once, in place (`actions` is
+    /// `[4 × ACT_DIM]`): the vehicle, the geometry of the reward and the terms in SIMD lanes;
+    /// each state's update, its `out` entry and the breakdown passed to `info(k, ..)` equal
+    /// `advance` of that state bit for bit. Only where `model.lanes_apply()`.
+    #[inline(always)]
+    fn advance4(
+        &self,
+        st: &mut [FlightState],
+        actions: &[f32],
+        out: &mut [Step],
+        mut info: impl FnMut(usize, &StepInfo),
+    ) {
+        let a = clip_actions4(actions);
+        let cmd = a.map(|ak| ak.map(|x| self.model.rpm_of_clipped(x)));
+        let (seg_i, seg_dir, wp) = {
+            let ducts: [&Arc<Duct>; LANES] = std::array::from_fn(|k| self.duct(&st[k]));
+            let seg_i: [usize; LANES] =
+                std::array::from_fn(|k| (st[k].target as usize).min(ducts[k].num_segments() - 1));
+            let seg_dir = V3::gather(std::array::from_fn(|k| ducts[k].direction(seg_i[k])));
+            let wp = V3::gather(std::array::from_fn(|k| ducts[k].waypoint(seg_i[k])));
+            (seg_i, seg_dir, wp)
+        };
+        let d0 = State4::gather(std::array::from_fn(|k| &st[k].dynamics));
+        let mut d1 = d0;
+        self.model.step4(&mut d1, &cmd);
+        let env = &self.spec.env;
+        let w = &self.weights;
+        let sp = F4::splat;
+        let zero = sp(0.0);
+
+        let to_wp0 = wp - d0.p;
+        let dist0 = to_wp0.norm();
+        let dir0 = V3::select(dist0.gt(zero), to_wp0.scale(sp(1.0) / dist0), V3::default());
+        let to_wp = wp - d1.p;
+        let up = d1.q.body_z();
+        let fwd = d1.q.body_x();
+        let (horiz, h_min) = if self.heading_velocity {
+            let h = V3 {
+                x: d1.v.x,
+                y: d1.v.y,
+                z: zero,
+            };
+            (h, sp(HEADING_MIN_SPEED_M_S))
+        } else {
+            let h = V3 {
+                x: to_wp.x,
+                y: to_wp.y,
+                z: zero,
+            };
+            (h, zero)
+        };
+        let hn = horiz.norm();
+        let d_h = V3::select(hn.gt(h_min), horiz.scale(sp(1.0) / hn), V3::default());
+        let v_err = d1.v - seg_dir * env.target_speed_m_s;
+        let v_exp = (sp(-env.beta_v) * v_err.norm()).exp();
+        let r0 = sp(w[0]) * (d1.p - d0.p).dot(dir0);
+        let r3 = sp(w[3]) * (sp(env.alpha_yaw) * fwd.dot(d_h) + sp(env.alpha_level) * up.z)
+            / sp(env.alpha_yaw + env.alpha_level);
+        let r4 = sp(-w[4]) * d1.w.norm2();
+        let wp2 = to_wp.norm2();
+        // `DynState::is_finite` per lane: the rotor speeds (the commands) and the rest.
+        let inf = sp(f64::INFINITY);
+        let fin = (0..ACT_DIM).fold(d1.finite(), |m, i| {
+            m.and(F4::from_fn(|k| cmd[k][i]).abs().lt(inf))
+        });
+        for (k, (s, o)) in st.iter_mut().zip(out.iter_mut()).enumerate().take(LANES) {
+            let before = s.before();
+            // The duct through its own field, so the state's other fields can be written.
+            let duct: &Duct = s.duct.duct.get_or_init(|| Arc::new(self.duct_for(&s.key)));
+            // The position from the lanes, not read back from the state just written (a
+            // load spanning two fresh stores stalls).
+            let probe = duct.probe_near(d1.p.lane(k), seg_i[k]);
+            s.dynamics = d1.lane(k, cmd[k]);
+            let dk = &s.dynamics;
+            let mut r = [0.0; NUM_TERMS];
+            r[0] = r0.0[k];
+            r[2] = w[2] * v_exp.0[k];
+            r[3] = r3.0[k];
+            r[4] = r4.0[k];
+            let (target, inf) = self.conclude(
+                before,
+                duct,
+                &a[k],
+                dk,
+                fin.get(k),
+                &probe,
+                r,
+                wp2.0[k],
+                up.z.0[k],
+            );
+            s.target = target;
+            s.steps += 1;
+            s.prev_action = a[k];
+            s.record_arc(probe.closest.arc_m);
+            *o = inf.step;
+            info(k, &inf);
+        }
+    }
+
+    /// The rest of a step after the vehicle moved: the terms that need the probe or the
+    /// actions (`r[1]`, `r[5]`), violation, collision, waypoint pass, finish and time limit.
+    /// `r` holds terms 0, 2, 3, 4; `finite` is `d1.is_finite()`; `to_wp2` = ‖target − p‖², `up_z`
+    /// the body z axis' world z.
+    #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
+    fn conclude(
+        &self,
+        s: Before,
+        duct: &Duct,
+        a: &[f32; ACT_DIM],
+        d1: &DynState,
+        finite: bool,
+        probe: &Probe,
+        mut r: Terms,
+        to_wp2: f64,
+        up_z: f64,
+    ) -> (u32, StepInfo) {
+        let env = &self.spec.env;
+        let w = &self.weights;
+        let closest = probe.closest;
+        let da = [0, 1, 2, 3].map(|i| (a[i] - s.prev_action[i]) as f64);
+        r[1] = -w[1] * closest.distance * self.inv_side;
+        r[5] = -w[5] * (da[0] * da[0] + da[1] * da[1] + da[2] * da[2] + da[3] * da[3]);
+
+        let mut target = s.target;
+        let mut event = Event::None;
+        let mut terminated = false;
+        let collided = || match env.collision {
+            CollisionMode::Sphere => probe.signed_distance <= self.bounding_radius,
+            CollisionMode::Exact => duct.collides(d1.p, d1.q, &self.shape, env.collision),
+        };
+        let steps = s.steps + 1;
+        // `past_arc` is NaN when the check is off: the comparison is then false.
+        let stalled =
+            steps > self.np_grace && probe.closest.arc_m - s.past_arc < env.no_progress_min_m;
+        if !finite {
+            event = Event::Violation(Violation::NonFinite);
+        } else if up_z < self.cos_max_tilt {
+            event = Event::Violation(Violation::Tilt);
+        } else if probe.before_entrance {
+            event = Event::Violation(Violation::Entrance);
+        } else if collided() {
+            event = Event::Collision;
+        } else if stalled {
+            event = Event::Violation(Violation::Stall);
+        }
+        if event != Event::None {
+            r[8] = -w[8];
+            terminated = true;
+        } else if to_wp2 < self.wp_radius2 {
+            r[6] = w[6];
+            target += 1;
+            event = Event::Waypoint;
+            if target as usize == duct.num_segments() {
+                r[7] = w[7];
+                event = Event::Finish;
+                terminated = true;
+            }
+        }
+        if !finite {
+            // Keep the reward finite: the terms of a non-finite state carry no information.
+            r[..6].iter_mut().for_each(|x| *x = 0.0);
+        }
+        let truncated = !terminated && steps >= env.episode_steps;
+        if truncated {
+            event = Event::Timeout;
+        }
+        let reward = r.iter().sum();
+        let info = StepInfo {
+            step: Step {
+                reward,
+                terminated,
+                truncated,
+            },
+            terms: r,
+            event,
+            deviation_m: if finite { closest.distance } else { f64::NAN },
+        };
+        (target, info)
+    }
+}
+
+/// One executed action value: clipped to [−1, 1], NaN read as 0. Written as `clamp`'s two
+/// selects after the NaN test (the same values), a form that compiles to vector instructions
+/// over an array.
+#[inline(always)]
+fn clip_value(v: f32) -> f32 {
+    let v = if v.is_nan() { 0.0 } else { v };
+    let v = if v < -1.0 { -1.0 } else { v };
+    if v > 1.0 {
+        1.0
+    } else {
+        v
+    }
+}
+
+/// The executed action: each value [`clip_value`]d.
+#[inline(always)]
+fn clip_action(action: &[f32]) -> [f32; ACT_DIM] {
+    [0, 1, 2, 3].map(|i| clip_value(action[i]))
+}
+
+/// [`clip_action`] of four actions (`actions` is `[4 × ACT_DIM]`), all sixteen values at once.
+#[inline(always)]
+fn clip_actions4(actions: &[f32]) -> [[f32; ACT_DIM]; LANES] {
+    let x: &[f32; LANES * ACT_DIM] = actions[..LANES * ACT_DIM].try_into().expect("four actions");
+    let c = x.map(clip_value);
+    std::array::from_fn(|k| std::array::from_fn(|i| c[k * ACT_DIM + i]))
+}
+
+/// The observation row from the scaled relative position, the body-frame unit vector to the
+/// target, the attitude, the scaled body velocity and rates and the last action (clipping the
+/// scaled values to ±1).
+#[inline(always)]
+fn obs_row(
+    rel: Vec3,
+    rel_b: Vec3,
+    q: Quat,
+    v_b: Vec3,
+    w: Vec3,
+    prev_action: [f32; ACT_DIM],
+) -> [f32; OBS_DIM] {
+    [
+        clip1(rel.x),
+        clip1(rel.y),
+        clip1(rel.z),
+        rel_b.x as f32,
+        rel_b.y as f32,
+        rel_b.z as f32,
+        q.w as f32,
+        q.x as f32,
+        q.y as f32,
+        q.z as f32,
+        clip1(v_b.x),
+        clip1(v_b.y),
+        clip1(v_b.z),
+        clip1(w.x),
+        clip1(w.y),
+        clip1(w.z),
+        prev_action[0],
+        prev_action[1],
+        prev_action[2],
+        prev_action[3],
+    ]
+}
+
+/// Writes an observation row, non-finite values as 0.
+#[inline(always)]
+fn write_obs(o: &[f32; OBS_DIM], obs: &mut [f32]) {
+    obs[..OBS_DIM].copy_from_slice(o);
+    if !o.iter().all(|x| x.is_finite()) {
+        obs[..OBS_DIM]
+            .iter_mut()
+            .for_each(|x| *x = if x.is_finite() { *x } else { 0.0 });
+    }
+}
+
+#[inline]
+fn clip1(x: f64) -> f32 {
+    x.clamp(-1.0, 1.0) as f32
+}
+
+impl Env for DuctFlight {
+    type State = FlightState;
+
+    fn obs_dim(&self) -> usize {
+        OBS_DIM
+    }
+
+    fn act_dim(&self) -> usize {
+        ACT_DIM
+    }
+
+    fn reset(&self, key: &EpisodeKey) -> FlightState {
+        self.start_state(*key, Arc::new(self.duct_for(key)))
+    }
+
+    fn check_state(&self, s: &FlightState) -> Result<(), String> {
+        let segments = self.spec.duct.segments;
+        if s.target >= segments {
+            return Err(format!(
+                "target waypoint {} (a running episode's is 0..{segments})",
+                s.target
+            ));
+        }
+        if s.steps >= self.spec.env.episode_steps {
+            return Err(format!(
+                "{} steps taken (a running episode's are 0..{})",
+                s.steps, self.spec.env.episode_steps
+            ));
+        }
+        if s.arc_ring.len() != self.np_window as usize || !s.arc_ring.iter().all(|x| x.is_finite())
+        {
+            return Err(format!(
+                "a no-progress ring of {} values (this spec's window holds {}, all finite)",
+                s.arc_ring.len(),
+                self.np_window
+            ));
+        }
+        if !s.dynamics.is_finite() || !s.prev_action.iter().all(|a| (-1.0..=1.0).contains(a)) {
+            return Err("a non-finite vehicle state or an action outside [-1, 1]".into());
+        }
+        Ok(())
+    }
+
+    fn state_memory(&self, s: &FlightState, f: &mut dyn FnMut(*const u8, usize)) {
+        let d = self.duct(s);
+        f(Arc::as_ptr(d) as *const u8, std::mem::size_of::<Duct>());
+        d.memory(f);
+    }
+
+    fn reset_into(&self, key: &EpisodeKey, s: &mut FlightState) {
+        // The old duct, when no one else holds it, is redrawn in place (`Duct::regenerate`:
+        // the same duct as `duct_for`, no allocation), and the state restarted in its cell
+        // (no second initialisation of the cell's `OnceLock`).
+        let Some(duct) = s.duct.duct.get_mut().and_then(Arc::get_mut) else {
+            *s = self.reset(key);
+            return;
+        };
+        let mut rng = key.stream(Component::DuctGen, Component::EvalDuct);
+        duct.regenerate(&self.spec.duct, &mut rng)
+            .unwrap_or_else(|e| duct_failure(key, e));
+        let ring = std::mem::take(&mut s.arc_ring);
+        *s = self.start_in(*key, std::mem::take(&mut s.duct), ring);
+    }
+
+    fn observe(&self, s: &FlightState, obs: &mut [f32]) {
+        let env = &self.spec.env;
+        let d = &s.dynamics;
+        let rel = self.target_point(s) - d.p;
+        let n = rel.norm();
+        let rel_b =
+            d.q.inverse_rotate(if n > 0.0 { rel * (1.0 / n) } else { Vec3::ZERO });
+        let v_b = d.q.inverse_rotate(d.v);
+        let (ps, vs, ws) = (env.pos_obs_scale, env.vel_obs_scale, env.ang_obs_scale);
+        let o = obs_row(rel * ps, rel_b, d.q, v_b * vs, d.w * ws, s.prev_action);
+        write_obs(&o, obs);
+    }
+
+    fn step(&self, s: &FlightState, action: &[f32]) -> (FlightState, Step) {
+        let (n, info) = self.step_info(s, action);
+        (n, info.step)
+    }
+
+    fn step_mut(&self, s: &mut FlightState, action: &[f32]) -> Step {
+        self.step_info_mut(s, action).step
+    }
+
+    fn step_many(&self, states: &mut [FlightState], actions: &[f32], out: &mut [Step]) {
+        if states.len() == LANES && self.model.lanes_apply() {
+            self.advance4(states, actions, out, |_, _| {});
+            return;
+        }
+        for (k, (s, o)) in states.iter_mut().zip(out.iter_mut()).enumerate() {
+            *o = self
+                .step_info_mut(s, &actions[k * ACT_DIM..(k + 1) * ACT_DIM])
+                .step;
+        }
+    }
+
+    fn observe_many(&self, states: &[FlightState], obs: &mut [f32]) {
+        if states.len() == LANES {
+            self.observe4(states, obs);
+            return;
+        }
+        for (s, o) in states.iter().zip(obs.chunks_exact_mut(OBS_DIM)) {
+            self.observe(s, o);
+        }
+    }
+
+    fn prefetch(&self, s: &FlightState, deep: bool) {
+        let (addr, len) = s.duct.hint;
+        if deep && addr != 0 {
+            // The first call asked for everything.
+            return;
+        }
+        match s.duct.duct.get() {
+            // Everything at once: the duct's header and (from the hint, no dependent load)
+            // its query data.
+            Some(d) if !deep && addr != 0 => {
+                let head = Arc::as_ptr(d) as *const u8;
+                crate::sim::duct::prefetch_line(head);
+                crate::sim::duct::prefetch_line(head.wrapping_add(64));
+                // The target segment's block of the probe data: the one a step reads unless
+                // the drone is near another block (see `Duct::probe_near`).
+                // (A finished episode's target is past the last block: the step clamps it.)
+                let block = crate::sim::duct::PROBE_BLOCK_BYTES;
+                let b = s.target as usize / crate::base::lanes::LANES;
+                let b = if b * block < len {
+                    b
+                } else {
+                    (len / block).saturating_sub(1)
+                };
+                // The lines of the block a step reads (blocks are line-aligned): a fixed count
+                // either way, so the loop unrolls.
+                let at = addr + b * block;
+                let lines = |n: usize| {
+                    for line in 0..n {
+                        crate::sim::duct::prefetch_line((at + 64 * line) as *const u8);
+                    }
+                };
+                if self.planar {
+                    lines(crate::sim::duct::PROBE_PLANAR_BYTES / 64);
+                } else {
+                    lines(crate::sim::duct::PROBE_AXES_BYTES / 64);
+                }
+            }
+            // No hint: the header first, then through it.
+            Some(d) if deep => d.prefetch(),
+            Some(d) => crate::sim::duct::prefetch_line(Arc::as_ptr(d) as *const u8),
+            None => {}
+        }
+    }
+}
+
+impl DuctFlight {
+    /// [`Env::observe`] of four states into `obs` (`[4 × OBS_DIM]`), the geometry in SIMD
+    /// lanes; each row equals `observe` of its state bit for bit.
+    fn observe4(&self, st: &[FlightState], obs: &mut [f32]) {
+        let env = &self.spec.env;
+        let tp = V3::gather(std::array::from_fn(|k| self.target_point(&st[k])));
+        let d = State4::gather(std::array::from_fn(|k| &st[k].dynamics));
+        let rel = tp - d.p;
+        let n = rel.norm();
+        let zero = F4::splat(0.0);
+        let unit = V3::select(n.gt(zero), rel.scale(F4::splat(1.0) / n), V3::default());
+        let rel_b = d.q.inverse_rotate(unit);
+        let v_b = d.q.inverse_rotate(d.v);
+        let (ps, vs, ws) = (env.pos_obs_scale, env.vel_obs_scale, env.ang_obs_scale);
+        let (rel, v_b, w) = (rel * ps, v_b * vs, d.w * ws);
+        // `obs_row`'s values as columns: `clip1` is `clamp` (−1 > x ? −1 : x, then
+        // 1 < x ? 1 : x; NaN stays NaN), then `as f32` in `rows16`.
+        let (lo, hi) = (F4::splat(-1.0), F4::splat(1.0));
+        let c = |x: F4| hi.fmin(lo.fmax(x));
+        let cols = [
+            c(rel.x),
+            c(rel.y),
+            c(rel.z),
+            rel_b.x,
+            rel_b.y,
+            rel_b.z,
+            d.q.w,
+            d.q.x,
+            d.q.y,
+            d.q.z,
+            c(v_b.x),
+            c(v_b.y),
+            c(v_b.z),
+            c(w.x),
+            c(w.y),
+            c(w.z),
+        ];
+        let fin = crate::base::lanes::rows16(&cols, obs, OBS_DIM);
+        for (k, s) in st.iter().enumerate() {
+            let row = &mut obs[k * OBS_DIM..(k + 1) * OBS_DIM];
+            row[16..].copy_from_slice(&s.prev_action);
+            if fin & (1 << k) == 0 || !s.prev_action.iter().all(|x| x.is_finite()) {
+                // `write_obs`: non-finite values as 0.
+                row.iter_mut()
+                    .for_each(|x| *x = if x.is_finite() { *x } else { 0.0 });
+            }
+        }
+    }
+
+    /// [`Env::step_many`] that also reports each state's breakdown into `info` (same length
+    /// as `states`): the same states and `out` as `step_many` (the SIMD lanes for a block of
+    /// four where the dynamics allow), and `info[k]` equal to what
+    /// [`step_info_mut`](Self::step_info_mut) returns for state `k`, bit for bit.
+    pub fn step_many_info(
+        &self,
+        states: &mut [FlightState],
+        actions: &[f32],
+        out: &mut [Step],
+        info: &mut [StepInfo],
+    ) {
+        if states.len() == LANES && self.model.lanes_apply() {
+            self.advance4(states, actions, out, |k, i| info[k] = *i);
+            return;
+        }
+        for (k, ((s, o), inf)) in states
+            .iter_mut()
+            .zip(out.iter_mut())
+            .zip(info.iter_mut())
+            .enumerate()
+        {
+            *inf = self.step_info_mut(s, &actions[k * ACT_DIM..(k + 1) * ACT_DIM]);
+            *o = inf.step;
+        }
+    }
+
+    /// Control step length, s.
+    pub fn dt(&self) -> f64 {
+        self.dt
+    }
+    /// The collision mode in use.
+    pub fn collision_mode(&self) -> CollisionMode {
+        self.spec.env.collision
+    }
+}
+
+/// The panic payload of an episode whose duct could not be drawn: the env step and reset have
+/// no error path (they run in the batch's worker threads), so the failure unwinds to the
+/// command, where [`catch_duct_failure`] makes it an error with the episode's address.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct DuctFailure {
+    /// The episode.
+    pub key: EpisodeKey,
+    /// The generator's reason.
+    pub reason: String,
+}
+
+#[cold]
+fn duct_failure(key: &EpisodeKey, e: impl std::fmt::Display) -> ! {
+    std::panic::panic_any(DuctFailure {
+        key: *key,
+        reason: e.to_string(),
+    })
+}
+
+/// Runs `f`; a [`DuctFailure`] raised inside it (in any of its threads) becomes an
+/// [`crate::base::error::Error::Invalid`] naming the spec file, the seed, the env and the episode
+/// (exit 2). Other panics go on unwinding.
+pub fn catch_duct_failure<T>(
+    spec_path: &std::path::Path,
+    f: impl FnOnce() -> crate::base::error::Result<T>,
+) -> crate::base::error::Result<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(p) => match p.downcast::<DuctFailure>() {
+            Ok(d) => Err(crate::base::error::Error::Invalid {
+                path: spec_path.to_path_buf(),
+                field: "duct".into(),
+                value: format!(
+                    "seed {}, {} env {} episode {}",
+                    d.key.master,
+                    if d.key.eval { "evaluation" } else { "training" },
+                    d.key.env,
+                    d.key.episode
+                ),
+                allowed: format!(
+                    "a duct the generator can draw for every episode: {}",
+                    d.reason
+                ),
+            }),
+            Err(other) => std::panic::resume_unwind(other),
+        },
+    }
+}
+
+/// Installs a panic hook that stays silent for a [`DuctFailure`] (it is reported as an error)
+/// and prints every other panic as the default hook does.
+pub fn quiet_duct_failures() {
+    let default = std::panic::take_hook();
+    std::panic::set_hook(Box::new(move |info| {
+        if info.payload().downcast_ref::<DuctFailure>().is_none() {
+            default(info);
+        }
+    }));
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::base::seed::stream;
+    use std::path::Path;
+
+    fn bits(d: &DynState) -> Vec<u64> {
+        let mut v: Vec<f64> = [d.p, d.v, d.w].iter().flat_map(|x| x.to_array()).collect();
+        v.extend(d.q.to_array());
+        v.extend(d.rpm);
+        v.iter().map(|x| x.to_bits()).collect()
+    }
+
+    /// States around the duct: moving, spinning fast (the `sincos` side of the exponential
+    /// map) and slowly (its series), tilted, off the centerline, at every target, near the
+    /// time limit, some non-finite; actions in and out of range and NaN.
+    fn cases(env: &DuctFlight, n: usize) -> (Vec<FlightState>, Vec<f32>) {
+        let mut rng = stream(5, Component::RandomAction, 1, 2);
+        let mut u = |lo: f32, hi: f32| rng.range_f32(lo, hi) as f64;
+        let mut states = Vec::new();
+        let mut actions = Vec::new();
+        for i in 0..n {
+            let mut s = env.reset(&EpisodeKey::train(3, (i % 64) as u32, (i / 64) as u64));
+            let duct = env.duct(&s).clone();
+            let seg = i % (duct.num_segments() + 1);
+            s.target = seg as u32;
+            let (start, dir, _, _) = duct.frame(seg.min(duct.num_segments() - 1));
+            let spin = if i % 3 == 0 { 60.0 } else { 4.0 };
+            let d = &mut s.dynamics;
+            d.p = start + dir * u(0.0, 2.0) + Vec3::new(u(-0.3, 0.3), u(-0.3, 0.3), u(-0.3, 0.3));
+            d.v = Vec3::new(u(-2.0, 2.0), u(-2.0, 2.0), u(-2.0, 2.0));
+            d.w = Vec3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)) * spin;
+            d.q = Quat::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)).normalize();
+            if i % 5 == 0 {
+                d.q = Quat::IDENTITY;
+            }
+            if i % 97 == 13 {
+                d.v.x = f64::NAN;
+            }
+            if i % 89 == 7 {
+                d.p.y = f64::INFINITY;
+            }
+            s.steps = if i % 7 == 0 { 1999 } else { (i % 120) as u32 };
+            // A no-progress ring with arbitrary history (some of it ahead of the drone).
+            for x in s.arc_ring.iter_mut() {
+                *x = u(-1.0, 4.0);
+            }
+            s.prev_action = [0, 1, 2, 3].map(|_| u(-1.0, 1.0) as f32);
+            states.push(s);
+            for k in 0..ACT_DIM {
+                actions.push(match (i + k) % 11 {
+                    0 => f32::NAN,
+                    1 => 3.0,
+                    _ => u(-1.2, 1.2) as f32,
+                });
+            }
+        }
+        (states, actions)
+    }
+
+    #[test]
+    fn step_many_info_equals_step_info_mut_bit_for_bit() {
+        let spec = Spec::load(Path::new("bench-spec/mdp-c4.toml")).unwrap();
+        let env = DuctFlight::new(&spec);
+        let (states, actions) = cases(&env, 403);
+        // Blocks of four (the lanes) and a short last block (one by one).
+        let mut stepped = states.clone();
+        let mut out = vec![Step::default(); states.len()];
+        let mut info = vec![StepInfo::default(); states.len()];
+        for (b, s) in stepped.chunks_mut(LANES).enumerate() {
+            let r = b * LANES..b * LANES + s.len();
+            env.step_many_info(
+                s,
+                &actions[r.start * ACT_DIM..r.end * ACT_DIM],
+                &mut out[r.clone()],
+                &mut info[r],
+            );
+        }
+        for (k, s0) in states.iter().enumerate() {
+            let mut s = s0.clone();
+            let want = env.step_info_mut(&mut s, &actions[k * ACT_DIM..(k + 1) * ACT_DIM]);
+            assert_eq!(bits(&stepped[k].dynamics), bits(&s.dynamics), "state {k}");
+            assert_eq!((stepped[k].target, stepped[k].steps), (s.target, s.steps));
+            let got = info[k];
+            assert_eq!(got.terms.map(f64::to_bits), want.terms.map(f64::to_bits));
+            assert_eq!(got.step.reward.to_bits(), want.step.reward.to_bits());
+            assert_eq!(out[k].reward.to_bits(), want.step.reward.to_bits());
+            assert_eq!(got.deviation_m.to_bits(), want.deviation_m.to_bits());
+            assert_eq!(
+                (got.event, out[k].terminated, out[k].truncated),
+                (want.event, want.step.terminated, want.step.truncated)
+            );
+        }
+    }
+
+    #[test]
+    fn lanes_step_and_observe_equal_the_scalar_ones_bit_for_bit() {
+        // The literal MDP, and one with the velocity heading and the no-progress violation.
+        lanes_equal_scalar("bench-spec/literal-ppo.toml", 6);
+        lanes_equal_scalar("bench-spec/mdp-c4.toml", 7);
+    }
+
+    fn lanes_equal_scalar(spec: &str, kinds: usize) {
+        let spec = Spec::load(Path::new(spec)).unwrap();
+        let env = DuctFlight::new(&spec);
+        assert!(env.model.lanes_apply());
+        let n = 4000;
+        let (states, actions) = cases(&env, n);
+        let mut events = std::collections::BTreeMap::new();
+        for b in 0..n / LANES {
+            let group = &states[b * LANES..(b + 1) * LANES];
+            let acts = &actions[b * LANES * ACT_DIM..(b + 1) * LANES * ACT_DIM];
+            let mut stepped = group.to_vec();
+            let mut out = [Step::default(); LANES];
+            let mut infos = Vec::new();
+            env.advance4(&mut stepped, acts, &mut out, |k, i| infos.push((k, *i)));
+            assert_eq!(infos.iter().map(|x| x.0).collect::<Vec<_>>(), [0, 1, 2, 3]);
+            let mut obs4 = [0.0f32; LANES * OBS_DIM];
+            env.observe4(group, &mut obs4);
+            for k in 0..LANES {
+                let (d, t, a, info, arc) = env.advance(&group[k], &acts[k * ACT_DIM..]);
+                let mut ring = group[k].arc_ring.clone();
+                if !ring.is_empty() {
+                    let w = ring.len();
+                    ring[(group[k].steps as usize + 1) % w] = arc;
+                }
+                assert_eq!(
+                    stepped[k]
+                        .arc_ring
+                        .iter()
+                        .map(|x| x.to_bits())
+                        .collect::<Vec<_>>(),
+                    ring.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
+                );
+                let (ls, linfo) = (&stepped[k], &infos[k].1);
+                assert_eq!(bits(&ls.dynamics), bits(&d), "group {b} lane {k}: dynamics");
+                assert_eq!(
+                    (ls.target, ls.steps, ls.prev_action.map(f32::to_bits)),
+                    (t, group[k].steps + 1, a.map(f32::to_bits))
+                );
+                assert_eq!(out[k].reward.to_bits(), info.step.reward.to_bits());
+                assert_eq!(
+                    (out[k].terminated, out[k].truncated),
+                    (info.step.terminated, info.step.truncated)
+                );
+                assert_eq!(linfo.terms.map(f64::to_bits), info.terms.map(f64::to_bits));
+                assert_eq!(linfo.step.reward.to_bits(), info.step.reward.to_bits());
+                assert_eq!(linfo.deviation_m.to_bits(), info.deviation_m.to_bits());
+                assert_eq!(
+                    (linfo.event, linfo.step.terminated, linfo.step.truncated),
+                    (info.event, info.step.terminated, info.step.truncated)
+                );
+                let kind = info.event.as_str().split(':').next().unwrap_or("");
+                let kind = if info.event == Event::Violation(Violation::Stall) {
+                    "stall"
+                } else {
+                    kind
+                };
+                *events.entry(kind).or_insert(0usize) += 1;
+                let mut o = [0.0f32; OBS_DIM];
+                env.observe(&group[k], &mut o);
+                let row = &obs4[k * OBS_DIM..(k + 1) * OBS_DIM];
+                assert_eq!(
+                    row.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
+                    o.map(f32::to_bits)
+                );
+            }
+        }
+        // The cases reach every outcome (and the stall where it is on).
+        assert_eq!(events.len(), kinds, "events {events:?}");
+    }
+}

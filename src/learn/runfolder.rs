@@ -1,0 +1,219 @@
+//! A run folder's identity (what is being written into it) and its lock (one writer at a time).
+//!
+//! - `run.id` — written when a run starts in an empty folder: the spec's content hash, the
+//!   master seed, the learner and the crate version, one `key = value` line each. Resuming,
+//!   re-running and `reproduce`'s skip compare it with what they are about to write; a
+//!   different identity is refused (exit 2, both identities named), so one folder never holds
+//!   the results of two specs, seeds or versions. `done` repeats it.
+//! - `.lock` — an OS advisory lock (`flock`, exclusive, non-blocking) held for the writer's
+//!   life and released by the OS when the process ends, however it ends: a second writer is
+//!   refused with the holder's pid; a stale lock of a dead process cannot block.
+//! - A folder that holds files but no run (no `run.id`, `done` or checkpoint state) is refused
+//!   unless the caller forces it: a run never overwrites a folder it did not make.
+
+use crate::base::error::{Error, Result};
+use crate::base::io::{write_durable, CRATE_VERSION};
+use std::fs::File;
+use std::path::{Path, PathBuf};
+
+/// The identity file of a run folder.
+pub const ID_FILE: &str = "run.id";
+/// The lock file of a run folder.
+pub const LOCK_FILE: &str = ".lock";
+
+/// What a run folder holds: spec hash, master seed, learner, crate version.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct RunId {
+    /// The spec's content hash (`none` for runs without a spec).
+    pub spec_hash: String,
+    /// The master seed.
+    pub seed: u64,
+    /// The learner: `ppo`, `sac` or `scripted`.
+    pub algo: String,
+    /// The crate version that writes it.
+    pub crate_version: String,
+}
+
+impl RunId {
+    /// The identity of a run this version writes.
+    pub fn new(spec_hash: &str, seed: u64, algo: &str) -> RunId {
+        RunId {
+            spec_hash: spec_hash.into(),
+            seed,
+            algo: algo.into(),
+            crate_version: CRATE_VERSION.into(),
+        }
+    }
+
+    /// The `run.id` text.
+    pub fn to_text(&self) -> String {
+        format!(
+            "spec_hash = {}\nseed = {}\nalgo = {}\ncrate_version = {}\n",
+            self.spec_hash, self.seed, self.algo, self.crate_version
+        )
+    }
+
+    /// One line for messages.
+    pub fn describe(&self) -> String {
+        format!(
+            "spec hash {}, seed {}, {}, ductbench {}",
+            self.spec_hash, self.seed, self.algo, self.crate_version
+        )
+    }
+
+    /// Parses [`to_text`](Self::to_text)'s format (lines in any order; all four keys needed).
+    pub fn parse(text: &str) -> Option<RunId> {
+        let get = |key: &str| {
+            text.lines().find_map(|l| {
+                let (k, v) = l.split_once('=')?;
+                (k.trim() == key).then(|| v.trim().to_string())
+            })
+        };
+        Some(RunId {
+            spec_hash: get("spec_hash")?,
+            seed: get("seed")?.parse().ok()?,
+            algo: get("algo")?,
+            crate_version: get("crate_version")?,
+        })
+    }
+
+    /// The identity recorded in `dir`, if any (`Err` when `run.id` exists but is unreadable).
+    pub fn read(dir: &Path) -> Result<Option<RunId>> {
+        let path = dir.join(ID_FILE);
+        if !path.is_file() {
+            return Ok(None);
+        }
+        let text = crate::base::io::read_to_string(&path)?;
+        RunId::parse(&text).map(Some).ok_or_else(|| Error::Parse {
+            path,
+            message: "not a run identity (expected spec_hash, seed, algo, crate_version)".into(),
+        })
+    }
+
+    /// `Ok` when `dir` records this identity or none; otherwise the refusal naming both.
+    pub fn check(&self, dir: &Path) -> Result<()> {
+        match RunId::read(dir)? {
+            Some(found) if found != *self => Err(self.mismatch(dir, &found)),
+            _ => Ok(()),
+        }
+    }
+
+    fn mismatch(&self, dir: &Path, found: &RunId) -> Error {
+        Error::Invalid {
+            path: dir.join(ID_FILE),
+            field: "run identity".into(),
+            value: found.describe(),
+            allowed: format!(
+                "this command writes {}: refusing to mix two runs in one folder (use another \
+                 folder)",
+                self.describe()
+            ),
+        }
+    }
+}
+
+/// `true` when `dir` holds a run: its identity, its `done` marker or a checkpoint state.
+pub fn holds_run(dir: &Path) -> bool {
+    dir.join(ID_FILE).is_file()
+        || dir.join("done").is_file()
+        || std::fs::read_dir(dir).is_ok_and(|rd| {
+            rd.flatten()
+                .any(|e| e.file_name().to_string_lossy().ends_with(".state"))
+        })
+}
+
+/// `true` when `dir` exists and holds anything but its lock file.
+pub fn holds_files(dir: &Path) -> bool {
+    std::fs::read_dir(dir).is_ok_and(|rd| rd.flatten().any(|e| e.file_name() != LOCK_FILE))
+}
+
+/// Checks that `dir` may receive the run `id`: empty or missing, or holding that same run
+/// (`run.id` equal), or holding other files with `force`. A run folder without `run.id` (an
+/// older ductbench's) is refused too: its identity cannot be checked.
+pub fn admit(dir: &Path, id: &RunId, force: bool) -> Result<()> {
+    if holds_run(dir) {
+        return match RunId::read(dir)? {
+            Some(found) if found == *id => Ok(()),
+            Some(found) => Err(id.mismatch(dir, &found)),
+            None => Err(Error::Invalid {
+                path: dir.to_path_buf(),
+                field: "run identity".into(),
+                value: format!("no {ID_FILE}"),
+                allowed: "this folder holds a run whose spec, seed and version were not \
+                          recorded (an older ductbench wrote it): start again in a new folder"
+                    .into(),
+            }),
+        };
+    }
+    if holds_files(dir) && !force {
+        return Err(Error::Invalid {
+            path: dir.to_path_buf(),
+            field: "--out".into(),
+            value: "a folder with other files and no run".into(),
+            allowed: "an empty or new folder, or one holding this run (pass --force to write \
+                      into it anyway)"
+                .into(),
+        });
+    }
+    Ok(())
+}
+
+/// Records `id` in `dir` (when it is not there yet).
+pub fn record(dir: &Path, id: &RunId) -> Result<()> {
+    if RunId::read(dir)?.is_none() {
+        write_durable(&dir.join(ID_FILE), id.to_text().as_bytes())?;
+    }
+    Ok(())
+}
+
+/// The exclusive lock of a run folder, held until dropped (or the process ends).
+#[derive(Debug)]
+pub struct RunLock {
+    _file: File,
+    /// The lock file.
+    pub path: PathBuf,
+}
+
+/// Creates `dir` if needed and takes its lock; a folder locked by another live process is
+/// refused (exit 2) with that process's pid.
+pub fn lock(dir: &Path) -> Result<RunLock> {
+    let path = dir.join(LOCK_FILE);
+    let werr = |source| Error::Write {
+        path: path.clone(),
+        source,
+    };
+    std::fs::create_dir_all(dir).map_err(werr)?;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .create(true)
+        .truncate(false)
+        .open(&path)
+        .map_err(werr)?;
+    if !try_lock(&file) {
+        let holder = std::fs::read_to_string(&path).unwrap_or_default();
+        return Err(Error::Usage(format!(
+            "{}: run folder in use by pid {} (another ductbench writes into it); wait for it \
+             or choose another folder",
+            dir.display(),
+            holder.trim()
+        )));
+    }
+    // The holder's pid, for the message above (the lock itself is the flock, not this text).
+    file.set_len(0).map_err(werr)?;
+    std::io::Write::write_all(&mut &file, format!("{}\n", std::process::id()).as_bytes())
+        .map_err(werr)?;
+    Ok(RunLock { _file: file, path })
+}
+
+#[cfg(target_os = "linux")]
+fn try_lock(file: &File) -> bool {
+    use std::os::unix::io::AsRawFd;
+    // SAFETY: flock on a valid, open descriptor.
+    unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) == 0 }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn try_lock(_file: &File) -> bool {
+    true
+}

@@ -1,0 +1,633 @@
+//! The SAC agent and skrl 1.4.3's gradient step (algo.md §2.2, S-1…S-6 and G-1…G-8).
+//!
+//! **Randomness** (all addressed, so a resumed run needs no stream position):
+//! * exploration noise of env `e` at timestep `t`: `(ActionSample, e, t)`, A normals;
+//! * warm-up actions (`t < random_timesteps`): `(RandomAction, e, t)`, A uniforms in [−1, 1);
+//! * replay indices of gradient step `g` (0-based, counted over the whole run):
+//!   `(ReplaySample, 0, g)`, `batch_size` draws of [`Stream::below`]`(len)`;
+//! * the reparameterisation noise of gradient step `g`: `(ActionSample, 65535, g)` (env slot
+//!   65535 is never a batch slot), `B·A` normals for the target action (G-3), then `B·A` for
+//!   the actor's action (G-5).
+//!
+//! **Networks**: actor `obs → hidden… → A` plus a log-std vector; critics
+//! `obs ‖ action → hidden… → 1`; PyTorch-default init from `(PolicyInit, id, 0)` with id 0 =
+//! actor, 1 = Q1, 2 = Q2; targets are hard copies at construction.
+//!
+//! [`Stream::below`]: crate::base::seed::Stream::below
+
+use super::replay::ReplayBuffer;
+use super::SacConfig;
+use crate::base::codec::{Reader, Writer};
+use crate::base::error::Result;
+use crate::base::seed::{stream, Component};
+use crate::env::batch::VecEnv;
+use crate::env::Env;
+use crate::learn::policy::{clamp_log_std, log_prob, sample, MeanPolicy};
+use crate::nn::{clip_grad_norm, polyak_update, Adam, Mlp, Workspace};
+
+/// Env slot of the gradient steps' reparameterisation noise streams.
+pub const GRAD_NOISE_SLOT: u32 = 65535;
+
+/// A sampled minibatch (`B` rows).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Batch {
+    /// States, `B × obs_dim`.
+    pub obs: Vec<f32>,
+    /// Actions taken, `B × A`.
+    pub actions: Vec<f32>,
+    /// Rewards.
+    pub rewards: Vec<f32>,
+    /// Next states, `B × obs_dim` (the final observation where an episode ended).
+    pub next_obs: Vec<f32>,
+    /// Terminated flags.
+    pub terminated: Vec<bool>,
+    /// Truncated flags.
+    pub truncated: Vec<bool>,
+}
+
+/// What one gradient step computed.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct GradStats {
+    /// `(mean((Q1 − y)²) + mean((Q2 − y)²)) / 2` before the critic step.
+    pub critic_loss: f64,
+    /// `mean(α·logπ − min(Q1, Q2))` with the updated critics, before the actor step.
+    pub actor_loss: f64,
+    /// `−mean(log α · (logπ + H̄))` before the entropy step (0 without `learn_entropy`).
+    pub entropy_loss: f64,
+    /// α after the entropy step.
+    pub alpha: f64,
+    /// Mean Q1(s, a) on the batch before the critic step.
+    pub q_mean: f64,
+    /// The actor/critic learning rate used by this step.
+    pub lr: f64,
+    /// The critic targets `y`.
+    pub targets: Vec<f32>,
+    /// `logπ(a_π|s)` of the actor step's actions.
+    pub logp: Vec<f64>,
+}
+
+/// What one timestep (vector env step plus its gradient steps) did.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TimestepStats {
+    /// Training episodes that ended at this step.
+    pub episodes: u64,
+    /// Sum of their undiscounted returns.
+    pub return_sum: f64,
+    /// The gradient steps' statistics (empty before `learning_starts`).
+    pub grads: Vec<GradStats>,
+}
+
+/// Magic of the learner section inside `ckpt-<k>.state`.
+const LEARNER_MAGIC: &[u8; 8] = b"DBSACLR1";
+
+/// The SAC agent: actor, log-std, twin critics and targets, optimisers, entropy coefficient
+/// and bookkeeping.
+pub struct SacLearner {
+    /// Hyperparameters.
+    pub cfg: SacConfig,
+    /// Master seed.
+    pub seed: u64,
+    /// Actor mean network.
+    pub actor: Mlp,
+    /// State-independent log-std (raw; clamped when used).
+    pub log_std: Vec<f32>,
+    /// Critic 1.
+    pub q1: Mlp,
+    /// Critic 2.
+    pub q2: Mlp,
+    /// Target of critic 1.
+    pub q1t: Mlp,
+    /// Target of critic 2.
+    pub q2t: Mlp,
+    /// log α (skrl's `log_entropy_coefficient`).
+    pub log_alpha: f32,
+    /// α (the initial value until the first entropy step, then `exp(log α)`).
+    pub alpha: f32,
+    /// Adam of the actor network; shares its step count with `adam_log_std` (one skrl
+    /// optimiser over `policy.parameters()`).
+    pub adam_actor: Adam,
+    /// Adam of the log-std.
+    pub adam_log_std: Adam,
+    /// Adam of critic 1 (with `adam_q2`, skrl's optimiser over `chain(critic_1, critic_2)`).
+    pub adam_q1: Adam,
+    /// Adam of critic 2.
+    pub adam_q2: Adam,
+    /// Adam of log α.
+    pub adam_alpha: Adam,
+    /// Gradient steps done (the schedulers' step count).
+    pub grad_steps: u64,
+    /// Timesteps (vector env steps) done.
+    pub timesteps: u64,
+    /// Running undiscounted return of each env's current episode.
+    pub ep_returns: Vec<f64>,
+    threads: usize,
+    ws_a: Workspace,
+    ws_q1: Workspace,
+    ws_q2: Workspace,
+}
+
+fn concat_rows(a: &[f32], da: usize, b: &[f32], db: usize) -> Vec<f32> {
+    let rows = a.len() / da;
+    let mut out = Vec::with_capacity(rows * (da + db));
+    for i in 0..rows {
+        out.extend_from_slice(&a[i * da..(i + 1) * da]);
+        out.extend_from_slice(&b[i * db..(i + 1) * db]);
+    }
+    out
+}
+
+/// The log-density of tanh-squashed actions as CleanRL: for pre-squash samples `u` with
+/// `a = tanh(u)`, `Σ_j [log N(u_j; μ_j, σ_j) − ln(1 − a_j² + 1e-6)]` (action scale 1, bias 0).
+pub fn squashed_log_prob(mean: &[f32], log_std: &[f64], u: &[f32], a: &[f32], out: &mut [f64]) {
+    log_prob(mean, log_std, u, out);
+    let ad = log_std.len();
+    for (o, ar) in out.iter_mut().zip(a.chunks_exact(ad)) {
+        for &x in ar {
+            let x = x as f64;
+            *o -= libm::log(1.0 - x * x + 1e-6);
+        }
+    }
+}
+
+/// A policy sample: pre-squash `u`, action `a`, `logπ(a)`.
+struct PolicySample {
+    u: Vec<f32>,
+    a: Vec<f32>,
+    logp: Vec<f64>,
+}
+
+impl SacLearner {
+    /// A fresh learner (see the module docs for the initialisation streams).
+    pub fn new(cfg: &SacConfig, obs_dim: usize, act_dim: usize, seed: u64) -> Self {
+        let hidden: Vec<usize> = cfg.hidden.iter().map(|&h| h as usize).collect();
+        let actor_sizes = [&[obs_dim][..], &hidden, &[act_dim]].concat();
+        let critic_sizes = [&[obs_dim + act_dim][..], &hidden, &[1]].concat();
+        let actor = Mlp::new(&actor_sizes, &mut stream(seed, Component::PolicyInit, 0, 0));
+        let q1 = Mlp::new(
+            &critic_sizes,
+            &mut stream(seed, Component::PolicyInit, 1, 0),
+        );
+        let q2 = Mlp::new(
+            &critic_sizes,
+            &mut stream(seed, Component::PolicyInit, 2, 0),
+        );
+        let lr = cfg.learning_rate;
+        SacLearner {
+            cfg: cfg.clone(),
+            seed,
+            adam_actor: Adam::new(actor.num_params(), lr),
+            adam_log_std: Adam::new(act_dim, lr),
+            adam_q1: Adam::new(q1.num_params(), lr),
+            adam_q2: Adam::new(q2.num_params(), lr),
+            adam_alpha: Adam::new(1, cfg.entropy_learning_rate),
+            log_std: vec![cfg.initial_log_std as f32; act_dim],
+            q1t: q1.clone(),
+            q2t: q2.clone(),
+            actor,
+            q1,
+            q2,
+            log_alpha: libm::log(cfg.initial_entropy) as f32,
+            alpha: cfg.initial_entropy as f32,
+            grad_steps: 0,
+            timesteps: 0,
+            ep_returns: vec![0.0; cfg.num_envs as usize],
+            threads: 1,
+            ws_a: Workspace::new(),
+            ws_q1: Workspace::new(),
+            ws_q2: Workspace::new(),
+        }
+    }
+
+    /// Threads of the network passes (results do not depend on it).
+    pub fn set_threads(&mut self, threads: usize) {
+        self.threads = threads.max(1);
+    }
+    /// Observation length.
+    pub fn obs_dim(&self) -> usize {
+        self.actor.input_dim()
+    }
+    /// Action length.
+    pub fn act_dim(&self) -> usize {
+        self.actor.output_dim()
+    }
+    /// The clamped log-std.
+    pub fn clamped_log_std(&self) -> Vec<f64> {
+        clamp_log_std(&self.log_std, self.cfg.log_std_bounds)
+    }
+    /// Mean policy standard deviation `mean(exp(clamped log-std))`.
+    pub fn mean_std(&self) -> f64 {
+        let ls = self.clamped_log_std();
+        ls.iter().map(|&l| libm::exp(l)).sum::<f64>() / ls.len() as f64
+    }
+    /// The current actor/critic learning rate (before the next gradient step).
+    pub fn lr(&self) -> f64 {
+        self.cfg.lr_at(self.grad_steps)
+    }
+
+    /// The deterministic mean-action policy (no scaler; `tanh` set with `tanh_squash`).
+    pub fn mean_policy(&self) -> MeanPolicy {
+        MeanPolicy {
+            actor: crate::nn::shape::Mlp::new(self.actor.sizes()),
+            params: self.actor.params().to_vec(),
+            scaler: None,
+            log_std: self.clamped_log_std(),
+            tanh: self.cfg.tanh_squash,
+        }
+    }
+
+    fn policy_sample(&self, mean: &[f32], eps: &[f32]) -> PolicySample {
+        let ls = self.clamped_log_std();
+        let mut u = vec![0.0f32; mean.len()];
+        sample(mean, &ls, eps, &mut u);
+        let rows = mean.len() / ls.len();
+        let mut logp = vec![0.0f64; rows];
+        if self.cfg.tanh_squash {
+            let a: Vec<f32> = u.iter().map(|&x| libm::tanh(x as f64) as f32).collect();
+            squashed_log_prob(mean, &ls, &u, &a, &mut logp);
+            PolicySample { u, a, logp }
+        } else {
+            log_prob(mean, &ls, &u, &mut logp);
+            PolicySample {
+                a: u.clone(),
+                u,
+                logp,
+            }
+        }
+    }
+
+    /// Actions for the batch env at timestep `t` (S-4): uniform in [−1, 1) while
+    /// `t < random_timesteps`, else a stochastic policy sample.
+    pub fn explore_actions(&self, obs: &[f32], t: u64) -> Vec<f32> {
+        let ad = self.act_dim();
+        let n = obs.len() / self.obs_dim();
+        let mut out = vec![0.0f32; n * ad];
+        if t < self.cfg.random_timesteps {
+            for (e, row) in out.chunks_exact_mut(ad).enumerate() {
+                let mut s = stream(self.seed, Component::RandomAction, e as u32, t);
+                for x in row {
+                    *x = s.range_f32(-1.0, 1.0);
+                }
+            }
+            return out;
+        }
+        let mut mean = vec![0.0f32; n * ad];
+        self.actor.infer(obs, n, &mut mean, self.threads);
+        let mut eps = vec![0.0f32; n * ad];
+        for (e, row) in eps.chunks_exact_mut(ad).enumerate() {
+            stream(self.seed, Component::ActionSample, e as u32, t).fill_normal_f32(row);
+        }
+        self.policy_sample(&mean, &eps).a
+    }
+
+    /// One timestep (S-4…S-6): act, step `venv`, record the transition, and run
+    /// `gradient_steps` gradient steps if `t ≥ learning_starts`.
+    pub fn timestep<E: Env>(
+        &mut self,
+        venv: &mut VecEnv<'_, E>,
+        replay: &mut ReplayBuffer,
+    ) -> TimestepStats {
+        let t = self.timesteps;
+        let (n, od) = (venv.len(), self.obs_dim());
+        let obs = venv.obs().to_vec();
+        let actions = self.explore_actions(&obs, t);
+        venv.step(&actions);
+        let steps = venv.steps();
+        let mut next = venv.obs().to_vec();
+        let fo = venv.final_obs();
+        let mut stats = TimestepStats::default();
+        let mut rewards = vec![0.0f32; n];
+        let mut term = vec![false; n];
+        let mut trunc = vec![false; n];
+        for (e, st) in steps.iter().enumerate() {
+            rewards[e] = st.reward as f32;
+            term[e] = st.terminated;
+            trunc[e] = st.truncated;
+            self.ep_returns[e] += st.reward;
+            if st.terminated || st.truncated {
+                next[e * od..(e + 1) * od].copy_from_slice(&fo[e * od..(e + 1) * od]);
+                stats.episodes += 1;
+                stats.return_sum += self.ep_returns[e];
+                self.ep_returns[e] = 0.0;
+            }
+        }
+        replay.add_row(&obs, &actions, &rewards, &next, &term, &trunc);
+        self.timesteps += 1;
+        if t >= self.cfg.learning_starts {
+            for _ in 0..self.cfg.gradient_steps {
+                stats.grads.push(self.gradient_step(replay));
+            }
+        }
+        stats
+    }
+
+    /// One gradient step on a batch sampled from `replay` (G-1), with the addressed noise.
+    pub fn gradient_step(&mut self, replay: &ReplayBuffer) -> GradStats {
+        let b = self.cfg.batch_size as usize;
+        let ad = self.act_dim();
+        let g = self.grad_steps;
+        let len = replay.len() as u64;
+        let mut s = stream(self.seed, Component::ReplaySample, 0, g);
+        let idx: Vec<u64> = (0..b).map(|_| s.below(len)).collect();
+        let batch = replay.gather(&idx);
+        let mut eps = vec![0.0f32; 2 * b * ad];
+        stream(self.seed, Component::ActionSample, GRAD_NOISE_SLOT, g).fill_normal_f32(&mut eps);
+        let (e1, e2) = eps.split_at(b * ad);
+        self.gradient_step_on(&batch, e1, e2)
+    }
+
+    /// The critic targets (G-3) for `batch` with target-action noise `eps_next` (`B × A`):
+    /// `y = r + γ·(min(Q1t, Q2t)(s', a') − α·logπ(a'|s'))`, and `y = r` where the target is
+    /// masked (`terminated`, or `truncated` unless `truncation_bootstrap`).
+    pub fn targets(&self, batch: &Batch, eps_next: &[f32]) -> Vec<f32> {
+        let (od, ad) = (self.obs_dim(), self.act_dim());
+        let b = batch.rewards.len();
+        let mut mean = vec![0.0f32; b * ad];
+        self.actor
+            .infer(&batch.next_obs, b, &mut mean, self.threads);
+        let ps = self.policy_sample(&mean, eps_next);
+        let x = concat_rows(&batch.next_obs, od, &ps.a, ad);
+        let (mut t1, mut t2) = (vec![0.0f32; b], vec![0.0f32; b]);
+        self.q1t.infer(&x, b, &mut t1, self.threads);
+        self.q2t.infer(&x, b, &mut t2, self.threads);
+        let alpha = self.alpha as f64;
+        (0..b)
+            .map(|i| {
+                let masked =
+                    batch.terminated[i] || (batch.truncated[i] && !self.cfg.truncation_bootstrap);
+                let r = batch.rewards[i] as f64;
+                if masked {
+                    r as f32
+                } else {
+                    let q = t1[i].min(t2[i]) as f64 - alpha * ps.logp[i];
+                    (r + self.cfg.gamma * q) as f32
+                }
+            })
+            .collect()
+    }
+
+    /// One gradient step on a given batch (G-3…G-8) with the target-action noise `eps_next`
+    /// and the actor-action noise `eps_pi` (each `B × A`).
+    pub fn gradient_step_on(
+        &mut self,
+        batch: &Batch,
+        eps_next: &[f32],
+        eps_pi: &[f32],
+    ) -> GradStats {
+        let (od, ad) = (self.obs_dim(), self.act_dim());
+        let b = batch.rewards.len();
+        let th = self.threads;
+        let lr = self.lr();
+        let inv_b = 1.0 / b as f64;
+
+        // G-3: targets.
+        let y = self.targets(batch, eps_next);
+
+        // G-4: critic update, L_Q = (mean((Q1 − y)²) + mean((Q2 − y)²)) / 2.
+        let x = concat_rows(&batch.obs, od, &batch.actions, ad);
+        let (n1, n2) = (self.q1.num_params(), self.q2.num_params());
+        let mut gc = vec![0.0f32; n1 + n2];
+        let (mut l1, mut l2, mut q_sum) = (0.0f64, 0.0f64, 0.0f64);
+        {
+            let q = self.q1.forward(&mut self.ws_q1, &x, b, th);
+            let d: Vec<f32> = q
+                .iter()
+                .zip(&y)
+                .map(|(&q, &y)| {
+                    let e = q as f64 - y as f64;
+                    l1 += e * e;
+                    q_sum += q as f64;
+                    (e * inv_b) as f32
+                })
+                .collect();
+            self.q1
+                .backward(&mut self.ws_q1, &d, &mut gc[..n1], None, th);
+        }
+        {
+            let q = self.q2.forward(&mut self.ws_q2, &x, b, th);
+            let d: Vec<f32> = q
+                .iter()
+                .zip(&y)
+                .map(|(&q, &y)| {
+                    let e = q as f64 - y as f64;
+                    l2 += e * e;
+                    (e * inv_b) as f32
+                })
+                .collect();
+            self.q2
+                .backward(&mut self.ws_q2, &d, &mut gc[n1..], None, th);
+        }
+        let critic_loss = (l1 * inv_b + l2 * inv_b) / 2.0;
+        if self.cfg.grad_norm_clip > 0.0 {
+            clip_grad_norm(&mut gc, self.cfg.grad_norm_clip as f32);
+        }
+        self.adam_q1.set_lr(lr);
+        self.adam_q2.set_lr(lr);
+        self.adam_q1.step(self.q1.params_mut(), &gc[..n1]);
+        self.adam_q2.step(self.q2.params_mut(), &gc[n1..]);
+
+        // G-5: actor update, L_π = mean(α·logπ − min(Q1, Q2)(s, a_π)), updated critics.
+        let mean = self
+            .actor
+            .forward(&mut self.ws_a, &batch.obs, b, th)
+            .to_vec();
+        let ps = self.policy_sample(&mean, eps_pi);
+        let xa = concat_rows(&batch.obs, od, &ps.a, ad);
+        let qa1 = self.q1.forward(&mut self.ws_q1, &xa, b, th).to_vec();
+        let qa2 = self.q2.forward(&mut self.ws_q2, &xa, b, th).to_vec();
+        let alpha = self.alpha as f64;
+        let mut actor_loss = 0.0f64;
+        let (mut d1, mut d2) = (vec![0.0f32; b], vec![0.0f32; b]);
+        let neg = -inv_b as f32;
+        for i in 0..b {
+            let q1_min = qa1[i] <= qa2[i];
+            let qmin = if q1_min { qa1[i] } else { qa2[i] };
+            actor_loss += alpha * ps.logp[i] - qmin as f64;
+            if q1_min {
+                d1[i] = neg;
+            } else {
+                d2[i] = neg;
+            }
+        }
+        actor_loss *= inv_b;
+        let mut scratch = vec![0.0f32; n1.max(n2)];
+        let mut dx1 = vec![0.0f32; b * (od + ad)];
+        let mut dx2 = vec![0.0f32; b * (od + ad)];
+        self.q1
+            .backward(&mut self.ws_q1, &d1, &mut scratch[..n1], Some(&mut dx1), th);
+        self.q2
+            .backward(&mut self.ws_q2, &d2, &mut scratch[..n2], Some(&mut dx2), th);
+        let ls = self.clamped_log_std();
+        let sd: Vec<f64> = ls.iter().map(|&l| libm::exp(l) as f32 as f64).collect();
+        let mut dmean = vec![0.0f32; b * ad];
+        // ∂L/∂log σ_j: −α from the α·logπ term (closed form of the reparameterised Gaussian
+        // log-density, −1 per row and dimension, times α/B, summed over rows), plus the
+        // action path.
+        let mut dls = vec![-alpha; ad];
+        for i in 0..b {
+            for j in 0..ad {
+                let k = i * ad + j;
+                let da = (dx1[i * (od + ad) + od + j] + dx2[i * (od + ad) + od + j]) as f64;
+                let du = if self.cfg.tanh_squash {
+                    let a = ps.a[k] as f64;
+                    let s = 1.0 - a * a;
+                    da * s + alpha * inv_b * 2.0 * a * s / (s + 1e-6)
+                } else {
+                    da
+                };
+                dmean[k] = du as f32;
+                dls[j] += du * sd[j] * eps_pi[k] as f64;
+            }
+        }
+        let _ = &ps.u;
+        let [lo, hi] = self.cfg.log_std_bounds;
+        let na = self.actor.num_params();
+        let mut gp = vec![0.0f32; na + ad];
+        self.actor
+            .backward(&mut self.ws_a, &dmean, &mut gp[..na], None, th);
+        for j in 0..ad {
+            let raw = self.log_std[j] as f64;
+            gp[na + j] = if raw >= lo && raw <= hi {
+                dls[j] as f32
+            } else {
+                0.0
+            };
+        }
+        if self.cfg.grad_norm_clip > 0.0 {
+            clip_grad_norm(&mut gp, self.cfg.grad_norm_clip as f32);
+        }
+        self.adam_actor.set_lr(lr);
+        self.adam_log_std.set_lr(lr);
+        self.adam_actor.step(self.actor.params_mut(), &gp[..na]);
+        self.adam_log_std.step(&mut self.log_std, &gp[na..]);
+
+        // G-6: entropy, L_α = −mean(log α · (logπ + H̄)), reusing G-5's logπ.
+        let mut entropy_loss = 0.0;
+        if self.cfg.learn_entropy {
+            let h = self.cfg.target_entropy;
+            let m = ps.logp.iter().map(|&l| l + h).sum::<f64>() * inv_b;
+            entropy_loss = -(self.log_alpha as f64) * m;
+            let mut la = [self.log_alpha];
+            self.adam_alpha.step(&mut la, &[(-m) as f32]);
+            self.log_alpha = la[0];
+            self.alpha = libm::expf(self.log_alpha);
+        }
+
+        // G-7: polyak, θt ← θt·(1 − τ) + τ·θ.
+        let tau = self.cfg.polyak as f32;
+        polyak_update(self.q1t.params_mut(), self.q1.params(), tau);
+        polyak_update(self.q2t.params_mut(), self.q2.params(), tau);
+
+        // G-8: schedulers (the rate is a function of the step count).
+        self.grad_steps += 1;
+        GradStats {
+            critic_loss,
+            actor_loss,
+            entropy_loss,
+            alpha: self.alpha as f64,
+            q_mean: q_sum * inv_b,
+            lr,
+            targets: y,
+            logp: ps.logp,
+        }
+    }
+
+    pub(crate) fn put(&self, w: &mut Writer) {
+        w.magic(LEARNER_MAGIC);
+        w.str(&serde_json::to_string(&self.cfg).expect("config serialises"));
+        w.u64(self.seed);
+        w.u64s(
+            &self
+                .actor
+                .sizes()
+                .iter()
+                .map(|&s| s as u64)
+                .collect::<Vec<_>>(),
+        );
+        for net in [&self.actor, &self.q1, &self.q2, &self.q1t, &self.q2t] {
+            w.f32s(net.params());
+        }
+        w.f32s(&self.log_std);
+        for a in [
+            &self.adam_actor,
+            &self.adam_log_std,
+            &self.adam_q1,
+            &self.adam_q2,
+            &self.adam_alpha,
+        ] {
+            w.f32s(a.m());
+            w.f32s(a.v());
+            w.u64(a.t());
+        }
+        w.f32s(&[self.log_alpha, self.alpha]);
+        w.u64(self.grad_steps);
+        w.u64(self.timesteps);
+        w.f64s(&self.ep_returns);
+    }
+
+    /// Restores what `put` wrote into a learner built with the same config, dims and seed
+    /// (checked).
+    pub(crate) fn get(&mut self, r: &mut Reader) -> Result<()> {
+        let mut magic = [0u8; 8];
+        for m in magic.iter_mut() {
+            *m = r.u8()?;
+        }
+        if &magic != LEARNER_MAGIC {
+            return Err(r.err("bad SAC learner section"));
+        }
+        if r.string()? != serde_json::to_string(&self.cfg).expect("config serialises") {
+            return Err(r.err("checkpoint was written with a different [sac] config"));
+        }
+        if r.u64()? != self.seed {
+            return Err(r.err("checkpoint was written with a different seed"));
+        }
+        let sizes: Vec<usize> = r.u64s()?.into_iter().map(|s| s as usize).collect();
+        if sizes != self.actor.sizes() {
+            return Err(r.err("checkpoint network sizes differ"));
+        }
+        for net in [
+            &mut self.actor,
+            &mut self.q1,
+            &mut self.q2,
+            &mut self.q1t,
+            &mut self.q2t,
+        ] {
+            let p = r.f32s()?;
+            if p.len() != net.num_params() {
+                return Err(r.err("parameter count differs"));
+            }
+            net.params_mut().copy_from_slice(&p);
+        }
+        let ls = r.f32s()?;
+        if ls.len() != self.log_std.len() {
+            return Err(r.err("log-std length differs"));
+        }
+        self.log_std = ls;
+        for a in [
+            &mut self.adam_actor,
+            &mut self.adam_log_std,
+            &mut self.adam_q1,
+            &mut self.adam_q2,
+            &mut self.adam_alpha,
+        ] {
+            let (m, v, t) = (r.f32s()?, r.f32s()?, r.u64()?);
+            if m.len() != a.len() || v.len() != a.len() {
+                return Err(r.err("optimiser state length differs"));
+            }
+            let (b1, b2, eps) = a.hyper();
+            *a = Adam::from_state(a.lr(), b1, b2, eps, t, m, v).expect("lengths checked");
+        }
+        let la = r.f32s()?;
+        if la.len() != 2 {
+            return Err(r.err("bad entropy coefficient"));
+        }
+        (self.log_alpha, self.alpha) = (la[0], la[1]);
+        self.grad_steps = r.u64()?;
+        self.timesteps = r.u64()?;
+        let er = r.f64s()?;
+        if er.len() != self.ep_returns.len() {
+            return Err(r.err("env count differs"));
+        }
+        self.ep_returns = er;
+        Ok(())
+    }
+}
