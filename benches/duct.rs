@@ -4,7 +4,7 @@
 use criterion::{criterion_group, criterion_main, Criterion};
 use ductbench::base::math::{Quat, Vec3};
 use ductbench::base::seed::{stream, Component};
-use ductbench::env::CollisionMode;
+use ductbench::sim::collision::CollisionMode;
 use ductbench::sim::collision::DroneShape;
 use ductbench::sim::duct::{Duct, DuctSpec};
 use std::hint::black_box;

@@ -16,7 +16,7 @@ const N: usize = 4096;
 
 fn bench(c: &mut Criterion) {
     let spec = Spec::load(std::path::Path::new("bench-spec/paper-ppo.toml")).expect("spec");
-    let env = DuctFlight::new(&spec);
+    let env = DuctFlight::new(&spec.flight());
     let mut rng = stream(1, Component::RandomAction, 0, 0);
     let pool: Vec<f32> = (0..N * 4 * 8).map(|_| rng.range_f32(-1.0, 1.0)).collect();
     let mut g = c.benchmark_group("batch_env_4096_random_actions");

@@ -2,7 +2,7 @@
 
 use ductbench::base::math::{Quat, Vec3};
 use ductbench::base::seed::{stream, Component, Stream};
-use ductbench::env::CollisionMode;
+use ductbench::sim::collision::CollisionMode;
 use ductbench::sim::collision::DroneShape;
 use ductbench::sim::duct::{segment_distance, Duct, DuctRecord, DuctSpec, Location, TurnAxis};
 use proptest::prelude::*;

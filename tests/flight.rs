@@ -10,7 +10,7 @@ use std::path::Path;
 
 fn env_with(extra: &str) -> DuctFlight {
     let spec = Spec::from_toml(&format!("name = \"t\"\n{extra}"), Path::new("t.toml")).unwrap();
-    DuctFlight::new(&spec)
+    DuctFlight::new(&spec.flight())
 }
 
 /// Exact hover: g = 9.8 matches ω_hover, so a = 0 holds altitude.

@@ -42,7 +42,7 @@ fn an_override_changes_the_field_and_the_hash_and_the_file_value_keeps_it() {
     .unwrap();
     assert_eq!(o.env.episode_steps, 1400, "the later override wins");
     assert_eq!(o.env.target_speed_m_s, 1.5);
-    assert_eq!(o.env.heading, ductbench::env::Heading::Velocity);
+    assert_eq!(o.env.heading, ductbench::flight::spec::Heading::Velocity);
     assert_eq!(o.ppo.checkpoints, vec![1, 2]);
     assert_ne!(o.hash(), plain.hash());
     // The same spec written out in full hashes the same.

@@ -14,7 +14,7 @@ fn scripted_pilot_finishes_95_percent_of_100_eval_ducts_without_collision() {
     )
     .unwrap();
     spec.eval.episodes = 100;
-    let env = DuctFlight::new(&spec);
+    let env = DuctFlight::new(&spec.flight());
     let pilot = Pilot::new(&env);
     let (m, res) = evaluate(&env, &pilot, 20250822);
     let clean = res.iter().filter(|r| r.finished && !r.crashed()).count();

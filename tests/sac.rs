@@ -276,7 +276,7 @@ fn run_ci(
     resume: bool,
     stop: Option<u32>,
 ) -> ductbench::learn::sac::train::SacTrainSummary {
-    let env = DuctFlight::new(spec);
+    let env = DuctFlight::new(&spec.flight());
     let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, 3);
     let opts = TrainOptions {
         threads,
@@ -358,7 +358,7 @@ fn ci_sac_runs_threads_and_resume_give_identical_bytes() {
     // A complete run resumes as a no-op; a directory with a run is refused without --resume.
     let s = run_ci(&spec, d.path(), 1, true, None);
     assert_eq!((s.timesteps_run, s.complete), (0, true));
-    let env = DuctFlight::new(&spec);
+    let env = DuctFlight::new(&spec.flight());
     let err = train_sac(
         &env,
         cfg,
@@ -465,7 +465,7 @@ fn train_spec() {
     let spec = Spec::load(Path::new(&std::env::var("SAC_SPEC").expect("SAC_SPEC"))).unwrap();
     let out = std::env::var("SAC_OUT").expect("SAC_OUT");
     let seed: u64 = std::env::var("SAC_SEED").map_or(1, |s| s.parse().unwrap());
-    let env = DuctFlight::new(&spec);
+    let env = DuctFlight::new(&spec.flight());
     let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, seed);
     let opts = TrainOptions {
         threads: 2,
@@ -493,7 +493,7 @@ fn resume_refuses_a_state_with_other_train_columns() {
     let spec = ci_spec();
     let k = spec.sac.checkpoints[1];
     let d = tempfile::tempdir().unwrap();
-    let env = DuctFlight::new(&spec);
+    let env = DuctFlight::new(&spec.flight());
     let opts = TrainOptions {
         stop_after_update: Some(k as u32 + 1),
         spec_hash: spec.hash(),

@@ -106,7 +106,7 @@ impl Duct {
     #[pyo3(signature = (spec, sets = Vec::new()))]
     fn new(spec: &str, sets: Vec<String>) -> PyResult<Self> {
         let s = load_spec(spec, &sets)?;
-        let env = DuctFlight::new(&s);
+        let env = DuctFlight::new(&s.flight());
         let pilot = Pilot::new(&env);
         Ok(Duct {
             spec_path: PathBuf::from(spec),
@@ -323,7 +323,7 @@ impl DuctBatch {
         }
         check_threads(threads)?;
         let s = load_spec(spec, &sets)?;
-        let env = Arc::new(DuctFlight::new(&s));
+        let env = Arc::new(DuctFlight::new(&s.flight()));
         // SAFETY: `env` is kept in the same struct and never replaced; `venv`, declared before
         // it, is dropped before it, so the reference never outlives the allocation (an `Arc`'s
         // contents do not move when the struct does).

@@ -125,7 +125,7 @@ fn bench_env(
         )));
     }
     let spec = Spec::load(spec)?;
-    let env = DuctFlight::new(&spec);
+    let env = DuctFlight::new(&spec.flight());
     let mut rng = stream(1, Component::RandomAction, 0, 0);
     let pool: Vec<f32> = (0..n * 4 * 16).map(|_| rng.range_f32(-1.0, 1.0)).collect();
     let actions = |k: usize| &pool[(k % 16) * n * 4..(k % 16 + 1) * n * 4];
@@ -281,7 +281,7 @@ fn bench_ppo(
     spec.ppo.updates = updates.max(1);
     spec.ppo.checkpoints = vec![spec.ppo.updates];
     spec.validate_at(std::path::Path::new("<bench ppo>"))?;
-    let env = DuctFlight::new(&spec);
+    let env = DuctFlight::new(&spec.flight());
     let cfg = &spec.ppo;
     let mut learner =
         crate::learn::ppo::PpoLearner::new(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM, 1);

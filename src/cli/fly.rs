@@ -71,7 +71,7 @@ pub fn run(a: FlyArgs) -> Result<()> {
 
 /// Resolves `--policy`: `scripted` or a saved policy file.
 pub fn load_policy(name: &str, spec: &Spec) -> Result<Box<dyn Policy>> {
-    let env = DuctFlight::new(spec);
+    let env = DuctFlight::new(&spec.flight());
     if name == "scripted" {
         return Ok(Box::new(Pilot::new(&env)));
     }
@@ -107,7 +107,7 @@ pub fn fly_to_dir(
     out: &Path,
     label: &str,
 ) -> Result<()> {
-    let env = DuctFlight::new(spec);
+    let env = DuctFlight::new(&spec.flight());
     let hash = spec.hash();
     let mut rows: Vec<TrajRow> = Vec::new();
     let results = fly(&env, policy, seed, episodes, Some(&mut rows));

@@ -155,7 +155,7 @@ pub fn train_spec(
     progress: bool,
     force: bool,
 ) -> Result<()> {
-    let env = DuctFlight::new(spec);
+    let env = DuctFlight::new(&spec.flight());
     let mut opts = TrainOptions::new(out);
     opts.threads = threads;
     opts.resume = resume;

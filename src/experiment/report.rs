@@ -584,7 +584,7 @@ pub fn best_trajectory_svg(
     title: &str,
 ) -> Result<String> {
     let policy = crate::cli::fly::load_policy_file(&dir.join(format!("ckpt-{ck}.policy")))?;
-    let env = crate::flight::DuctFlight::new(spec);
+    let env = crate::flight::DuctFlight::new(&spec.flight());
     let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
     let mut rows = Vec::new();
     let res = crate::experiment::eval::fly(&env, policy.as_ref(), seed, &eps, Some(&mut rows));

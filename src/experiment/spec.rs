@@ -8,8 +8,7 @@
 
 use crate::base::error::{Error, Result};
 use crate::base::validate::Validator;
-use crate::env::{EnvSpec, RewardWeights};
-use crate::experiment::eval::EvalSpec;
+use crate::flight::spec::{EnvSpec, EvalSpec, FlightSpec, RewardWeights};
 use crate::learn::ppo::PpoConfig;
 use crate::learn::sac::SacConfig;
 use crate::sim::duct::DuctSpec;
@@ -69,6 +68,19 @@ pub struct Spec {
 }
 
 impl Spec {
+    /// The sections the flight task reads, with this spec's hash.
+    pub fn flight(&self) -> FlightSpec {
+        FlightSpec {
+            duct: self.duct.clone(),
+            vehicle: self.vehicle.clone(),
+            dynamics: self.dynamics.clone(),
+            env: self.env.clone(),
+            reward: self.reward.clone(),
+            eval: self.eval.clone(),
+            spec_hash: self.hash(),
+        }
+    }
+
     /// Reads, parses and validates a spec file. Errors name the file and field (exit code 2).
     pub fn load(path: &Path) -> Result<Spec> {
         let text = crate::base::io::read_to_string(path)?;

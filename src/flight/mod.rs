@@ -11,13 +11,18 @@
 //! rotating body vectors into the world frame), `v^B` (3, body-frame velocity × `vel_obs_scale`,
 //! clipped), `ω^B` (3, body rates × `ang_obs_scale`, clipped), `a_{t−1}` (4).
 
+mod lanes;
 pub mod pilot;
+pub mod spec;
+
+pub use spec::{FlightSpec, NUM_TERMS, TERM_NAMES};
 
 use crate::base::lanes::{F4, LANES, V3};
 use crate::base::math::{Quat, Vec3};
 use crate::base::seed::Component;
-use crate::env::{CollisionMode, Env, EpisodeKey, Heading, Step, HEADING_MIN_SPEED_M_S};
-use crate::experiment::spec::Spec;
+use crate::env::{Env, EpisodeKey, Step};
+use crate::flight::spec::{Heading, HEADING_MIN_SPEED_M_S};
+use crate::sim::collision::CollisionMode;
 use crate::sim::collision::DroneShape;
 use crate::sim::duct::{Duct, Probe};
 use crate::sim::dynamics::{Model, State as DynState, State4, WallPlane};
@@ -28,21 +33,6 @@ use std::sync::{Arc, OnceLock};
 pub const OBS_DIM: usize = 20;
 /// Action length (one per rotor).
 pub const ACT_DIM: usize = 4;
-/// Number of reward terms.
-pub const NUM_TERMS: usize = 9;
-/// Reward term names, in the order of [`Terms`] and of the CSV columns.
-pub const TERM_NAMES: [&str; NUM_TERMS] = [
-    "progress",
-    "deviation",
-    "velocity",
-    "orientation",
-    "angular",
-    "smoothness",
-    "waypoint",
-    "finish",
-    "crash",
-];
-
 /// Why an episode ended (or what happened this step).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Event {
@@ -194,7 +184,7 @@ pub struct StepInfo {
 /// The duct-flight environment of a spec. Immutable; `Sync`.
 #[derive(Clone, Debug)]
 pub struct DuctFlight {
-    spec: Spec,
+    spec: FlightSpec,
     model: Model,
     shape: DroneShape,
     weights: [f64; NUM_TERMS],
@@ -217,7 +207,7 @@ pub struct DuctFlight {
 
 impl DuctFlight {
     /// The env of a validated spec.
-    pub fn new(spec: &Spec) -> Self {
+    pub fn new(spec: &FlightSpec) -> Self {
         DuctFlight {
             spec: spec.clone(),
             model: Model::new(&spec.vehicle, &spec.dynamics),
@@ -243,7 +233,7 @@ impl DuctFlight {
     }
 
     /// The spec.
-    pub fn spec(&self) -> &Spec {
+    pub fn spec(&self) -> &FlightSpec {
         &self.spec
     }
 
@@ -417,105 +407,6 @@ impl DuctFlight {
         (d1, target, a, info, probe.closest.arc_m)
     }
 
-    /// [`advance`](Self::advance) of four states at once, in place (`actions` is
-    /// `[4 × ACT_DIM]`): the vehicle, the geometry of the reward and the terms in SIMD lanes;
-    /// each state's update, its `out` entry and the breakdown passed to `info(k, ..)` equal
-    /// `advance` of that state bit for bit. Only where `model.lanes_apply()`.
-    #[inline(always)]
-    fn advance4(
-        &self,
-        st: &mut [FlightState],
-        actions: &[f32],
-        out: &mut [Step],
-        mut info: impl FnMut(usize, &StepInfo),
-    ) {
-        let a = clip_actions4(actions);
-        let cmd = a.map(|ak| ak.map(|x| self.model.rpm_of_clipped(x)));
-        let (seg_i, seg_dir, wp) = {
-            let ducts: [&Arc<Duct>; LANES] = std::array::from_fn(|k| self.duct(&st[k]));
-            let seg_i: [usize; LANES] =
-                std::array::from_fn(|k| (st[k].target as usize).min(ducts[k].num_segments() - 1));
-            let seg_dir = V3::gather(std::array::from_fn(|k| ducts[k].direction(seg_i[k])));
-            let wp = V3::gather(std::array::from_fn(|k| ducts[k].waypoint(seg_i[k])));
-            (seg_i, seg_dir, wp)
-        };
-        let d0 = State4::gather(std::array::from_fn(|k| &st[k].dynamics));
-        let mut d1 = d0;
-        self.model.step4(&mut d1, &cmd);
-        let env = &self.spec.env;
-        let w = &self.weights;
-        let sp = F4::splat;
-        let zero = sp(0.0);
-
-        let to_wp0 = wp - d0.p;
-        let dist0 = to_wp0.norm();
-        let dir0 = V3::select(dist0.gt(zero), to_wp0.scale(sp(1.0) / dist0), V3::default());
-        let to_wp = wp - d1.p;
-        let up = d1.q.body_z();
-        let fwd = d1.q.body_x();
-        let (horiz, h_min) = if self.heading_velocity {
-            let h = V3 {
-                x: d1.v.x,
-                y: d1.v.y,
-                z: zero,
-            };
-            (h, sp(HEADING_MIN_SPEED_M_S))
-        } else {
-            let h = V3 {
-                x: to_wp.x,
-                y: to_wp.y,
-                z: zero,
-            };
-            (h, zero)
-        };
-        let hn = horiz.norm();
-        let d_h = V3::select(hn.gt(h_min), horiz.scale(sp(1.0) / hn), V3::default());
-        let v_err = d1.v - seg_dir * env.target_speed_m_s;
-        let v_exp = (sp(-env.beta_v) * v_err.norm()).exp();
-        let r0 = sp(w[0]) * (d1.p - d0.p).dot(dir0);
-        let r3 = sp(w[3]) * (sp(env.alpha_yaw) * fwd.dot(d_h) + sp(env.alpha_level) * up.z)
-            / sp(env.alpha_yaw + env.alpha_level);
-        let r4 = sp(-w[4]) * d1.w.norm2();
-        let wp2 = to_wp.norm2();
-        // `DynState::is_finite` per lane: the rotor speeds (the commands) and the rest.
-        let inf = sp(f64::INFINITY);
-        let fin = (0..ACT_DIM).fold(d1.finite(), |m, i| {
-            m.and(F4::from_fn(|k| cmd[k][i]).abs().lt(inf))
-        });
-        for (k, (s, o)) in st.iter_mut().zip(out.iter_mut()).enumerate().take(LANES) {
-            let before = s.before();
-            // The duct through its own field, so the state's other fields can be written.
-            let duct: &Duct = s.duct.duct.get_or_init(|| Arc::new(self.duct_for(&s.key)));
-            // The position from the lanes, not read back from the state just written (a
-            // load spanning two fresh stores stalls).
-            let probe = duct.probe_near(d1.p.lane(k), seg_i[k]);
-            s.dynamics = d1.lane(k, cmd[k]);
-            let dk = &s.dynamics;
-            let mut r = [0.0; NUM_TERMS];
-            r[0] = r0.0[k];
-            r[2] = w[2] * v_exp.0[k];
-            r[3] = r3.0[k];
-            r[4] = r4.0[k];
-            let (target, inf) = self.conclude(
-                before,
-                duct,
-                &a[k],
-                dk,
-                fin.get(k),
-                &probe,
-                r,
-                wp2.0[k],
-                up.z.0[k],
-            );
-            s.target = target;
-            s.steps += 1;
-            s.prev_action = a[k];
-            s.record_arc(probe.closest.arc_m);
-            *o = inf.step;
-            info(k, &inf);
-        }
-    }
-
     /// The rest of a step after the vehicle moved: the terms that need the probe or the
     /// actions (`r[1]`, `r[5]`), violation, collision, waypoint pass, finish and time limit.
     /// `r` holds terms 0, 2, 3, 4; `finite` is `d1.is_finite()`; `to_wp2` = ‖target − p‖², `up_z`
@@ -617,14 +508,6 @@ fn clip_value(v: f32) -> f32 {
 #[inline(always)]
 fn clip_action(action: &[f32]) -> [f32; ACT_DIM] {
     [0, 1, 2, 3].map(|i| clip_value(action[i]))
-}
-
-/// [`clip_action`] of four actions (`actions` is `[4 × ACT_DIM]`), all sixteen values at once.
-#[inline(always)]
-fn clip_actions4(actions: &[f32]) -> [[f32; ACT_DIM]; LANES] {
-    let x: &[f32; LANES * ACT_DIM] = actions[..LANES * ACT_DIM].try_into().expect("four actions");
-    let c = x.map(clip_value);
-    std::array::from_fn(|k| std::array::from_fn(|i| c[k * ACT_DIM + i]))
 }
 
 /// The observation row from the scaled relative position, the body-frame unit vector to the
@@ -833,80 +716,6 @@ impl Env for DuctFlight {
 }
 
 impl DuctFlight {
-    /// [`Env::observe`] of four states into `obs` (`[4 × OBS_DIM]`), the geometry in SIMD
-    /// lanes; each row equals `observe` of its state bit for bit.
-    fn observe4(&self, st: &[FlightState], obs: &mut [f32]) {
-        let env = &self.spec.env;
-        let tp = V3::gather(std::array::from_fn(|k| self.target_point(&st[k])));
-        let d = State4::gather(std::array::from_fn(|k| &st[k].dynamics));
-        let rel = tp - d.p;
-        let n = rel.norm();
-        let zero = F4::splat(0.0);
-        let unit = V3::select(n.gt(zero), rel.scale(F4::splat(1.0) / n), V3::default());
-        let rel_b = d.q.inverse_rotate(unit);
-        let v_b = d.q.inverse_rotate(d.v);
-        let (ps, vs, ws) = (env.pos_obs_scale, env.vel_obs_scale, env.ang_obs_scale);
-        let (rel, v_b, w) = (rel * ps, v_b * vs, d.w * ws);
-        // `obs_row`'s values as columns: `clip1` is `clamp` (−1 > x ? −1 : x, then
-        // 1 < x ? 1 : x; NaN stays NaN), then `as f32` in `rows16`.
-        let (lo, hi) = (F4::splat(-1.0), F4::splat(1.0));
-        let c = |x: F4| hi.fmin(lo.fmax(x));
-        let cols = [
-            c(rel.x),
-            c(rel.y),
-            c(rel.z),
-            rel_b.x,
-            rel_b.y,
-            rel_b.z,
-            d.q.w,
-            d.q.x,
-            d.q.y,
-            d.q.z,
-            c(v_b.x),
-            c(v_b.y),
-            c(v_b.z),
-            c(w.x),
-            c(w.y),
-            c(w.z),
-        ];
-        let fin = crate::base::lanes::rows16(&cols, obs, OBS_DIM);
-        for (k, s) in st.iter().enumerate() {
-            let row = &mut obs[k * OBS_DIM..(k + 1) * OBS_DIM];
-            row[16..].copy_from_slice(&s.prev_action);
-            if fin & (1 << k) == 0 || !s.prev_action.iter().all(|x| x.is_finite()) {
-                // `write_obs`: non-finite values as 0.
-                row.iter_mut()
-                    .for_each(|x| *x = if x.is_finite() { *x } else { 0.0 });
-            }
-        }
-    }
-
-    /// [`Env::step_many`] that also reports each state's breakdown into `info` (same length
-    /// as `states`): the same states and `out` as `step_many` (the SIMD lanes for a block of
-    /// four where the dynamics allow), and `info[k]` equal to what
-    /// [`step_info_mut`](Self::step_info_mut) returns for state `k`, bit for bit.
-    pub fn step_many_info(
-        &self,
-        states: &mut [FlightState],
-        actions: &[f32],
-        out: &mut [Step],
-        info: &mut [StepInfo],
-    ) {
-        if states.len() == LANES && self.model.lanes_apply() {
-            self.advance4(states, actions, out, |k, i| info[k] = *i);
-            return;
-        }
-        for (k, ((s, o), inf)) in states
-            .iter_mut()
-            .zip(out.iter_mut())
-            .zip(info.iter_mut())
-            .enumerate()
-        {
-            *inf = self.step_info_mut(s, &actions[k * ACT_DIM..(k + 1) * ACT_DIM]);
-            *o = inf.step;
-        }
-    }
-
     /// Control step length, s.
     pub fn dt(&self) -> f64 {
         self.dt
@@ -978,174 +787,4 @@ pub fn quiet_duct_failures() {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::base::seed::stream;
-    use std::path::Path;
-
-    fn bits(d: &DynState) -> Vec<u64> {
-        let mut v: Vec<f64> = [d.p, d.v, d.w].iter().flat_map(|x| x.to_array()).collect();
-        v.extend(d.q.to_array());
-        v.extend(d.rpm);
-        v.iter().map(|x| x.to_bits()).collect()
-    }
-
-    /// States around the duct: moving, spinning fast (the `sincos` side of the exponential
-    /// map) and slowly (its series), tilted, off the centerline, at every target, near the
-    /// time limit, some non-finite; actions in and out of range and NaN.
-    fn cases(env: &DuctFlight, n: usize) -> (Vec<FlightState>, Vec<f32>) {
-        let mut rng = stream(5, Component::RandomAction, 1, 2);
-        let mut u = |lo: f32, hi: f32| rng.range_f32(lo, hi) as f64;
-        let mut states = Vec::new();
-        let mut actions = Vec::new();
-        for i in 0..n {
-            let mut s = env.reset(&EpisodeKey::train(3, (i % 64) as u32, (i / 64) as u64));
-            let duct = env.duct(&s).clone();
-            let seg = i % (duct.num_segments() + 1);
-            s.target = seg as u32;
-            let (start, dir, _, _) = duct.frame(seg.min(duct.num_segments() - 1));
-            let spin = if i % 3 == 0 { 60.0 } else { 4.0 };
-            let d = &mut s.dynamics;
-            d.p = start + dir * u(0.0, 2.0) + Vec3::new(u(-0.3, 0.3), u(-0.3, 0.3), u(-0.3, 0.3));
-            d.v = Vec3::new(u(-2.0, 2.0), u(-2.0, 2.0), u(-2.0, 2.0));
-            d.w = Vec3::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)) * spin;
-            d.q = Quat::new(u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0), u(-1.0, 1.0)).normalize();
-            if i % 5 == 0 {
-                d.q = Quat::IDENTITY;
-            }
-            if i % 97 == 13 {
-                d.v.x = f64::NAN;
-            }
-            if i % 89 == 7 {
-                d.p.y = f64::INFINITY;
-            }
-            s.steps = if i % 7 == 0 { 1999 } else { (i % 120) as u32 };
-            // A no-progress ring with arbitrary history (some of it ahead of the drone).
-            for x in s.arc_ring.iter_mut() {
-                *x = u(-1.0, 4.0);
-            }
-            s.prev_action = [0, 1, 2, 3].map(|_| u(-1.0, 1.0) as f32);
-            states.push(s);
-            for k in 0..ACT_DIM {
-                actions.push(match (i + k) % 11 {
-                    0 => f32::NAN,
-                    1 => 3.0,
-                    _ => u(-1.2, 1.2) as f32,
-                });
-            }
-        }
-        (states, actions)
-    }
-
-    #[test]
-    fn step_many_info_equals_step_info_mut_bit_for_bit() {
-        let spec = Spec::load(Path::new("bench-spec/mdp-c4.toml")).unwrap();
-        let env = DuctFlight::new(&spec);
-        let (states, actions) = cases(&env, 403);
-        // Blocks of four (the lanes) and a short last block (one by one).
-        let mut stepped = states.clone();
-        let mut out = vec![Step::default(); states.len()];
-        let mut info = vec![StepInfo::default(); states.len()];
-        for (b, s) in stepped.chunks_mut(LANES).enumerate() {
-            let r = b * LANES..b * LANES + s.len();
-            env.step_many_info(
-                s,
-                &actions[r.start * ACT_DIM..r.end * ACT_DIM],
-                &mut out[r.clone()],
-                &mut info[r],
-            );
-        }
-        for (k, s0) in states.iter().enumerate() {
-            let mut s = s0.clone();
-            let want = env.step_info_mut(&mut s, &actions[k * ACT_DIM..(k + 1) * ACT_DIM]);
-            assert_eq!(bits(&stepped[k].dynamics), bits(&s.dynamics), "state {k}");
-            assert_eq!((stepped[k].target, stepped[k].steps), (s.target, s.steps));
-            let got = info[k];
-            assert_eq!(got.terms.map(f64::to_bits), want.terms.map(f64::to_bits));
-            assert_eq!(got.step.reward.to_bits(), want.step.reward.to_bits());
-            assert_eq!(out[k].reward.to_bits(), want.step.reward.to_bits());
-            assert_eq!(got.deviation_m.to_bits(), want.deviation_m.to_bits());
-            assert_eq!(
-                (got.event, out[k].terminated, out[k].truncated),
-                (want.event, want.step.terminated, want.step.truncated)
-            );
-        }
-    }
-
-    #[test]
-    fn lanes_step_and_observe_equal_the_scalar_ones_bit_for_bit() {
-        // The literal MDP, and one with the velocity heading and the no-progress violation.
-        lanes_equal_scalar("bench-spec/literal-ppo.toml", 6);
-        lanes_equal_scalar("bench-spec/mdp-c4.toml", 7);
-    }
-
-    fn lanes_equal_scalar(spec: &str, kinds: usize) {
-        let spec = Spec::load(Path::new(spec)).unwrap();
-        let env = DuctFlight::new(&spec);
-        assert!(env.model.lanes_apply());
-        let n = 4000;
-        let (states, actions) = cases(&env, n);
-        let mut events = std::collections::BTreeMap::new();
-        for b in 0..n / LANES {
-            let group = &states[b * LANES..(b + 1) * LANES];
-            let acts = &actions[b * LANES * ACT_DIM..(b + 1) * LANES * ACT_DIM];
-            let mut stepped = group.to_vec();
-            let mut out = [Step::default(); LANES];
-            let mut infos = Vec::new();
-            env.advance4(&mut stepped, acts, &mut out, |k, i| infos.push((k, *i)));
-            assert_eq!(infos.iter().map(|x| x.0).collect::<Vec<_>>(), [0, 1, 2, 3]);
-            let mut obs4 = [0.0f32; LANES * OBS_DIM];
-            env.observe4(group, &mut obs4);
-            for k in 0..LANES {
-                let (d, t, a, info, arc) = env.advance(&group[k], &acts[k * ACT_DIM..]);
-                let mut ring = group[k].arc_ring.clone();
-                if !ring.is_empty() {
-                    let w = ring.len();
-                    ring[(group[k].steps as usize + 1) % w] = arc;
-                }
-                assert_eq!(
-                    stepped[k]
-                        .arc_ring
-                        .iter()
-                        .map(|x| x.to_bits())
-                        .collect::<Vec<_>>(),
-                    ring.iter().map(|x| x.to_bits()).collect::<Vec<_>>()
-                );
-                let (ls, linfo) = (&stepped[k], &infos[k].1);
-                assert_eq!(bits(&ls.dynamics), bits(&d), "group {b} lane {k}: dynamics");
-                assert_eq!(
-                    (ls.target, ls.steps, ls.prev_action.map(f32::to_bits)),
-                    (t, group[k].steps + 1, a.map(f32::to_bits))
-                );
-                assert_eq!(out[k].reward.to_bits(), info.step.reward.to_bits());
-                assert_eq!(
-                    (out[k].terminated, out[k].truncated),
-                    (info.step.terminated, info.step.truncated)
-                );
-                assert_eq!(linfo.terms.map(f64::to_bits), info.terms.map(f64::to_bits));
-                assert_eq!(linfo.step.reward.to_bits(), info.step.reward.to_bits());
-                assert_eq!(linfo.deviation_m.to_bits(), info.deviation_m.to_bits());
-                assert_eq!(
-                    (linfo.event, linfo.step.terminated, linfo.step.truncated),
-                    (info.event, info.step.terminated, info.step.truncated)
-                );
-                let kind = info.event.as_str().split(':').next().unwrap_or("");
-                let kind = if info.event == Event::Violation(Violation::Stall) {
-                    "stall"
-                } else {
-                    kind
-                };
-                *events.entry(kind).or_insert(0usize) += 1;
-                let mut o = [0.0f32; OBS_DIM];
-                env.observe(&group[k], &mut o);
-                let row = &obs4[k * OBS_DIM..(k + 1) * OBS_DIM];
-                assert_eq!(
-                    row.iter().map(|x| x.to_bits()).collect::<Vec<_>>(),
-                    o.map(f32::to_bits)
-                );
-            }
-        }
-        // The cases reach every outcome (and the stall where it is on).
-        assert_eq!(events.len(), kinds, "events {events:?}");
-    }
-}
+mod tests;

@@ -15,7 +15,7 @@
 //!
 //! [`Stream::below`]: crate::base::seed::Stream::below
 
-use super::replay::ReplayBuffer;
+use super::replay::{Batch, ReplayBuffer};
 use super::SacConfig;
 use crate::base::codec::{Reader, Writer};
 use crate::base::error::Result;
@@ -27,23 +27,6 @@ use crate::nn::{clip_grad_norm, polyak_update, Adam, Mlp, Workspace};
 
 /// Env slot of the gradient steps' reparameterisation noise streams.
 pub const GRAD_NOISE_SLOT: u32 = 65535;
-
-/// A sampled minibatch (`B` rows).
-#[derive(Clone, Debug, Default, PartialEq)]
-pub struct Batch {
-    /// States, `B × obs_dim`.
-    pub obs: Vec<f32>,
-    /// Actions taken, `B × A`.
-    pub actions: Vec<f32>,
-    /// Rewards.
-    pub rewards: Vec<f32>,
-    /// Next states, `B × obs_dim` (the final observation where an episode ended).
-    pub next_obs: Vec<f32>,
-    /// Terminated flags.
-    pub terminated: Vec<bool>,
-    /// Truncated flags.
-    pub truncated: Vec<bool>,
-}
 
 /// What one gradient step computed.
 #[derive(Clone, Debug, Default, PartialEq)]

@@ -19,8 +19,8 @@ pub mod learner;
 pub mod replay;
 pub mod train;
 
-pub use learner::{Batch, GradStats, SacLearner, TimestepStats};
-pub use replay::ReplayBuffer;
+pub use learner::{GradStats, SacLearner, TimestepStats};
+pub use replay::{Batch, ReplayBuffer};
 
 use crate::base::validate::Validator;
 use serde::{Deserialize, Serialize};

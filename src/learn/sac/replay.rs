@@ -7,9 +7,25 @@
 //! once the buffer has wrapped and `index · num_envs` before. Everything is f32 (rewards as
 //! skrl's float32 tensors); the two done flags are packed into one byte.
 
-use super::learner::Batch;
 use crate::base::codec::{Reader, Writer};
 use crate::base::error::Result;
+
+/// A sampled minibatch (`B` rows).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Batch {
+    /// States, `B × obs_dim`.
+    pub obs: Vec<f32>,
+    /// Actions taken, `B × A`.
+    pub actions: Vec<f32>,
+    /// Rewards.
+    pub rewards: Vec<f32>,
+    /// Next states, `B × obs_dim` (the final observation where an episode ended).
+    pub next_obs: Vec<f32>,
+    /// Terminated flags.
+    pub terminated: Vec<bool>,
+    /// Truncated flags.
+    pub truncated: Vec<bool>,
+}
 
 /// Magic of the replay section inside `ckpt-<k>.state`.
 const REPLAY_MAGIC: &[u8; 8] = b"DBSACRB1";
