@@ -4,7 +4,7 @@
 //! Flight Navigation in Confined Spaces: A Reinforcement Learning Approach": a Crazyflie 2
 //! learns with PPO and SAC to fly through procedurally generated square ducts.
 //!
-//! **Determinism contract** (SPEC §2): same spec + same master seed ⇒ byte-identical CSV
+//! **Determinism contract**: same spec + same master seed ⇒ byte-identical CSV
 //! output across runs, thread counts and x86_64 machines. All randomness comes from
 //! [`seed`] streams addressed by (component, env index, episode index); transcendental
 //! functions come from `libm`; every float reduction has a fixed order written in the source;

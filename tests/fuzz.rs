@@ -206,13 +206,13 @@ fn tiny_ppo_state(dir: &Path) -> (Vec<u8>, ductbench::learn::ppo::PpoConfig) {
         ..ductbench::learn::ppo::PpoConfig::default()
     };
     let env = common::toy::PointMass::default();
-    let opts = ductbench::learn::train::TrainOptions {
+    let opts = ductbench::learn::runfolder::TrainOptions {
         stop_after_update: Some(3),
-        ..ductbench::learn::train::TrainOptions::new(dir)
+        ..ductbench::learn::runfolder::TrainOptions::new(dir)
     };
-    ductbench::learn::train::train_ppo(&env, &cfg, 1, &opts, &mut |_: &MeanPolicy, _| vec![])
+    ductbench::learn::ppo::train::train_ppo(&env, &cfg, 1, &opts, &mut |_: &MeanPolicy, _| vec![])
         .unwrap();
-    let st = ductbench::learn::train::checkpoint_path(dir, 2, "state");
+    let st = ductbench::learn::runfolder::checkpoint_path(dir, 2, "state");
     (std::fs::read(st).unwrap(), cfg)
 }
 
@@ -231,15 +231,15 @@ proptest! {
             let at = 8 + i.index(b.len() - 16);
             b[at] = *v;
         }
-        let st = ductbench::learn::train::checkpoint_path(d.path(), 2, "state");
+        let st = ductbench::learn::runfolder::checkpoint_path(d.path(), 2, "state");
         std::fs::write(&st, reseal(b)).unwrap();
         let env = common::toy::PointMass::default();
-        let opts = ductbench::learn::train::TrainOptions {
+        let opts = ductbench::learn::runfolder::TrainOptions {
             resume: true,
-            ..ductbench::learn::train::TrainOptions::new(d.path())
+            ..ductbench::learn::runfolder::TrainOptions::new(d.path())
         };
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            ductbench::learn::train::train_ppo(&env, &cfg, 1, &opts, &mut |_: &MeanPolicy, _| vec![])
+            ductbench::learn::ppo::train::train_ppo(&env, &cfg, 1, &opts, &mut |_: &MeanPolicy, _| vec![])
         }));
         match r {
             Ok(Ok(_)) => {}

@@ -9,9 +9,10 @@ use ductbench::env::batch::VecEnv;
 use ductbench::env::{Env, EpisodeKey, Step};
 use ductbench::learn::policy::{log_prob, MeanPolicy};
 use ductbench::learn::ppo::algo::{gae, loss_and_grad, normalize_advantages, LossWorkspace};
+use ductbench::learn::ppo::train::train_ppo;
 use ductbench::learn::ppo::{KlAdaptiveLr, Minibatch, PpoConfig, PpoLearner};
+use ductbench::learn::runfolder::{checkpoint_path, is_complete, TrainOptions};
 use ductbench::learn::scaler::RunningStandardScaler;
-use ductbench::learn::train::{checkpoint_path, is_complete, train_ppo, TrainOptions};
 use std::path::Path;
 use std::time::Instant;
 
@@ -356,7 +357,7 @@ fn run_tiny(
     threads: usize,
     resume: bool,
     stop: Option<u32>,
-) -> ductbench::learn::train::TrainSummary {
+) -> ductbench::learn::ppo::train::TrainSummary {
     let env = PointMass::default();
     let mut ev = |p: &MeanPolicy, u: u32| {
         vec![

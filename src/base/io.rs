@@ -53,10 +53,10 @@ fn write_via_tmp(path: &Path, bytes: &[u8], durable: bool) -> Result<()> {
     Ok(())
 }
 
-/// The crate version every output file carries (SPEC §2), e.g. `0.1.0`.
+/// The crate version every output file carries, e.g. `0.1.0`.
 pub const CRATE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
-/// The header cells every output CSV ends with (SPEC §2: what produced the file).
+/// The header cells every output CSV ends with (what produced the file).
 pub const PROVENANCE_HEADER: &str = "spec_hash,crate_version";
 
 /// The cells under [`PROVENANCE_HEADER`]: `spec_hash` (the spec's content hash, or `none` for

@@ -1,6 +1,6 @@
 //! Small f64 vector and quaternion math shared by geometry and dynamics.
 //!
-//! Transcendentals go through `libm` (SPEC §2); `sqrt` is IEEE-exact and may use std.
+//! Transcendentals go through `libm`; `sqrt` is IEEE-exact and may use std.
 
 use serde::{Deserialize, Serialize};
 use std::ops::{Add, AddAssign, Mul, Neg, Sub, SubAssign};

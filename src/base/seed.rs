@@ -1,4 +1,4 @@
-//! Seed-addressed random streams (SPEC §2).
+//! Seed-addressed random streams.
 //!
 //! One master seed per run. Every random draw comes from a [`Stream`] addressed by
 //! `(component, env index, episode index)`: a ChaCha8 generator keyed by the master seed

@@ -7,7 +7,7 @@
 //! packing are done but not counted. The faer reference does the same whole step: its
 //! matmul (`Par::Seq`; for 2 threads the rows, or the weight-gradient output columns, are
 //! split over two scoped threads) for the products, and this crate's own element-wise code
-//! for bias, ELU, ELU′ and bias gradients (research/nn-backends.md measured it this way);
+//! for bias, ELU, ELU′ and bias gradients;
 //! `reference_products_gflops` times faer's products alone.
 
 use crate::base::error::Result;

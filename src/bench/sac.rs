@@ -12,7 +12,7 @@ use std::time::Instant;
 
 /// skrl 2.1.1 SAC (torch 2.15.0, MKL, this project's 2-core CPU), batch 512, buffer 1e6,
 /// twin critics, gradient steps per second with **sampling with replacement** (what this
-/// crate does), for 1 and 2 torch threads. Source: `research/peer-baseline.md`, table
+/// crate does), for 1 and 2 torch threads. Measured with skrl's own SAC agent, table
 /// "skrl SAC, batch 512, replay buffer 1e6, twin critics": `| 1 | 33.7 | 69.7 | 32.5 … |` and
 /// `| 2 | 43.2 | 99.1 | 44.4 … |` (column "sampling with replacement").
 pub const SKRL_GRAD_STEPS_PER_S: [(usize, f64); 2] = [(1, 69.7), (2, 99.1)];
@@ -99,7 +99,7 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
         );
     }
     println!(
-        "skrl: research/peer-baseline.md, skrl 2.1.1 on this CPU, sampling with replacement (skrl's default sampling: {:.1} / {:.1})",
+        "skrl: skrl 2.1.1 + torch 2.15.0 measured on this project's 2-core CPU, sampling with replacement (skrl's default sampling: {:.1} / {:.1})",
         SKRL_DEFAULT_SAMPLING_GRAD_STEPS_PER_S[0].1, SKRL_DEFAULT_SAMPLING_GRAD_STEPS_PER_S[1].1
     );
     Ok(())

@@ -246,7 +246,7 @@ fn bench_env(
 }
 
 /// FLOPs of one PPO update (MACs × 2): one actor and one critic forward per collected sample,
-/// and per epoch forward + backward of both on every sample (research/perf.md §5.3).
+/// and per epoch forward + backward of both on every sample.
 pub fn ppo_update_flops(cfg: &crate::learn::ppo::PpoConfig, obs: usize, act: usize) -> f64 {
     let h: Vec<usize> = cfg.hidden.iter().map(|&x| x as usize).collect();
     let macs = |sizes: &[usize]| sizes.windows(2).map(|w| (w[0] * w[1]) as f64).sum::<f64>();

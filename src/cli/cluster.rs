@@ -198,7 +198,7 @@ pub fn run_task(path: &Path, index: usize, threads: usize) -> Result<(Task, bool
     if super::reproduce::run_complete(&spec, &dir) {
         return Ok((t, false));
     }
-    if let Some(k) = crate::learn::train::checkpoints_in(&dir).last() {
+    if let Some(k) = crate::learn::runfolder::checkpoints_in(&dir).last() {
         eprintln!(
             "resuming {} from its saved state at update {k}",
             dir.display()

@@ -16,8 +16,7 @@
 //!   crate_version`; the first row is the initial state at t = 0, then one row after each
 //!   control step (N actions → N + 1 rows). Every number is printed as `{:.16e}` (17
 //!   significant digits, so every f64 round-trips exactly: a row's state columns can be fed
-//!   back as an init state), `-0` as `0`; the last two columns name what produced the file
-//!   (SPEC §2).
+//!   back as an init state), `-0` as `0`; the last two columns name what produced the file.
 
 use crate::base::error::{Error, Result};
 use crate::base::math::{Quat, Vec3};

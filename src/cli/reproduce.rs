@@ -72,7 +72,7 @@ pub struct BlessArgs {
 pub fn run_complete(spec: &Spec, dir: &Path) -> bool {
     match spec.algo {
         Algo::Scripted => dir.join("eval.csv").is_file(),
-        _ => crate::learn::train::is_complete(dir),
+        _ => crate::learn::runfolder::is_complete(dir),
     }
 }
 
@@ -106,9 +106,9 @@ fn run_one_inner(
             runfolder::admit(dir, &id, false)?;
             let _lock = runfolder::lock(dir)?;
             runfolder::record(dir, &id)?;
-            let policy = crate::cli::fly::load_policy("scripted", spec)?;
+            let policy = crate::experiment::fly::load_policy("scripted", spec)?;
             let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
-            crate::cli::fly::fly_to_dir(spec, seed, policy.as_ref(), &eps, dir, "scripted")?;
+            crate::experiment::fly::fly_to_dir(spec, seed, policy.as_ref(), &eps, dir, "scripted")?;
         }
         _ => crate::cli::train::train_spec(spec, seed, dir, threads, true, progress, false)?,
     }

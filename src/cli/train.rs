@@ -5,7 +5,8 @@ use crate::experiment::eval::{evaluate, Metrics};
 use crate::experiment::spec::{Algo, Spec};
 use crate::flight::DuctFlight;
 use crate::learn::policy::MeanPolicy;
-use crate::learn::train::{train_ppo, TrainOptions};
+use crate::learn::ppo::train::train_ppo;
+use crate::learn::runfolder::TrainOptions;
 use std::path::{Path, PathBuf};
 
 /// Arguments of `ductbench train`.

@@ -1,4 +1,4 @@
-//! A vectorised batch of independent envs with auto-reset (SPEC §5).
+//! A vectorised batch of independent envs with auto-reset.
 //!
 //! Env `i` plays episodes `0, 1, 2, …` of slot `i`, each addressed by
 //! `EpisodeKey::train(master, i, episode)`, so its ducts come from its own streams. Observations

@@ -1,4 +1,4 @@
-//! The evaluation protocol and checkpoint metrics (SPEC §7).
+//! The evaluation protocol and checkpoint metrics.
 
 use crate::base::io::f6;
 use crate::env::{Env, EpisodeKey};
@@ -203,7 +203,7 @@ pub fn fly(
     results
 }
 
-/// The checkpoint metrics of SPEC §7.
+/// The checkpoint metrics (paper Tables II and III, plus the endings apart).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Metrics {
     /// Mean undiscounted return.

@@ -4,6 +4,7 @@
 
 pub mod doc;
 pub mod eval;
+pub mod fly;
 pub mod golden;
 pub mod manifest;
 pub mod plot;

@@ -583,17 +583,17 @@ pub fn best_trajectory_svg(
     ck: u64,
     title: &str,
 ) -> Result<String> {
-    let policy = crate::cli::fly::load_policy_file(&dir.join(format!("ckpt-{ck}.policy")))?;
+    let policy = crate::experiment::fly::load_policy_file(&dir.join(format!("ckpt-{ck}.policy")))?;
     let env = crate::flight::DuctFlight::new(&spec.flight());
     let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
     let mut rows = Vec::new();
     let res = crate::experiment::eval::fly(&env, policy.as_ref(), seed, &eps, Some(&mut rows));
-    Ok(crate::cli::fly::best_episode_svg(
+    Ok(crate::experiment::fly::best_episode_svg(
         &env, seed, &eps, &res, &rows, title,
     ))
 }
 
-/// The returns of three idealised behaviours under a spec's reward (SPEC §5), undiscounted
+/// The returns of three idealised behaviours under a spec's reward, undiscounted
 /// and discounted (γ = the PPO spec's `gamma`, the objective PPO optimises): hovering level
 /// on the centerline facing the waypoint until the time limit; flying at v* along the
 /// centerline to the first waypoint and crashing there; flying the mean duct at v* to the

@@ -1,4 +1,4 @@
-//! Bench-spec: TOML experiment specifications (SPEC §1–§8).
+//! Bench-spec: TOML experiment specifications.
 //!
 //! A spec is read with serde (`deny_unknown_fields` everywhere; every section and field has a
 //! default, documented with its unit on the section's struct), then validated. Its content hash
@@ -41,28 +41,28 @@ pub struct Spec {
     /// The learner: `"scripted"` (default), `"ppo"` or `"sac"`.
     #[serde(default)]
     pub algo: Algo,
-    /// Duct generation (SPEC §3).
+    /// Duct generation.
     #[serde(default)]
     pub duct: DuctSpec,
-    /// The airframe (SPEC §4; default the Crazyflie 2 CF2X).
+    /// The airframe (default the Crazyflie 2 CF2X).
     #[serde(default)]
     pub vehicle: QuadrotorParams,
-    /// Integration and optional effects (SPEC §4).
+    /// Integration and optional effects.
     #[serde(default)]
     pub dynamics: DynamicsSpec,
-    /// The MDP's open constants (SPEC §5).
+    /// The MDP's open constants.
     #[serde(default)]
     pub env: EnvSpec,
     /// Reward weights (Table I; default PPO's column).
     #[serde(default)]
     pub reward: RewardWeights,
-    /// Evaluation protocol (SPEC §7).
+    /// Evaluation protocol.
     #[serde(default)]
     pub eval: EvalSpec,
-    /// PPO hyperparameters (SPEC §6).
+    /// PPO hyperparameters.
     #[serde(default)]
     pub ppo: PpoConfig,
-    /// SAC hyperparameters (SPEC §6).
+    /// SAC hyperparameters.
     #[serde(default)]
     pub sac: SacConfig,
 }

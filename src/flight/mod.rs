@@ -1,4 +1,4 @@
-//! The duct-flight MDP (SPEC §5, paper §III-A, Table I): duct + dynamics + reward + termination.
+//! The duct-flight MDP (paper §III-A, Table I): duct + dynamics + reward + termination.
 //!
 //! Step order: clip the action, map it to rotor speeds (paper Eq. 3), integrate the dynamics
 //! one control step, then evaluate against the *current* target waypoint: collision and

@@ -72,7 +72,7 @@ impl EvalSpec {
     }
 }
 
-/// `[env]`: the MDP's constants the paper leaves open (SPEC §5).
+/// `[env]`: the MDP's constants the paper leaves open.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnvSpec {

@@ -8,4 +8,3 @@ pub mod ppo;
 pub mod runfolder;
 pub mod sac;
 pub mod scaler;
-pub mod train;

@@ -1,4 +1,4 @@
-//! skrl's `RunningStandardScaler` (research/algo.md §1.3), bit-for-bit in its arithmetic order
+//! skrl's `RunningStandardScaler`, bit-for-bit in its arithmetic order
 //! where that is specified and in a fixed, documented order where it is not.
 //!
 //! Statistics are f64: `mean = 0`, `var = 1`, `count = 1` initially. An update with a batch of

@@ -1,4 +1,4 @@
-//! Deterministic MLP engine (SPEC §2, §6): forward/backward, Adam, grad clipping, save/load.
+//! Deterministic MLP engine: forward/backward, Adam, grad clipping, save/load.
 //!
 //! * [`Mlp`]: `in → hidden… → out`, ELU (α = 1) on hidden layers, linear output, PyTorch
 //!   default init from a [`crate::base::seed::Stream`], parameters and gradients as one flat `f32`

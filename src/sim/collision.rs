@@ -1,4 +1,4 @@
-//! Collision of the drone with the duct walls (SPEC §3): a fast analytic sphere test and the
+//! Collision of the drone with the duct walls: a fast analytic sphere test and the
 //! parry3d reference, behind one entry point [`Duct::collides`].
 //!
 //! # Analytic sphere test (`collision = "sphere"`)

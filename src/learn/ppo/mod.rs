@@ -1,4 +1,4 @@
-//! PPO as skrl 1.4.3 does it (SPEC §6, research/algo.md §1).
+//! PPO as skrl 1.4.3 does it.
 //!
 //! [`PpoConfig`] holds every hyperparameter (a bench-spec `[ppo]` section); [`PpoLearner`]
 //! collects rollouts over a [`crate::env::batch::VecEnv`] and runs skrl's update; [`algo`] has the
@@ -12,6 +12,7 @@
 
 pub mod algo;
 pub mod learner;
+pub mod train;
 
 pub use algo::{KlAdaptiveLr, LossParts, Minibatch, ParamLayout};
 pub use learner::{PpoLearner, Rollout, UpdateStats};

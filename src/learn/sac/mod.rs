@@ -1,4 +1,4 @@
-//! SAC as skrl 1.4.3 does it (SPEC §6, research/algo.md §2).
+//! SAC as skrl 1.4.3 does it.
 //!
 //! [`SacConfig`] holds every hyperparameter (a bench-spec `[sac]` section); [`SacLearner`]
 //! holds the actor (Gaussian, state-independent clamped log-std, skrl's `GaussianMixin`), the

@@ -28,7 +28,7 @@
 //! All randomness is addressed by timestep or gradient-step index ([`crate::learn::sac::learner`]),
 //! so same env + config + seed ⇒ the same bytes in every file but `timing.csv`, for any
 //! thread count and for a run killed and resumed from any checkpoint. `--resume` behaves as
-//! [`crate::learn::train::train_ppo`]'s: continue from the newest state, a no-op on a complete run,
+//! [`crate::learn::ppo::train::train_ppo`]'s: continue from the newest state, a no-op on a complete run,
 //! and a directory holding a run is refused without it. [`TrainOptions::stop_after_update`]
 //! counts timesteps here.
 
@@ -37,10 +37,8 @@ use crate::base::error::{Error, Result};
 use crate::base::io::{e9, f6, write_atomic, PROVENANCE_HEADER};
 use crate::env::batch::VecEnv;
 use crate::env::Env;
+use crate::learn::runfolder::{checkpoint_path, checkpoints_in, Evaluator, TrainOptions};
 use crate::learn::sac::{ReplayBuffer, SacConfig, SacLearner, TimestepStats};
-pub use crate::learn::train::{
-    checkpoint_path, checkpoints_in, is_complete, Evaluator, TrainOptions,
-};
 use std::path::Path;
 use std::time::Instant;
 
@@ -310,7 +308,7 @@ pub fn train_sac<E: Env>(
 ) -> Result<SacTrainSummary> {
     let dir = opts.out_dir.as_path();
     let id = crate::learn::runfolder::RunId::new(&opts.spec_hash, seed, "sac");
-    let (existing, _lock) = crate::learn::train::prepare_run_dir(opts, &id)?;
+    let (existing, _lock) = crate::learn::runfolder::prepare_run_dir(opts, &id)?;
     let Some(existing) = existing else {
         return Ok(SacTrainSummary {
             resumed_from: None,
@@ -339,7 +337,7 @@ pub fn train_sac<E: Env>(
         dir,
     };
     let mut resumed_from = None;
-    if let Some(k) = crate::learn::train::newest_intact_state(dir, &existing, STATE_MAGIC) {
+    if let Some(k) = crate::learn::runfolder::newest_intact_state(dir, &existing, STATE_MAGIC) {
         run.load_state(k as u64)?;
         resumed_from = Some(k as u64);
         write_atomic(&dir.join("train.csv"), run.texts.train.as_bytes())?;
@@ -396,7 +394,7 @@ pub fn train_sac<E: Env>(
         }
         if cfg.checkpoints.contains(&t) {
             run.checkpoint(t, evaluator)?;
-            crate::learn::train::remove_resume_points(
+            crate::learn::runfolder::remove_resume_points(
                 dir,
                 |k| cfg.checkpoints.contains(&(k as u64)),
                 t as u32,
@@ -421,12 +419,12 @@ pub fn train_sac<E: Env>(
             });
         }
     }
-    crate::learn::train::remove_resume_points(
+    crate::learn::runfolder::remove_resume_points(
         dir,
         |k| cfg.checkpoints.contains(&(k as u64)),
         cfg.timesteps as u32,
     );
-    crate::learn::train::mark_complete(dir, &format!("{} timesteps", cfg.timesteps), &id)?;
+    crate::learn::runfolder::mark_complete(dir, &format!("{} timesteps", cfg.timesteps), &id)?;
     bar.finish();
     Ok(SacTrainSummary {
         resumed_from,

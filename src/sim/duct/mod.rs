@@ -1,4 +1,4 @@
-//! The duct: a procedurally generated square tube (SPEC §3, paper §III-B). Pure geometry.
+//! The duct: a procedurally generated square tube (paper §III-B). Pure geometry.
 //!
 //! # Construction
 //! A duct is `N_s` straight segments of square cross-section (side `R_d`). Segment 0 starts at

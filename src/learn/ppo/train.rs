@@ -1,4 +1,4 @@
-//! The generic PPO training driver: a run directory with checkpoints, resume and CSVs.
+//! The PPO training driver: a run folder with checkpoints, resume and CSVs, over any [`Env`].
 //!
 //! Files written under `out_dir` (every write atomic, via [`write_atomic`]):
 //!
@@ -30,12 +30,13 @@ use crate::base::error::{Error, Result};
 use crate::base::io::{e9, f6, write_atomic, PROVENANCE_HEADER};
 use crate::env::batch::VecEnv;
 use crate::env::Env;
-use crate::learn::policy::MeanPolicy;
 use crate::learn::ppo::{PpoConfig, PpoLearner, UpdateStats};
-use crate::learn::runfolder::{self, RunId, RunLock};
-use std::path::{Path, PathBuf};
+use crate::learn::runfolder::{
+    checkpoint_path, mark_complete, newest_intact_state, prepare_run_dir, remove_resume_points,
+    Evaluator, RunId, TrainOptions,
+};
+use std::path::Path;
 use std::time::Instant;
-
 /// Magic of `ckpt-<k>.state`.
 pub const STATE_MAGIC: &[u8; 8] = b"DBPPOST1";
 
@@ -44,53 +45,6 @@ pub const TRAIN_HEADER: &str =
     "update,env_steps,mean_return,episodes,policy_loss,value_loss,entropy_loss,kl,learning_rate,std";
 /// Header of `timing.csv` before its provenance columns.
 pub const TIMING_HEADER: &str = "update,env_steps,rollout_s,learn_s,update_s,env_steps_per_s";
-
-/// How to run.
-#[derive(Clone, Debug)]
-pub struct TrainOptions {
-    /// The run directory (created if missing).
-    pub out_dir: PathBuf,
-    /// Threads for the batch env and the network passes (results do not depend on it); ≥ 1.
-    pub threads: usize,
-    /// Continue from the last complete checkpoint in `out_dir` (a fresh start if none; a
-    /// no-op if the run is complete). Without it, a directory holding a run is refused.
-    pub resume: bool,
-    /// Show the progress bar on stderr.
-    pub progress: bool,
-    /// Test hook: return after this update as a killed process would (no `done` marker,
-    /// rows after the last checkpoint already written).
-    pub stop_after_update: Option<u32>,
-    /// The spec's content hash, written into the `spec_hash` column of `train.csv` and
-    /// `timing.csv` (SPEC §2) beside the crate version; `none` by default (runs without a spec).
-    pub spec_hash: String,
-    /// The effective spec as TOML, written to `spec.toml` when the run starts (none by
-    /// default).
-    pub spec_toml: Option<String>,
-    /// Write into a folder that holds other files and no run (default false: refused).
-    pub force: bool,
-}
-
-impl TrainOptions {
-    /// Defaults: 1 thread, no resume, no progress bar, no stop, spec hash `none`.
-    pub fn new(out_dir: impl Into<PathBuf>) -> Self {
-        TrainOptions {
-            out_dir: out_dir.into(),
-            threads: 1,
-            resume: false,
-            progress: false,
-            stop_after_update: None,
-            spec_hash: "none".into(),
-            spec_toml: None,
-            force: false,
-        }
-    }
-}
-
-/// The evaluator hook: called at each checkpoint with the mean-action policy and the update
-/// index; returns `(column, value)` pairs appended to `checkpoints.csv` after
-/// `checkpoint,env_steps`. Values must be formatted deterministically (e.g. [`f6`]); the
-/// columns must be the same at every checkpoint.
-pub type Evaluator<'a> = dyn FnMut(&MeanPolicy, u32) -> Vec<(String, String)> + 'a;
 
 /// What a call to [`train_ppo`] did.
 #[derive(Clone, Debug, PartialEq)]
@@ -103,106 +57,6 @@ pub struct TrainSummary {
     pub last: Option<UpdateStats>,
     /// The run is complete (`done` written, or already there).
     pub complete: bool,
-}
-
-/// Writes the `done` marker (last file of a run): a one-line summary, then the run's identity.
-pub fn mark_complete(dir: &Path, what: &str, id: &RunId) -> Result<()> {
-    crate::base::io::write_durable(
-        &dir.join("done"),
-        format!("complete: {what}\n{}", id.to_text()).as_bytes(),
-    )
-}
-
-/// `true` when `dir` holds a complete run (its `done` marker exists).
-pub fn is_complete(dir: &Path) -> bool {
-    dir.join("done").is_file()
-}
-
-/// Prepares `opts.out_dir` for the run `id` and locks it ([`crate::learn::runfolder`]): refused
-/// (exit 2) when it holds another run, files but no run (unless `force`), or is locked by
-/// another process. Then `None` when it holds this run complete and `resume` is set (nothing
-/// to do); an error when it holds this run and `resume` is not set; otherwise its checkpoint
-/// indices (empty for a fresh start, which records `run.id` and `spec.toml`). The lock is held
-/// while the returned guard lives. Shared by PPO and SAC.
-pub fn prepare_run_dir(opts: &TrainOptions, id: &RunId) -> Result<(Option<Vec<u32>>, RunLock)> {
-    let dir = &opts.out_dir;
-    runfolder::admit(dir, id, opts.force)?;
-    let lock = runfolder::lock(dir)?;
-    // Checked again under the lock: another writer may have started in between.
-    runfolder::admit(dir, id, opts.force)?;
-    if is_complete(dir) && opts.resume {
-        return Ok((None, lock));
-    }
-    let existing = checkpoints_in(dir);
-    if !opts.resume && (is_complete(dir) || !existing.is_empty()) {
-        return Err(Error::Usage(format!(
-            "{} already holds a run; pass --resume to continue it or choose an empty directory",
-            dir.display()
-        )));
-    }
-    runfolder::record(dir, id)?;
-    if let Some(text) = &opts.spec_toml {
-        write_atomic(&dir.join("spec.toml"), text.as_bytes())?;
-    }
-    Ok((Some(existing), lock))
-}
-
-/// The newest of `existing` (ascending checkpoint indices) whose `ckpt-<k>.state` is intact
-/// (length, FNV checksum and `magic` verified), saying on stderr which newer ones it skipped
-/// and why (a damaged file: a disk fault, a copy cut short). A state that is intact but refused
-/// on reading (another version's columns, other sizes) is not skipped: that refusal stands.
-pub fn newest_intact_state(dir: &Path, existing: &[u32], magic: &[u8; 8]) -> Option<u32> {
-    for &k in existing.iter().rev() {
-        let path = checkpoint_path(dir, k, "state");
-        let check = std::fs::read(&path)
-            .map_err(|source| Error::Read {
-                path: path.clone(),
-                source,
-            })
-            .and_then(|b| Reader::new(&b, &path, magic).map(|_| ()));
-        match check {
-            Ok(()) => return Some(k),
-            Err(e) => eprintln!("warning: skipping checkpoint {k} on resume: {e}"),
-        }
-    }
-    if !existing.is_empty() {
-        eprintln!("warning: no intact checkpoint state: the run starts again from the beginning");
-    }
-    None
-}
-
-/// Removes the resume points (states at updates that are not checkpoints, written when a run
-/// stopped on a signal) older than `upto`: the run has passed them, and an uninterrupted run
-/// has no such files.
-pub fn remove_resume_points(dir: &Path, is_checkpoint: impl Fn(u32) -> bool, upto: u32) {
-    for k in checkpoints_in(dir) {
-        if k < upto && !is_checkpoint(k) {
-            let _ = std::fs::remove_file(checkpoint_path(dir, k, "state"));
-        }
-    }
-}
-
-/// `ckpt-<k>.<ext>` in `dir`.
-pub fn checkpoint_path(dir: &Path, k: u32, ext: &str) -> PathBuf {
-    dir.join(format!("ckpt-{k}.{ext}"))
-}
-
-/// The checkpoint indices with a `ckpt-<k>.state` file in `dir`, ascending.
-pub fn checkpoints_in(dir: &Path) -> Vec<u32> {
-    let mut ks: Vec<u32> = std::fs::read_dir(dir)
-        .into_iter()
-        .flatten()
-        .flatten()
-        .filter_map(|e| {
-            let name = e.file_name().into_string().ok()?;
-            name.strip_prefix("ckpt-")?
-                .strip_suffix(".state")?
-                .parse()
-                .ok()
-        })
-        .collect();
-    ks.sort_unstable();
-    ks
 }
 
 struct Texts {
