@@ -7,7 +7,7 @@
 use ductbench::base::seed::{stream, Component};
 use ductbench::learn::policy::MeanPolicy;
 use ductbench::learn::scaler::RunningStandardScaler;
-use ductbench::nn::shape::Mlp;
+use ductbench::nn::shape::MlpShape;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
@@ -18,7 +18,7 @@ const ROWS: usize = 1000;
 
 /// A policy of the paper's size with a non-trivial scaler, drawn from a test stream.
 fn policy(tanh: bool) -> MeanPolicy {
-    let actor = Mlp::new(&[OBS, 256, 128, ACT]);
+    let actor = MlpShape::new(&[OBS, 256, 128, ACT]);
     let mut s = stream(7, Component::Test, 1, 0);
     let mut params = actor.init(&mut s);
     // Larger output weights than the initialisation's, so clipping and tanh both matter.

@@ -10,7 +10,7 @@ mod common;
 use ductbench::base::seed::{stream, Component};
 use ductbench::experiment::spec::Spec;
 use ductbench::learn::policy::MeanPolicy;
-use ductbench::nn::shape::Mlp;
+use ductbench::nn::shape::MlpShape;
 use proptest::prelude::*;
 use std::path::Path;
 
@@ -84,7 +84,7 @@ fn spec_text() -> impl Strategy<Value = String> {
 }
 
 fn tiny_policy() -> Vec<u8> {
-    let actor = Mlp::new(&[3, 4, 2]);
+    let actor = MlpShape::new(&[3, 4, 2]);
     let mut s = stream(1, Component::Test, 0, 0);
     MeanPolicy {
         params: actor.init(&mut s),

@@ -187,7 +187,7 @@ fn fd_check(cfg: &PpoConfig) {
     // Old log-probs: the current ones shifted so ratios sit inside and outside [0.8, 1.2], away
     // from the kinks; old values shifted inside and outside the value clip.
     let (pa, pl, pc) = l.layout.split(&l.params);
-    let mut ws = ductbench::nn::shape::Workspace::default();
+    let mut ws = ductbench::nn::shape::ShapeWorkspace::default();
     let mean = l.actor.forward(pa, &obs, &mut ws).to_vec();
     let ls: Vec<f64> = pl.iter().map(|&x| x as f64).collect();
     let mut logp = vec![0.0; b];

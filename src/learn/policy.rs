@@ -9,7 +9,7 @@
 use crate::base::codec::{Reader, Writer};
 use crate::base::error::{Error, Result};
 use crate::learn::scaler::RunningStandardScaler;
-use crate::nn::shape::{Mlp, Workspace};
+use crate::nn::shape::{MlpShape, ShapeWorkspace};
 use std::path::Path;
 
 /// `½ ln 2π`.
@@ -101,7 +101,7 @@ pub const POLICY_MAGIC: &[u8; 8] = b"DBPOLCY1";
 #[derive(Clone, Debug, PartialEq)]
 pub struct MeanPolicy {
     /// The actor network.
-    pub actor: Mlp,
+    pub actor: MlpShape,
     /// Actor parameters.
     pub params: Vec<f32>,
     /// Observation scaler (None = identity).
@@ -125,11 +125,11 @@ impl MeanPolicy {
     /// Mean actions for a batch: `obs` is `rows × obs_dim`, `out` is `rows × act_dim`.
     /// Deterministic and independent of how the caller batches rows.
     pub fn act(&self, obs: &[f32], out: &mut [f32]) {
-        let mut ws = Workspace::default();
+        let mut ws = ShapeWorkspace::default();
         self.act_with(obs, out, &mut ws);
     }
     /// [`act`](Self::act) reusing a workspace.
-    pub fn act_with(&self, obs: &[f32], out: &mut [f32], ws: &mut Workspace) {
+    pub fn act_with(&self, obs: &[f32], out: &mut [f32], ws: &mut ShapeWorkspace) {
         let rows = obs.len() / self.obs_dim();
         assert_eq!(obs.len(), rows * self.obs_dim());
         assert_eq!(out.len(), rows * self.act_dim());
@@ -177,7 +177,7 @@ impl MeanPolicy {
         if sizes.len() < 2 || sizes.iter().any(|&s| s == 0 || s > 1 << 20) {
             return Err(r.err("bad layer sizes"));
         }
-        let actor = Mlp::new(&sizes);
+        let actor = MlpShape::new(&sizes);
         let scaler = get_scaler(r, sizes[0])?;
         let params = r.f32s()?;
         if params.len() != actor.num_params() {

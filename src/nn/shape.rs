@@ -12,26 +12,26 @@ use crate::nn;
 
 /// An MLP shape (ELU hidden layers, linear output) plus the thread count its passes use.
 #[derive(Clone, Debug, PartialEq, Eq)]
-pub struct Mlp {
+pub struct MlpShape {
     sizes: Vec<usize>,
     threads: usize,
 }
 
-/// Activations kept by [`Mlp::forward`] for [`Mlp::backward`].
+/// Activations kept by [`MlpShape::forward`] for [`MlpShape::backward`].
 #[derive(Default)]
-pub struct Workspace {
+pub struct ShapeWorkspace {
     inner: nn::Workspace,
     net: Option<nn::Mlp>,
 }
 
-impl Mlp {
+impl MlpShape {
     /// `sizes = [input, hidden…, output]` (at least two entries, all ≥ 1); 1 thread.
     pub fn new(sizes: &[usize]) -> Self {
         assert!(
             sizes.len() >= 2 && sizes.iter().all(|&s| s > 0),
             "bad MLP sizes {sizes:?}"
         );
-        Mlp {
+        MlpShape {
             sizes: sizes.to_vec(),
             threads: 1,
         }
@@ -67,7 +67,7 @@ impl Mlp {
     }
 
     /// Forward pass of `x` (`rows × input`); returns the output (`rows × output`), kept in `ws`.
-    pub fn forward<'w>(&self, params: &[f32], x: &[f32], ws: &'w mut Workspace) -> &'w [f32] {
+    pub fn forward<'w>(&self, params: &[f32], x: &[f32], ws: &'w mut ShapeWorkspace) -> &'w [f32] {
         assert_eq!(x.len() % self.input(), 0);
         let rows = x.len() / self.input();
         let net = ws.net.insert(self.net(params));
@@ -76,7 +76,7 @@ impl Mlp {
 
     /// Loads `params` into `ws` once, for several [`forward_loaded`](Self::forward_loaded)
     /// calls (chunks of one batch) without copying the parameters again.
-    pub fn load(&self, params: &[f32], ws: &mut Workspace) {
+    pub fn load(&self, params: &[f32], ws: &mut ShapeWorkspace) {
         ws.net = Some(self.net(params));
     }
 
@@ -84,7 +84,7 @@ impl Mlp {
     ///
     /// # Panics
     /// If nothing was loaded.
-    pub fn forward_loaded<'w>(&self, x: &[f32], ws: &'w mut Workspace) -> &'w [f32] {
+    pub fn forward_loaded<'w>(&self, x: &[f32], ws: &'w mut ShapeWorkspace) -> &'w [f32] {
         assert_eq!(x.len() % self.input(), 0);
         let rows = x.len() / self.input();
         let net = ws.net.as_ref().expect("forward_loaded needs load first");
@@ -93,7 +93,7 @@ impl Mlp {
 
     /// Backward pass for the last [`forward`](Self::forward) in `ws` (same `params`): **adds**
     /// the parameter gradient for output gradient `dy` (`rows × output`) to `grad`.
-    pub fn backward(&self, _params: &[f32], ws: &mut Workspace, dy: &[f32], grad: &mut [f32]) {
+    pub fn backward(&self, _params: &[f32], ws: &mut ShapeWorkspace, dy: &[f32], grad: &mut [f32]) {
         let net = ws.net.as_ref().expect("backward needs a forward first");
         net.backward(&mut ws.inner, dy, grad, None, self.threads);
     }

@@ -6,7 +6,7 @@
 
 use crate::learn::policy::{clamp_log_std, entropy_1d, log_prob, log_prob_backward};
 use crate::learn::ppo::PpoConfig;
-use crate::nn::shape::{Mlp, Workspace};
+use crate::nn::shape::{MlpShape, ShapeWorkspace};
 
 /// Generalised advantage estimation over a time-major rollout (`t·N + env`), skrl 1.4.3 U-2:
 /// `adv = r[i] − v[i] + γ·(1 − done[i])·(v_next + λ·adv)`, `done = terminated | truncated`,
@@ -198,9 +198,9 @@ pub const LOSS_CHUNK_ROWS: usize = 8192;
 #[derive(Default)]
 pub struct LossWorkspace {
     /// Actor workspace.
-    pub actor: Workspace,
+    pub actor: ShapeWorkspace,
     /// Critic workspace.
-    pub critic: Workspace,
+    pub critic: ShapeWorkspace,
     logp: Vec<f64>,
     g: Vec<f64>,
     out: Vec<f32>,
@@ -235,8 +235,8 @@ impl LossWorkspace {
 #[allow(clippy::too_many_arguments)]
 pub fn loss_and_grad(
     cfg: &PpoConfig,
-    actor: &Mlp,
-    critic: &Mlp,
+    actor: &MlpShape,
+    critic: &MlpShape,
     layout: &ParamLayout,
     params: &[f32],
     mb: &Minibatch,

@@ -13,7 +13,7 @@ use crate::learn::ppo::algo::{
 };
 use crate::learn::ppo::PpoConfig;
 use crate::learn::scaler::RunningStandardScaler;
-use crate::nn::shape::{Mlp, Workspace};
+use crate::nn::shape::{MlpShape, ShapeWorkspace};
 use crate::nn::{clip_grad_norm, Adam};
 use std::time::Instant;
 
@@ -84,9 +84,9 @@ pub struct PpoLearner {
     /// Master seed.
     pub seed: u64,
     /// Actor network (`obs → hidden… → A`).
-    pub actor: Mlp,
+    pub actor: MlpShape,
     /// Critic network (`obs → hidden… → 1`).
-    pub critic: Mlp,
+    pub critic: MlpShape,
     /// Layout of [`params`](Self::params).
     pub layout: ParamLayout,
     /// All trainable parameters, `[actor | log_std | critic]` (one Adam, as skrl's
@@ -106,8 +106,8 @@ pub struct PpoLearner {
     pub ep_returns: Vec<f64>,
     /// The last defined `mean_return` (NaN until an episode ends).
     pub last_mean_return: f64,
-    ws_a: Workspace,
-    ws_c: Workspace,
+    ws_a: ShapeWorkspace,
+    ws_c: ShapeWorkspace,
 }
 
 impl PpoLearner {
@@ -116,8 +116,8 @@ impl PpoLearner {
     pub fn new(cfg: &PpoConfig, obs_dim: usize, act_dim: usize, seed: u64) -> Self {
         let hidden: Vec<usize> = cfg.hidden.iter().map(|&h| h as usize).collect();
         let sizes = |out: usize| [&[obs_dim][..], &hidden, &[out]].concat();
-        let actor = Mlp::new(&sizes(act_dim));
-        let critic = Mlp::new(&sizes(1));
+        let actor = MlpShape::new(&sizes(act_dim));
+        let critic = MlpShape::new(&sizes(1));
         let layout = ParamLayout {
             actor: actor.num_params(),
             act: act_dim,
@@ -144,8 +144,8 @@ impl PpoLearner {
             updates_done: 0,
             ep_returns: vec![0.0; cfg.num_envs as usize],
             last_mean_return: f64::NAN,
-            ws_a: Workspace::default(),
-            ws_c: Workspace::default(),
+            ws_a: ShapeWorkspace::default(),
+            ws_c: ShapeWorkspace::default(),
         }
     }
 

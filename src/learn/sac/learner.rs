@@ -210,7 +210,7 @@ impl SacLearner {
     /// The deterministic mean-action policy (no scaler; `tanh` set with `tanh_squash`).
     pub fn mean_policy(&self) -> MeanPolicy {
         MeanPolicy {
-            actor: crate::nn::shape::Mlp::new(self.actor.sizes()),
+            actor: crate::nn::shape::MlpShape::new(self.actor.sizes()),
             params: self.actor.params().to_vec(),
             scaler: None,
             log_std: self.clamped_log_std(),
