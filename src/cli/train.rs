@@ -94,7 +94,8 @@ fn with_tensorboard(out: &Path, dir: &Path, train: impl FnOnce() -> Result<()>) 
             while !done.load(Ordering::Relaxed) {
                 for _ in 0..10 {
                     if done.load(Ordering::Relaxed) {
-                        break;
+                        // The run's result decides whether the end is mirrored.
+                        return Ok(());
                     }
                     std::thread::sleep(std::time::Duration::from_millis(100));
                 }
