@@ -1,7 +1,7 @@
 //! `train --tensorboard`: the event files hold train.csv's and checkpoints.csv's cells as f32,
 //! under the skrl tags, at step env_steps; a refused run writes none.
 
-use ductbench::tensorboard::{eval_tag, read_records, train_tag, Event};
+use ductbench::experiment::tensorboard::{eval_tag, read_records, train_tag, Event};
 use std::path::Path;
 use std::process::Command;
 

@@ -5,6 +5,17 @@
 //! order (no fused multiply-add, no reassociation), so lane `k` of a result equals, bit for
 //! bit, the scalar code run on lane `k`'s inputs. The compiler turns the lane loops into SIMD
 //! of whatever width the build targets; the bits do not depend on it.
+//!
+//! # Why our own lanes (and not nalgebra/simba, `wide` or `std::simd`)
+//!
+//! The lanes must reproduce the scalar f64 code bit for bit, operation by operation, including our
+//! `fmin`/`fmax` (`if a < b { a } else { b }`: `vminpd`'s exact semantics, which `f64::min` is
+//! not), ordered compares and blends; `std::simd` is unstable and the crates' vector types choose
+//! their own min/max and reduction semantics. `base::lanes` (≈740 lines with its tests): AVX
+//! intrinsics where the build targets AVX (a compile-time choice, no run-time dispatch), plain per-
+//! lane code otherwise. Measured with 256 envs (in cache): 294 → 212 ns per env step for the lanes
+//! and the four-segment probe together, the same bytes (envprobe digests of 3000 batch steps, all
+//! `ci` and `quick` goldens).
 
 use crate::base::math::{Quat, Vec3};
 use std::ops::{Add, Div, Mul, Neg, Sub};

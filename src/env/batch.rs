@@ -5,6 +5,44 @@
 //! live in one contiguous `[N × obs_dim]` f32 buffer. Stepping splits the envs into contiguous
 //! chunks that the threads take as they come free; each env's step is independent, so 1, 2 or
 //! N threads give the same bytes as stepping the envs one by one.
+//!
+//! # Why it is fast
+//!
+//! The batch env's speed comes from: four envs stepped at once in SIMD lanes (`base::lanes`: the
+//! vehicle's two substeps of Genesis' update, the reward geometry with `libm::exp` as lane
+//! operations, the finite-state check, the action clipping, and the observation, whose sixteen
+//! computed columns become f32 rows by one 4 × 4 transpose per four columns; `Env::step_many`,
+//! `Env::observe_many`), each lane's result written straight into its state (no intermediate
+//! copies, and no load over two fresh stores, which stalled store forwarding: 14% of the step's
+//! samples); the duct probe testing four segments at once from a structure-of-arrays copy of the
+//! step data, skipping a block of segments whose bounding sphere is clear of the drone
+//! (`Duct::probe_near`); a reset that redraws the env's old duct in place (`Duct::regenerate`,
+//! `Env::reset_into`: no allocation, and the generator's scratch buffers are kept per thread); a
+//! duct that stores only its probe blocks and turn angles (the segments and the per-segment structs
+//! of the scalar queries are built from the blocks on first use), so a reset writes about half as
+//! many cold cache lines; a duct generator that skips exact tests whose bounds already decide them
+//! (the free-space check tests the wall solids' bounding spheres before it builds any polytope, so
+//! a reset builds about one polytope pair instead of five polytopes), tests the far pairs four at a
+//! time and builds each prism's corners four at a time; a planar duct that derives its cross-
+//! section axes (`w = n`, `u = n × d`, the generator's own formulas) instead of storing them, so a
+//! step reads 7 of a probe block's 11 cache lines; each probe block carrying the sphere of all the
+//! other blocks, so the probe skips them from a line it reads anyway (perf had 17% of the probe's
+//! samples on the other block's cold line); the batch's memory and its ducts on 2 MiB pages
+//! (`base::hugepages`, `madvise(MADV_COLLAPSE)` once a batch is built, Linux ≥ 6.1; a hint that
+//! changes no byte; paired runs 1.09× on 1 thread, 1.22× on 2, about what
+//! `GLIBC_TUNABLES=glibc.malloc.hugetlb=1` gives; `libc`, Linux only, is the dependency for that
+//! one call); each env's state prefetched 16 envs ahead and the target's block 8 ahead from an
+//! address kept in the state; and, with 2 threads, the NN engine's persistent worker team instead
+//! of a thread spawned per step (that alone: 0.65× the time; a job is posted without a system call
+//! unless a worker sleeps), taking chunks of envs as each thread comes free (so a thread the host
+//! pauses does not hold up the step), chunks that shrink from 512 to 32 envs towards the end of the
+//! batch (so the thread that runs out of work first waits little for the other). Every one of these
+//! gives the same bytes: lane `k` runs the scalar code's operations in the scalar code's order, a
+//! skipped block provably holds neither the closest point nor the largest slab term; unit tests and
+//! proptests compare each with the one-env path bit for bit (`F4::exp` with `libm::exp` on 160 k
+//! values and musl's branch edges), and `generator_decisions_are_pinned` holds the generator's
+//! accepted ducts, redraw counts and rejection messages (27 k ducts, 1 to 64 segments) to their
+//! values before its checks were vectorised.
 
 use crate::base::hugepages::HugeRegions;
 use crate::env::{Env, EpisodeKey, Step};

@@ -10,6 +10,34 @@
 //! index of the call. Lanes of a vector hold *different* output elements, never partial sums of
 //! one element, so the lane width the compiler picks (8 on AVX2, 16 on AVX-512) cannot change a
 //! bit. Padding is only ever added in the M and N directions (never in K).
+//!
+//! # Why our own kernels (and not faer, gemm, matrixmultiply or nalgebra)
+//!
+//! We measured candidate crates on this machine: every BLAS-like crate's result bytes change
+//! between SSE-only and AVX-512 CPUs, and gemm 0.19's also follow the detected cache sizes, so
+//! golden CSVs made on one machine would not match on another. Ours (`nn::kernels`) computes every
+//! output as one FMA chain per fixed block of 256 products, blocks added in order, threads
+//! splitting output rows or features (never K), lanes holding different outputs. Register tiles are
+//! 6 × 16 (AVX2) or 12 × 32 (AVX-512) written with intrinsics; operands already laid out for the
+//! tile are read in place; bias and ELU are applied in registers as a tile is stored (the vector
+//! ELU repeats the scalar one's operations, bit-identical, tested). The bytes do not depend on the
+//! thread count, the chunking, the tile or the vector width: `tests/nn.rs` checks 1–4 threads × 5
+//! chunk sizes against a pinned digest, a unit test runs the AVX-512 tile beside the AVX2 one on
+//! every layout, and the v4 build reproduces all `ci` goldens and the `quick` goldens byte for
+//! byte. faer stays in `Cargo.toml` only as the benchmark's reference. Multi-thread passes use a
+//! small persistent worker pool (`nn::par`): spawning threads per call cost more than a batch-512
+//! pass.
+//!
+//! `.cargo/config.toml` builds for x86-64-v3 (AVX2, FMA, BMI2): the binary runs on any such CPU. On
+//! a CPU with AVX-512 an AVX-512 build is ≈1.4× faster in the network passes and gives the same
+//! bytes (the tile is chosen at compile time; nothing dispatches at run time):
+//!
+//! `.ci/run` builds exactly this on a CPU with AVX-512 and runs `verify --profile ci` with it, so
+//! CI checks both vector widths against the same goldens. The kernels use FMA instructions; a build
+//! without FMA would fall back to `f32::mul_add` in software (correct, ~100× slower). The only
+//! runtime CPU detection is in `bench nn`'s peak measurement, in one unit test that needs both
+//! tiles and in `.ci/run`'s choice to run the v4 check; none produces a number any output depends
+//! on.
 
 #![allow(clippy::needless_range_loop)] // index loops over fixed-size arrays are the kernel
 
@@ -814,184 +842,4 @@ pub fn elu_backward_inplace(g: &mut [f32], a: &[f32]) {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn data(n: usize, seed: u32) -> Vec<f32> {
-        let mut s = seed.wrapping_mul(2_654_435_761).wrapping_add(1);
-        (0..n)
-            .map(|_| {
-                s ^= s << 13;
-                s ^= s >> 17;
-                s ^= s << 5;
-                // Values in [-4, 4) with both signs, so ELU takes both branches.
-                (s as f32 / u32::MAX as f32) * 8.0 - 4.0
-            })
-            .collect()
-    }
-
-    /// The AVX-512 tile (what a `-C target-cpu=x86-64-v4` build uses) gives the bytes of this
-    /// build's tile for every layout, init, ELU flag and edge shape. Skipped (passes) on CPUs
-    /// without AVX-512: the check needs both paths.
-    #[cfg(target_arch = "x86_64")]
-    #[test]
-    fn avx512_tile_matches_native_tile_bytes() {
-        if !std::arch::is_x86_feature_detected!("avx512f") {
-            eprintln!("no AVX-512 on this CPU: cross-check skipped");
-            return;
-        }
-        let (mut s1, mut s2) = (Scratch::default(), Scratch::default());
-        let mut seed = 1;
-        let mut cases = 0;
-        for &(m, n, k) in &[
-            (1, 1, 1),
-            (5, 17, 3),
-            (13, 33, 20),
-            (20, 256, 300),
-            (97, 130, 257),
-            (4, 128, 512),
-            (512, 128, 256),
-            (50, 4, 128),
-        ] {
-            for lay in 0..8u32 {
-                let (ar, ac) = if lay & 1 == 0 { (k, 1) } else { (1, m) };
-                let (br, bc) = if lay & 2 == 0 { (n, 1) } else { (1, k) };
-                let (cr, cc) = if lay & 4 == 0 { (n, 1) } else { (1, m) };
-                seed += 1;
-                let a = data(m * k, seed);
-                let b = data(k * n, seed + 100);
-                let bias = data(n, seed + 200);
-                for init in 0..3 {
-                    for elu in [false, true] {
-                        let c0 = data(m * n, seed + 300);
-                        let (mut c1, mut c2) = (c0.clone(), c0);
-                        let init = match init {
-                            0 => Init::Zero,
-                            1 => Init::Accumulate,
-                            _ => Init::Bias(bias.as_ptr()),
-                        };
-                        let av = View {
-                            ptr: a.as_ptr(),
-                            rs: ar,
-                            cs: ac,
-                        };
-                        let bv = View {
-                            ptr: b.as_ptr(),
-                            rs: br,
-                            cs: bc,
-                        };
-                        // SAFETY: the views cover the buffers; AVX-512F was detected above.
-                        unsafe {
-                            let f = if elu { gemm_elu } else { gemm };
-                            f(m, n, k, av, bv, out(&mut c1, cr, cc), init, &mut s1);
-                            gemm_avx512(m, n, k, av, bv, out(&mut c2, cr, cc), init, elu, &mut s2);
-                        }
-                        let same = c1.iter().zip(&c2).all(|(x, y)| x.to_bits() == y.to_bits());
-                        assert!(same, "m{m} n{n} k{k} layout {lay} elu {elu}: bytes differ");
-                        cases += 1;
-                    }
-                }
-            }
-        }
-        assert_eq!(cases, 8 * 8 * 6);
-    }
-
-    /// Packed B kept across calls (`b_is_constant`) gives the bytes of packing every call, for
-    /// several operands and layouts in turn; after `forget_packed`, a changed operand at the
-    /// same address is packed anew (its new result, not the stale one).
-    #[test]
-    fn kept_packed_b_gives_the_same_bytes_and_is_forgotten() {
-        let (m, k) = (100, 300);
-        let mut fresh = Scratch::default();
-        let mut kept = Scratch {
-            b_is_constant: true,
-            ..Scratch::default()
-        };
-        let a = data(m * k, 1);
-        let mut b = data(k * 260, 2);
-        let run = |s: &mut Scratch, b: &[f32], n: usize, lay: usize| {
-            let mut c = vec![0.0f32; m * n];
-            let bv = if lay == 0 {
-                View {
-                    ptr: b.as_ptr(),
-                    rs: n,
-                    cs: 1,
-                }
-            } else {
-                View {
-                    ptr: b.as_ptr(),
-                    rs: 1,
-                    cs: k,
-                }
-            };
-            let av = View {
-                ptr: a.as_ptr(),
-                rs: k,
-                cs: 1,
-            };
-            // SAFETY: the views cover the buffers.
-            unsafe { gemm_elu(m, n, k, av, bv, out(&mut c, n, 1), Init::Zero, s) };
-            c.iter().map(|x| x.to_bits()).collect::<Vec<u32>>()
-        };
-        for round in 0..3 {
-            for (n, lay) in [(260, 0), (130, 1), (260, 1), (7, 0)] {
-                assert_eq!(
-                    run(&mut kept, &b, n, lay),
-                    run(&mut fresh, &b, n, lay),
-                    "{round} {n} {lay}"
-                );
-            }
-        }
-        let before = run(&mut kept, &b, 260, 0);
-        b.iter_mut().for_each(|x| *x = -*x);
-        kept.forget_packed();
-        let after = run(&mut kept, &b, 260, 0);
-        assert_ne!(after, before);
-        assert_eq!(after, run(&mut fresh, &b, 260, 0));
-    }
-
-    fn out(c: &mut [f32], rs: usize, cs: usize) -> ViewMut {
-        ViewMut {
-            ptr: c.as_mut_ptr(),
-            rs,
-            cs,
-        }
-    }
-
-    /// The fused vector ELU equals the scalar one bit for bit, NaN and the clamp included.
-    #[cfg(all(target_arch = "x86_64", target_feature = "fma"))]
-    #[test]
-    fn vector_elu_matches_scalar_elu() {
-        use std::arch::x86_64::__m256;
-        let mut xs = data(4096, 9);
-        xs.extend([
-            0.0,
-            -0.0,
-            -20.0,
-            -20.5,
-            -1e30,
-            1e30,
-            f32::NAN,
-            f32::INFINITY,
-        ]);
-        xs.extend([
-            f32::NEG_INFINITY,
-            f32::MIN_POSITIVE,
-            -f32::MIN_POSITIVE,
-            88.0,
-        ]);
-        xs.resize(xs.len().div_ceil(8) * 8, -3.0);
-        for c in xs.chunks_exact(8) {
-            let mut got = [0.0f32; 8];
-            // SAFETY: 8 readable and writable lanes; FMA is enabled in this build.
-            unsafe { __m256::store(got.as_mut_ptr(), elu_v(__m256::load(c.as_ptr()))) };
-            for (g, &x) in got.iter().zip(c) {
-                let want = elu1(x);
-                assert!(
-                    g.to_bits() == want.to_bits() || (g.is_nan() && want.is_nan()),
-                    "elu({x}): vector {g}, scalar {want}"
-                );
-            }
-        }
-    }
-}
+mod tests;
