@@ -12,9 +12,9 @@ use crate::experiment::profile::{load, Profile};
 use crate::experiment::spec::Spec;
 use std::path::{Path, PathBuf};
 
-/// Arguments of `ductbench plan`.
+/// The profile a plan is made of: its name, seeds and overrides (`plan`, `slurm`).
 #[derive(Debug, clap::Args)]
-pub struct PlanArgs {
+pub struct ProfileArgs {
     /// Profile from bench-spec/profiles.toml (`ci`, `quick`, `paper`, `mdp-sweep`, ...).
     #[arg(long)]
     pub profile: String,
@@ -25,6 +25,14 @@ pub struct PlanArgs {
     /// `reproduce`; the manifest records the overrides and the resulting spec hashes.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+}
+
+/// Arguments of `ductbench plan`.
+#[derive(Debug, clap::Args)]
+pub struct PlanArgs {
+    /// The profile.
+    #[command(flatten)]
+    pub of: ProfileArgs,
     /// Folder of the manifest (`<out>/manifest.tsv`) and of the tasks' run folders.
     #[arg(long)]
     pub out: PathBuf,
@@ -47,15 +55,9 @@ pub struct RunArgs {
 /// Arguments of `ductbench slurm`.
 #[derive(Debug, clap::Args)]
 pub struct SlurmArgs {
-    /// Profile from bench-spec/profiles.toml.
-    #[arg(long)]
-    pub profile: String,
-    /// Seed file overriding the profile's.
-    #[arg(long)]
-    pub seeds: Option<PathBuf>,
-    /// Override a spec field of every spec (repeatable), as for `plan`.
-    #[arg(long = "set", value_name = "KEY=VALUE")]
-    pub set: Vec<String>,
+    /// The profile.
+    #[command(flatten)]
+    pub of: ProfileArgs,
     /// Folder of the manifest, the sbatch scripts, the logs and the run folders.
     #[arg(long)]
     pub out: PathBuf,
@@ -142,9 +144,9 @@ pub fn plan(
 pub fn run_plan(a: PlanArgs) -> Result<()> {
     let m = plan(
         Path::new("."),
-        &a.profile,
-        a.seeds.as_deref(),
-        &a.set,
+        &a.of.profile,
+        a.of.seeds.as_deref(),
+        &a.of.set,
         &a.out,
     )?;
     println!(
@@ -391,9 +393,9 @@ pub fn run_slurm(a: SlurmArgs) -> Result<()> {
     }
     let m = plan(
         Path::new("."),
-        &a.profile,
-        a.seeds.as_deref(),
-        &a.set,
+        &a.of.profile,
+        a.of.seeds.as_deref(),
+        &a.of.set,
         &a.out,
     )?;
     let out = absolute(&a.out)?;

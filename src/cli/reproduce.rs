@@ -46,6 +46,16 @@ pub struct VerifyArgs {
     /// Runs at once.
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
+    /// Spot check: re-derive only the interval ending at checkpoint K (an update for PPO, a
+    /// timestep for SAC) of each learner run, from the golden folder's state at the checkpoint
+    /// before (`ckpt-<k'>.state`), and compare the rows of `train.csv` and `checkpoints.csv`
+    /// up to K (minutes for a profile that takes hours).
+    #[arg(long, value_name = "K")]
+    pub checkpoint: Option<u64>,
+    /// Override a spec field of every spec (repeatable), as the runs were made with
+    /// `reproduce --set` (the committed goldens are of the plain profile).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    pub set: Vec<String>,
 }
 
 /// Arguments of `ductbench bless`.
@@ -358,12 +368,28 @@ fn derive(profile: &Profile, jobs: usize) -> Result<PathBuf> {
 /// Runs `ductbench verify`.
 pub fn run_verify(a: VerifyArgs) -> Result<()> {
     check_counts(a.jobs, 2)?;
-    let profile = load(Path::new("."), &a.profile, None, &[])?;
+    let profile = load(Path::new("."), &a.profile, None, &a.set)?;
     if !a.golden.is_dir() {
         return Err(Error::Read {
             path: a.golden.clone(),
             source: std::io::Error::new(std::io::ErrorKind::NotFound, "golden folder not found"),
         });
+    }
+    if let Some(k) = a.checkpoint {
+        remove_stale_temp_dirs();
+        let tmp = temp_dir(&format!("{}-ck{k}", profile.name));
+        let r = super::spot::spot_verify(&profile, &a.golden, k, a.jobs.max(2), &tmp);
+        let _ = std::fs::remove_dir_all(&tmp);
+        let checked = r?;
+        for c in &checked {
+            println!("{c}");
+        }
+        println!(
+            "verify --profile {} --checkpoint {k}: {} runs identical",
+            profile.name,
+            checked.len()
+        );
+        return Ok(());
     }
     let tmp = derive(&profile, a.jobs)?;
     let mut failures = Vec::new();
@@ -397,7 +423,12 @@ pub fn run_verify(a: VerifyArgs) -> Result<()> {
         let top = a.golden.join(&spec.name);
         for f in files_under(&top) {
             let rel = f.strip_prefix(&top).unwrap_or(&f).to_path_buf();
-            if !expected.contains(&rel) {
+            // Checkpoint states kept for `--checkpoint` spot checks and resumes are not CSVs.
+            let state = rel
+                .file_name()
+                .and_then(|n| n.to_str())
+                .is_some_and(|n| n.starts_with("ckpt-") && n.ends_with(".state"));
+            if !expected.contains(&rel) && !state {
                 extras.push(format!(
                     "{}: not a golden file of profile {} (no run of it writes this file)",
                     f.display(),

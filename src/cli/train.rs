@@ -157,8 +157,25 @@ pub fn train_spec(
     progress: bool,
     force: bool,
 ) -> Result<()> {
+    train_spec_until(spec, seed, out, threads, resume, progress, force, None)
+}
+
+/// [`train_spec`] that returns after update (PPO) or timestep (SAC) `stop_after` when it is
+/// before the end, leaving the folder as a stopped run (rows up to there, no `done`).
+#[allow(clippy::too_many_arguments)]
+pub fn train_spec_until(
+    spec: &Spec,
+    seed: u64,
+    out: &Path,
+    threads: usize,
+    resume: bool,
+    progress: bool,
+    force: bool,
+    stop_after: Option<u32>,
+) -> Result<()> {
     let env = DuctFlight::new(&spec.flight());
     let mut opts = TrainOptions::new(out);
+    opts.stop_after_update = stop_after;
     opts.threads = threads;
     opts.resume = resume;
     opts.progress = progress;

@@ -186,6 +186,52 @@ pub struct Claim {
     pub supported: bool,
     /// What our data shows.
     pub evidence: String,
+    /// The training budget behind it, as a fraction of the paper's ([`budget`]).
+    pub budget: String,
+}
+
+/// PPO's budget in the paper: 4096 envs × 256 steps × 500 updates (paper §III-C, Table II).
+pub const PAPER_PPO_ENV_STEPS: u64 = 4096 * 256 * 500;
+/// SAC's budget in the paper: 650k timesteps (vector env steps; paper §III-C, Table III).
+pub const PAPER_SAC_TIMESTEPS: u64 = 650_000;
+
+/// A learner spec's training budget beside the paper's, e.g. `8.2 M of the paper's 524.3 M env
+/// steps (1.6%)` (PPO) or `12,000 of the paper's 650,000 timesteps (1.8%), 64 envs` (SAC).
+pub fn budget(spec: &Spec) -> String {
+    let pct = |a: u64, b: u64| 100.0 * a as f64 / b as f64;
+    match spec.algo {
+        crate::experiment::spec::Algo::Ppo => {
+            let p = &spec.ppo;
+            let n = p.num_envs as u64 * p.rollout_steps as u64 * p.updates as u64;
+            format!(
+                "{:.1} M of the paper's {:.1} M env steps ({:.1}%)",
+                n as f64 / 1e6,
+                PAPER_PPO_ENV_STEPS as f64 / 1e6,
+                pct(n, PAPER_PPO_ENV_STEPS)
+            )
+        }
+        crate::experiment::spec::Algo::Sac => format!(
+            "{} of the paper's {} timesteps ({:.1}%), {} envs",
+            thousands(spec.sac.timesteps),
+            thousands(PAPER_SAC_TIMESTEPS),
+            pct(spec.sac.timesteps, PAPER_SAC_TIMESTEPS),
+            spec.sac.num_envs
+        ),
+        crate::experiment::spec::Algo::Scripted => "no training".into(),
+    }
+}
+
+/// `12345678` as `12,345,678`.
+fn thousands(n: u64) -> String {
+    let d = n.to_string();
+    let mut out = String::new();
+    for (i, c) in d.chars().enumerate() {
+        if i > 0 && (d.len() - i) % 3 == 0 {
+            out.push(',');
+        }
+        out.push(c);
+    }
+    out
 }
 
 fn means(d: &LearnerData, m: &str) -> Vec<f64> {
@@ -195,8 +241,14 @@ fn means(d: &LearnerData, m: &str) -> Vec<f64> {
         .unwrap_or_default()
 }
 
-/// The paper's claims, judged on our data (PPO and SAC learner data).
-pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
+/// The paper's claims, judged on our data (PPO and SAC learner data), each with its learner's
+/// budget (`ppo_budget`, `sac_budget`: [`budget`]).
+pub fn claims(
+    ppo: &LearnerData,
+    sac: &LearnerData,
+    ppo_budget: &str,
+    sac_budget: &str,
+) -> Vec<Claim> {
     let mut out = Vec::new();
     let n = ppo.checkpoints.len();
     // Claim 1: by the 6th of 8 checkpoints (paper: 300 updates) PPO finishes every episode
@@ -207,6 +259,7 @@ pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
     let first_clean_from = (0..n).find(|&k| clean[k..].iter().all(|&c| c));
     let pos = (n * 6).div_ceil(8).saturating_sub(1);
     out.push(Claim {
+        budget: ppo_budget.to_string(),
         claim: "PPO completes the course with no collisions by checkpoint 300 (6th of 8) and from then on".into(),
         supported: first_clean_from.is_some_and(|k| k <= pos),
         evidence: match first_clean_from {
@@ -224,6 +277,7 @@ pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
     });
     let wp = means(ppo, "avg_waypoints_passed");
     out.push(Claim {
+        budget: ppo_budget.to_string(),
         claim: "PPO passes all 7/7 waypoints at the final checkpoints".into(),
         supported: n >= 2 && wp[n - 2..].iter().all(|&w| w >= 7.0 - 1e-9),
         evidence: format!(
@@ -244,6 +298,7 @@ pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
         .map(|k| dev[k])
         .fold(f64::INFINITY, f64::min);
     out.push(Claim {
+        budget: ppo_budget.to_string(),
         claim: "PPO's average deviation falls to about 0.06 m on completed courses (paper 0.063–0.064 m; we accept 0.034–0.094 m)".into(),
         supported: (late_min - 0.064).abs() <= 0.03,
         evidence: if late_min.is_finite() {
@@ -256,6 +311,7 @@ pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
     let scol = means(sac, "avg_collisions");
     let swp = means(sac, "avg_waypoints_passed");
     out.push(Claim {
+        budget: sac_budget.to_string(),
         claim: "SAC (paper settings) never finishes and collides every episode".into(),
         supported: sfin.iter().all(|&f| f <= 0.0) && scol.iter().all(|&c| c >= 1.0),
         evidence: format!(
@@ -265,6 +321,7 @@ pub fn claims(ppo: &LearnerData, sac: &LearnerData) -> Vec<Claim> {
         ),
     });
     out.push(Claim {
+        budget: sac_budget.to_string(),
         claim: "SAC passes at most 3 of 7 waypoints".into(),
         supported: swp.iter().all(|&w| w <= 3.0 + 1e-9),
         evidence: format!(
@@ -469,9 +526,14 @@ fn tables(
         2,
         "The paper's claims, checked against our data".into(),
     ));
-    let cl = claims(&ppo, &sac);
+    let cl = claims(&ppo, &sac, &budget(ppo_spec), &budget(sac_spec));
     b.push(Block::Table(
-        vec!["Claim".into(), "Our runs".into(), "Evidence".into()],
+        vec![
+            "Claim".into(),
+            "Our runs".into(),
+            "Evidence".into(),
+            "Budget (of the paper's)".into(),
+        ],
         cl.iter()
             .map(|c| {
                 vec![
@@ -482,6 +544,7 @@ fn tables(
                         "**not supported**".into()
                     },
                     c.evidence.clone(),
+                    c.budget.clone(),
                 ]
             })
             .collect(),
@@ -737,4 +800,28 @@ fn ppo_vs_audit(ppo: &LearnerData, spec: &Spec) -> String {
             ""
         }
     )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn budgets_are_stated_as_fractions_of_the_papers() {
+        let load = |n: &str| Spec::load(Path::new(&format!("bench-spec/{n}.toml"))).unwrap();
+        assert_eq!(
+            budget(&load("quick-ppo")),
+            "8.2 M of the paper's 524.3 M env steps (1.6%)"
+        );
+        assert_eq!(
+            budget(&load("paper-ppo")),
+            "524.3 M of the paper's 524.3 M env steps (100.0%)"
+        );
+        assert_eq!(
+            budget(&load("quick-sac")),
+            "12,000 of the paper's 650,000 timesteps (1.8%), 64 envs"
+        );
+        assert_eq!(thousands(1_000_000), "1,000,000");
+        assert_eq!(thousands(999), "999");
+    }
 }
