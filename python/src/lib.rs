@@ -90,6 +90,8 @@ fn check_episode(field: &str, e: u64) -> PyResult<()> {
 #[pyclass(module = "ductbench._ductbench")]
 pub struct Duct {
     spec_path: PathBuf,
+    /// The effective bench spec (after the overrides).
+    spec: Spec,
     env: DuctFlight,
     pilot: Pilot,
     state: Option<FlightState>,
@@ -110,6 +112,7 @@ impl Duct {
         let pilot = Pilot::new(&env);
         Ok(Duct {
             spec_path: PathBuf::from(spec),
+            spec: s,
             env,
             pilot,
             state: None,
@@ -237,7 +240,7 @@ impl Duct {
     /// The effective spec (after the overrides) as TOML.
     #[getter]
     fn spec_toml(&self) -> String {
-        toml_of(self.env.spec())
+        toml_of(&self.spec)
     }
 
     /// Time limit, control steps (`env.episode_steps`).
