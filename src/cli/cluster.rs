@@ -196,8 +196,8 @@ pub fn run_task(path: &Path, index: usize, threads: usize) -> Result<(Task, bool
         )));
     }
     let dir = path.parent().unwrap_or(Path::new(".")).join(&t.run);
-    crate::learn::runfolder::admit(&dir, &super::reproduce::run_identity(&spec, t.seed), false)?;
-    if super::reproduce::run_complete(&spec, &dir) {
+    crate::learn::runfolder::admit(&dir, &super::runs::run_identity(&spec, t.seed), false)?;
+    if super::runs::run_complete(&spec, &dir) {
         return Ok((t, false));
     }
     if let Some(k) = crate::learn::runfolder::checkpoints_in(&dir).last() {
@@ -470,14 +470,12 @@ pub fn run_report(a: ReportArgs) -> Result<()> {
         let mut all = true;
         for (_, spec) in &p.specs {
             let dir = crate::experiment::profile::run_dir(&a.out, spec, seed);
-            let done = super::reproduce::run_identity(spec, seed)
-                .check(&dir)
-                .is_ok()
+            let done = super::runs::run_identity(spec, seed).check(&dir).is_ok()
                 && crate::learn::runfolder::RunId::read(&dir)
                     .ok()
                     .flatten()
                     .is_some()
-                && super::reproduce::run_complete(spec, &dir);
+                && super::runs::run_complete(spec, &dir);
             if done {
                 let secs = crate::base::io::read_to_string(&dir.join("wallclock_s.txt"))
                     .ok()

@@ -7,6 +7,7 @@ pub mod dynamics;
 pub mod export;
 pub mod fly;
 pub mod reproduce;
+pub mod runs;
 pub mod spot;
 pub mod train;
 

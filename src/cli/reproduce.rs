@@ -1,5 +1,6 @@
 //! `ductbench reproduce`, `verify`, `bless`: whole profiles, goldens and the report.
 
+use super::runs::{run_complete, run_identity};
 use crate::base::error::{Error, Result};
 use crate::experiment::profile::{golden_files, load, run_dir, Profile};
 use crate::experiment::spec::{Algo, Spec};
@@ -76,23 +77,6 @@ pub struct BlessArgs {
     /// build gives it; otherwise nothing is written.
     #[arg(long, value_name = "DIR")]
     pub from: Option<PathBuf>,
-}
-
-/// Is the run of `spec` in `dir` complete?
-pub fn run_complete(spec: &Spec, dir: &Path) -> bool {
-    match spec.algo {
-        Algo::Scripted => dir.join("eval.csv").is_file(),
-        _ => crate::learn::runfolder::is_complete(dir),
-    }
-}
-
-/// The identity of the run of `spec` with `seed` ([`crate::learn::runfolder`]).
-pub fn run_identity(spec: &Spec, seed: u64) -> RunId {
-    RunId::new(
-        &spec.hash(),
-        seed,
-        crate::experiment::report::algo_label(spec),
-    )
 }
 
 /// Runs (or resumes) one spec × seed into `dir`; returns wall-clock seconds. A duct that cannot

@@ -79,7 +79,7 @@ pub fn spot_verify(
                     ));
                     continue;
                 }
-                let id = super::reproduce::run_identity(spec, seed);
+                let id = super::runs::run_identity(spec, seed);
                 crate::learn::runfolder::record(&d, &id)?;
                 let to = d.join(format!("ckpt-{prev}.state"));
                 std::fs::copy(&state, &to).map_err(|source| Error::Write { path: to, source })?;
