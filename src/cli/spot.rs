@@ -65,10 +65,6 @@ pub fn spot_verify(
         for &seed in &profile.seeds {
             let g = run_dir(golden, spec, seed);
             let d = run_dir(tmp, spec, seed);
-            std::fs::create_dir_all(&d).map_err(|source| Error::Write {
-                path: d.clone(),
-                source,
-            })?;
             if prev > 0 {
                 let state = g.join(format!("ckpt-{prev}.state"));
                 if !state.is_file() {
@@ -79,6 +75,10 @@ pub fn spot_verify(
                     ));
                     continue;
                 }
+                std::fs::create_dir_all(&d).map_err(|source| Error::Write {
+                    path: d.clone(),
+                    source,
+                })?;
                 let id = super::runs::run_identity(spec, seed);
                 crate::learn::runfolder::record(&d, &id)?;
                 let to = d.join(format!("ckpt-{prev}.state"));
