@@ -517,3 +517,62 @@ fn resume_refuses_a_state_with_other_train_columns() {
         .to_string();
     assert!(err.contains("other columns"), "{err}");
 }
+
+/// A replay that has wrapped is stored compactly (its actions and an env snapshot) and
+/// re-derived on resume: killed after checkpoint 60 of a 37-row buffer and resumed on 2
+/// threads, the run's files equal an uninterrupted run's; a state whose stored actions were
+/// altered is refused by the env digest check.
+#[test]
+fn compact_states_of_a_wrapped_replay_resume_byte_identically() {
+    let mut spec = ci_spec();
+    spec.sac.buffer_size = 16 * 37;
+    spec.sac.keep_states = 0;
+    let cfg = spec.sac.clone();
+    assert_eq!(cfg.buffer_rows(), 37);
+    let a = tempfile::tempdir().unwrap();
+    run_ci(&spec, a.path(), 1, false, None);
+    let fa = run_files(a.path(), &cfg);
+    for &k in &cfg.checkpoints {
+        let b = std::fs::read(checkpoint_path(a.path(), k as u32, "state")).unwrap();
+        let has = |m: &[u8]| b.windows(8).any(|w| w == m);
+        assert!(
+            has(b"DBSACRC1") && !has(b"DBSACRB1"),
+            "ckpt-{k}.state stores its replay compactly"
+        );
+    }
+
+    let d = tempfile::tempdir().unwrap();
+    let s = run_ci(&spec, d.path(), 1, false, Some(75));
+    assert!(!s.complete);
+    let s = run_ci(&spec, d.path(), 2, true, None);
+    assert_eq!((s.resumed_from, s.timesteps_run), (Some(60), 100));
+    assert_same(
+        &fa,
+        &run_files(d.path(), &cfg),
+        "resumed from a compact state",
+    );
+
+    // Flip the sign of the stored actions of one timestep (every env) in checkpoint 140's state.
+    let e = tempfile::tempdir().unwrap();
+    run_ci(&spec, e.path(), 1, false, Some(145));
+    let st = checkpoint_path(e.path(), 140, "state");
+    let mut bytes = std::fs::read(&st).unwrap();
+    let at = bytes.windows(8).position(|w| w == b"DBSACRC1").unwrap();
+    for i in 0..16 * 4 {
+        bytes[at + 8 + 6 * 8 + 8 + 4 * i + 3] ^= 0x80;
+    }
+    let body = bytes.len() - 8;
+    let h = ductbench::base::hash::fnv1a64(&bytes[..body]);
+    bytes[body..].copy_from_slice(&h.to_le_bytes());
+    std::fs::write(&st, &bytes).unwrap();
+    let env = DuctFlight::new(&spec.flight());
+    let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, 3);
+    let opts = TrainOptions {
+        resume: true,
+        ..TrainOptions::new(e.path())
+    };
+    let err = train_sac(&env, &spec.sac, 3, &opts, &mut ev)
+        .expect_err("an altered compact state must be refused")
+        .to_string();
+    assert!(err.contains("digest differs"), "{err}");
+}

@@ -61,6 +61,7 @@ impl Writer {
 }
 
 /// Reads what [`Writer`] wrote; every error names the file.
+#[derive(Clone)]
 pub(crate) struct Reader<'a> {
     buf: &'a [u8],
     pos: usize,

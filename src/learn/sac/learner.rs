@@ -60,6 +60,34 @@ pub struct TimestepStats {
     pub grads: Vec<GradStats>,
 }
 
+/// Steps `venv` with `actions` (`[N × A]`) from observations `obs` (its current ones) and
+/// appends the transition row to `replay`: rewards as f32, and the final observation as `s'`
+/// where an episode ended. What [`SacLearner::timestep`] stores, and how a compact state's
+/// replay is re-derived ([`crate::learn::sac::train`]).
+pub(crate) fn step_into_replay<E: Env>(
+    venv: &mut VecEnv<'_, E>,
+    obs: &[f32],
+    actions: &[f32],
+    replay: &mut ReplayBuffer,
+) {
+    let (n, od) = (venv.len(), venv.env().obs_dim());
+    venv.step(actions);
+    let mut next = venv.obs().to_vec();
+    let fo = venv.final_obs();
+    let mut rewards = vec![0.0f32; n];
+    let mut term = vec![false; n];
+    let mut trunc = vec![false; n];
+    for (e, st) in venv.steps().iter().enumerate() {
+        rewards[e] = st.reward as f32;
+        term[e] = st.terminated;
+        trunc[e] = st.truncated;
+        if st.terminated || st.truncated {
+            next[e * od..(e + 1) * od].copy_from_slice(&fo[e * od..(e + 1) * od]);
+        }
+    }
+    replay.add_row(obs, actions, &rewards, &next, &term, &trunc);
+}
+
 /// Magic of the learner section inside `ckpt-<k>.state`.
 const LEARNER_MAGIC: &[u8; 8] = b"DBSACLR1";
 
@@ -270,30 +298,18 @@ impl SacLearner {
         replay: &mut ReplayBuffer,
     ) -> TimestepStats {
         let t = self.timesteps;
-        let (n, od) = (venv.len(), self.obs_dim());
         let obs = venv.obs().to_vec();
         let actions = self.explore_actions(&obs, t);
-        venv.step(&actions);
-        let steps = venv.steps();
-        let mut next = venv.obs().to_vec();
-        let fo = venv.final_obs();
+        step_into_replay(venv, &obs, &actions, replay);
         let mut stats = TimestepStats::default();
-        let mut rewards = vec![0.0f32; n];
-        let mut term = vec![false; n];
-        let mut trunc = vec![false; n];
-        for (e, st) in steps.iter().enumerate() {
-            rewards[e] = st.reward as f32;
-            term[e] = st.terminated;
-            trunc[e] = st.truncated;
+        for (e, st) in venv.steps().iter().enumerate() {
             self.ep_returns[e] += st.reward;
             if st.terminated || st.truncated {
-                next[e * od..(e + 1) * od].copy_from_slice(&fo[e * od..(e + 1) * od]);
                 stats.episodes += 1;
                 stats.return_sum += self.ep_returns[e];
                 self.ep_returns[e] = 0.0;
             }
         }
-        replay.add_row(&obs, &actions, &rewards, &next, &term, &trunc);
         self.timesteps += 1;
         if t >= self.cfg.learning_starts {
             for _ in 0..self.cfg.gradient_steps {

@@ -28,7 +28,20 @@ pub struct Batch {
 }
 
 /// Magic of the replay section inside `ckpt-<k>.state`.
-const REPLAY_MAGIC: &[u8; 8] = b"DBSACRB1";
+pub(crate) const REPLAY_MAGIC: &[u8; 8] = b"DBSACRB1";
+/// Magic of the compact replay section: the position and the actions only (the other columns
+/// are re-derived by stepping the env from a snapshot, [`crate::learn::sac::train`]).
+pub(crate) const COMPACT_MAGIC: &[u8; 8] = b"DBSACRC1";
+
+/// What a compact replay section holds.
+pub(crate) struct CompactReplay {
+    /// The next row to write.
+    pub index: usize,
+    /// Whether the buffer has wrapped.
+    pub full: bool,
+    /// The action rows in slot order, `[filled rows × N × A]`.
+    pub actions: Vec<f32>,
+}
 
 /// Transitions `(s, a, r, s', terminated, truncated)`, time-major.
 #[derive(Clone, Debug, PartialEq)]
@@ -153,6 +166,15 @@ impl ReplayBuffer {
         out
     }
 
+    /// Rows written and still held: the timesteps a compact state re-derives.
+    pub fn filled_rows(&self) -> usize {
+        if self.full {
+            self.rows
+        } else {
+            self.index
+        }
+    }
+
     /// Bytes of the stored transitions in a checkpoint (f32 data plus one flag byte each).
     pub fn stored_bytes(&self) -> usize {
         4 * (self.obs.len() + self.next_obs.len() + self.actions.len() + self.rewards.len())
@@ -219,6 +241,67 @@ impl ReplayBuffer {
             ..self.clone_shape()
         };
         Ok(())
+    }
+
+    /// Writes the compact section: shape, position and the actions (slot order).
+    pub(crate) fn put_compact(&self, w: &mut Writer) {
+        w.magic(COMPACT_MAGIC);
+        for x in [
+            self.num_envs,
+            self.rows,
+            self.obs_dim,
+            self.act_dim,
+            self.index,
+            self.full as usize,
+        ] {
+            w.u64(x as u64);
+        }
+        w.f32s(&self.actions);
+    }
+
+    /// Reads a section `put` or `put_compact` wrote for a buffer of this shape: the whole
+    /// buffer (`Ok(None)`, restored into `self`) or a compact one (returned; `self` is then
+    /// empty, positioned to be refilled oldest row first by [`ReplayBuffer::add_row`]).
+    pub(crate) fn get_any(&mut self, r: &mut Reader) -> Result<Option<CompactReplay>> {
+        let at = r.clone();
+        let mut magic = [0u8; 8];
+        for m in magic.iter_mut() {
+            *m = r.u8()?;
+        }
+        if &magic != COMPACT_MAGIC {
+            *r = at;
+            return self.get(r).map(|()| None);
+        }
+        let shape = [self.num_envs, self.rows, self.obs_dim, self.act_dim];
+        for s in shape {
+            if r.u64()? as usize != s {
+                return Err(r.err("replay buffer shape differs"));
+            }
+        }
+        let index = r.u64()? as usize;
+        let full = r.u64()? != 0;
+        let actions = r.f32s()?;
+        let filled = if full { self.rows } else { index } * self.num_envs;
+        if index >= self.rows || actions.len() != filled * self.act_dim {
+            return Err(r.err("compact replay section inconsistent"));
+        }
+        let (n, od, ad) = (self.num_envs, self.obs_dim, self.act_dim);
+        *self = self.clone_shape();
+        if full {
+            let t = self.rows * n;
+            self.obs = vec![0.0; t * od];
+            self.next_obs = vec![0.0; t * od];
+            self.actions = vec![0.0; t * ad];
+            self.rewards = vec![0.0; t];
+            self.flags = vec![0; t];
+            self.index = index;
+            self.full = true;
+        }
+        Ok(Some(CompactReplay {
+            index,
+            full,
+            actions,
+        }))
     }
 
     fn clone_shape(&self) -> Self {

@@ -16,10 +16,18 @@
 //!   `tanh_squash`).
 //! * `ckpt-<k>.state` — everything to resume byte-identically: the learner (all five
 //!   networks, log-std, the five Adam states, log α, counters, episode returns), the replay
-//!   buffer (its filled part, f32, one flag byte per transition: 45·4 + 1 = 181 bytes per
-//!   transition at the paper's dims, so ≈181 MB for a full 1e6 buffer), the batch env's
-//!   states and episode counters, the partial `train.csv` interval, and the CSV texts. Only
-//!   the newest `keep_states` state files are kept (0 = all).
+//!   buffer, the batch env's states and episode counters, the partial `train.csv` interval,
+//!   and the CSV texts. The replay is stored **compactly**: its position, its actions (16 of
+//!   the 181 bytes of a transition at the paper's dims) and the batch env's states at the
+//!   timestep of its oldest row; loading steps the env from there with the stored actions,
+//!   which re-derives every other column bit for bit, and checks that it ends at the stored
+//!   env states' digest. A full 1e6 buffer is then ≈ 16 MB of actions plus one env snapshot
+//!   (≈ 23 MB in all at 4096 envs, against ≈ 189 MB stored whole) and takes under a second to
+//!   re-derive. The training loop keeps an env snapshot every [`SNAPSHOT_EVERY`] timesteps
+//!   and `buffer_rows` before each checkpoint; a stop on a signal goes on up to
+//!   [`SNAPSHOT_EVERY`] − 1 timesteps to a timestep it can store compactly. States whose
+//!   replay section holds every column (the whole-buffer form) are read too. Only the newest
+//!   `keep_states` state files are kept (0 = all).
 //! * `timing.csv` — per `train.csv` row: wall-clock seconds, env steps/s and gradient
 //!   steps/s, then `spec_hash, crate_version` (the only file that differs between identical
 //!   runs).
@@ -34,16 +42,29 @@
 
 use crate::base::codec::{get_value, put_value, Reader, Writer};
 use crate::base::error::{Error, Result};
+use crate::base::hash::fnv1a64;
 use crate::base::io::{e9, f6, write_atomic, PROVENANCE_HEADER};
 use crate::env::batch::VecEnv;
 use crate::env::Env;
 use crate::learn::runfolder::{checkpoint_path, checkpoints_in, Evaluator, TrainOptions};
+use crate::learn::sac::learner::step_into_replay;
 use crate::learn::sac::{ReplayBuffer, SacConfig, SacLearner, TimestepStats};
+use std::collections::VecDeque;
 use std::path::Path;
 use std::time::Instant;
 
 /// Magic of a SAC `ckpt-<k>.state`.
 pub const STATE_MAGIC: &[u8; 8] = b"DBSACST1";
+
+/// Timesteps between the batch env snapshots that compact states start their replay from.
+pub const SNAPSHOT_EVERY: u64 = 32;
+
+/// The batch env's states and episode counters after `t` timesteps.
+struct Snapshot<S> {
+    t: u64,
+    states: Vec<S>,
+    episodes: Vec<u64>,
+}
 
 /// Header of `train.csv` before its provenance columns ([`crate::base::io::PROVENANCE_HEADER`]).
 pub const TRAIN_HEADER: &str = "timestep,env_steps,mean_return,episodes,critic_loss,actor_loss,entropy_loss,alpha,q_mean,learning_rate,std";
@@ -162,20 +183,72 @@ struct Run<'a, 'e, E: Env> {
     interval: Interval,
     texts: Texts,
     dir: &'a Path,
+    /// Env snapshots, oldest first: the newest at or before the replay's oldest row, and all
+    /// after it.
+    snaps: VecDeque<Snapshot<E::State>>,
 }
 
 impl<E: Env> Run<'_, '_, E> {
+    /// Records the env after `t` timesteps if `force`, every [`SNAPSHOT_EVERY`] timesteps and
+    /// `buffer_rows` before a checkpoint, and drops the snapshots no compact state can need.
+    fn note_snapshot(&mut self, t: u64, force: bool) {
+        let cfg = &self.learner.cfg;
+        let rows = cfg.buffer_rows() as u64;
+        let due = force || t % SNAPSHOT_EVERY == 0 || cfg.checkpoints.contains(&(t + rows));
+        if due && self.snaps.back().map(|s| s.t) != Some(t) {
+            self.snaps.push_back(Snapshot {
+                t,
+                states: self.venv.states().to_vec(),
+                episodes: self.venv.episodes().to_vec(),
+            });
+        }
+        while self.snaps.len() >= 2 && self.snaps[1].t + rows <= t {
+            self.snaps.pop_front();
+        }
+    }
+
+    /// The snapshot a compact state at timestep `k` starts from: the env before the replay's
+    /// oldest row.
+    fn snapshot_for(&self, k: u64) -> Option<&Snapshot<E::State>> {
+        let s = k.checked_sub(self.replay.filled_rows() as u64)?;
+        self.snaps.iter().find(|x| x.t == s)
+    }
+
+    /// FNV-1a 64 of the batch env's encoded states and episode counters.
+    fn env_digest(&self) -> Result<u64> {
+        let mut w = Writer::default();
+        for s in self.venv.states() {
+            put_value(&mut w, s)?;
+        }
+        w.u64s(self.venv.episodes());
+        Ok(fnv1a64(&w.buf))
+    }
+
     fn save_state(&self, k: u64) -> Result<()> {
         let mut w = Writer::default();
         w.magic(STATE_MAGIC);
         w.u64(k);
         self.learner.put(&mut w);
-        self.replay.put(&mut w);
-        w.u64(self.venv.len() as u64);
-        for s in self.venv.states() {
-            put_value(&mut w, s)?;
+        let put_envs = |w: &mut Writer, states: &[E::State], episodes: &[u64]| -> Result<()> {
+            w.u64(states.len() as u64);
+            for s in states {
+                put_value(w, s)?;
+            }
+            w.u64s(episodes);
+            Ok(())
+        };
+        match self.snapshot_for(k) {
+            Some(snap) => {
+                self.replay.put_compact(&mut w);
+                w.u64(snap.t);
+                put_envs(&mut w, &snap.states, &snap.episodes)?;
+                w.u64(self.env_digest()?);
+            }
+            None => {
+                self.replay.put(&mut w);
+                put_envs(&mut w, self.venv.states(), self.venv.episodes())?;
+            }
         }
-        w.u64s(self.venv.episodes());
         self.interval.put(&mut w);
         w.str(&self.texts.train);
         w.str(&self.texts.checkpoints);
@@ -196,7 +269,11 @@ impl<E: Env> Run<'_, '_, E> {
         if self.learner.timesteps != k {
             return Err(r.err("learner timestep does not match the checkpoint"));
         }
-        self.replay.get(&mut r)?;
+        let compact = self.replay.get_any(&mut r)?;
+        let snap_t = match compact {
+            Some(_) => Some(r.u64()?),
+            None => None,
+        };
         let n = r.u64()? as usize;
         if n != self.venv.len() {
             return Err(r.err("env count differs"));
@@ -219,7 +296,42 @@ impl<E: Env> Run<'_, '_, E> {
         {
             return Err(r.err("an episode counter is past the seed streams' 2^40 episodes"));
         }
-        self.venv.restore(states, episodes);
+        self.snaps.clear();
+        match (compact, snap_t) {
+            (Some(c), Some(s)) => {
+                // Re-derive the replay: step the env from the snapshot with the stored actions.
+                let rows = self.learner.cfg.buffer_rows();
+                let filled = if c.full { rows } else { c.index };
+                if s + filled as u64 != k {
+                    return Err(r.err("the compact replay's snapshot is not at its oldest row"));
+                }
+                self.venv.restore(states.clone(), episodes.clone());
+                self.snaps.push_back(Snapshot {
+                    t: s,
+                    states,
+                    episodes,
+                });
+                let order: Vec<usize> = if c.full {
+                    (c.index..rows).chain(0..c.index).collect()
+                } else {
+                    (0..c.index).collect()
+                };
+                let row = n * self.venv.env().act_dim();
+                for (j, slot) in order.into_iter().enumerate() {
+                    let obs = self.venv.obs().to_vec();
+                    let a = &c.actions[slot * row..(slot + 1) * row];
+                    step_into_replay(&mut self.venv, &obs, a, &mut self.replay);
+                    self.note_snapshot(s + j as u64 + 1, false);
+                }
+                if r.u64()? != self.env_digest()? {
+                    return Err(r.err(
+                        "the replay re-derived from its stored actions does not end at the \
+                         stored env states (digest differs): the file or this build's env differs",
+                    ));
+                }
+            }
+            _ => self.venv.restore(states, episodes),
+        }
         self.interval = Interval::get(&mut r)?;
         let (train, checkpoints) = (r.string()?, r.string()?);
         if train.lines().next() != Some(format!("{TRAIN_HEADER},{PROVENANCE_HEADER}").as_str()) {
@@ -335,6 +447,7 @@ pub fn train_sac<E: Env>(
             timing: format!("{TIMING_HEADER},{PROVENANCE_HEADER}\n"),
         },
         dir,
+        snaps: VecDeque::new(),
     };
     let mut resumed_from = None;
     if let Some(k) = crate::learn::runfolder::newest_intact_state(dir, &existing, STATE_MAGIC) {
@@ -349,6 +462,7 @@ pub fn train_sac<E: Env>(
     }
 
     let start = run.learner.timesteps;
+    run.note_snapshot(start, true);
     let bar = if opts.progress {
         indicatif::ProgressBar::new(cfg.timesteps)
     } else {
@@ -365,8 +479,10 @@ pub fn train_sac<E: Env>(
     let mut last_row = None;
     let mut t_int = Instant::now();
     let (mut int_steps, mut int_grads) = (0u64, 0u64);
+    let mut stop_seen: Option<u64> = None;
     for t in start + 1..=cfg.timesteps {
         let s = run.learner.timestep(&mut run.venv, &mut run.replay);
+        run.note_snapshot(t, false);
         run.interval.add(&s);
         int_steps += 1;
         int_grads += s.grads.len() as u64;
@@ -402,12 +518,17 @@ pub fn train_sac<E: Env>(
         }
         bar.set_position(t);
         if let (Some(sig), true) = (crate::base::stop::requested(), t < cfg.timesteps) {
-            // A resume point: the state after timestep t (a checkpoint's is already saved).
-            if !cfg.checkpoints.contains(&t) {
-                run.save_state(t)?;
+            // A resume point: the state after timestep t (a checkpoint's is already saved),
+            // at the first timestep it can be stored compactly, or SNAPSHOT_EVERY later.
+            let asked = *stop_seen.get_or_insert(t);
+            let is_ckpt = cfg.checkpoints.contains(&t);
+            if is_ckpt || run.snapshot_for(t).is_some() || t - asked >= SNAPSHOT_EVERY {
+                if !is_ckpt {
+                    run.save_state(t)?;
+                }
+                bar.abandon();
+                return Err(crate::base::stop::stopped(sig, "timestep", t, dir));
             }
-            bar.abandon();
-            return Err(crate::base::stop::stopped(sig, "timestep", t, dir));
         }
         if opts.stop_after_update.map(u64::from) == Some(t) && t < cfg.timesteps {
             bar.abandon();
