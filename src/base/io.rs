@@ -53,6 +53,34 @@ fn write_via_tmp(path: &Path, bytes: &[u8], durable: bool) -> Result<()> {
     Ok(())
 }
 
+/// Removes from `dir` the temporary files of [`write_atomic`]/[`write_durable`] left by a
+/// writer that no longer runs (`<name>.<pid>.<n>.tmp` with no live process `pid`: one killed
+/// mid-write); returns how many. Another live process's temporaries are kept.
+pub fn remove_dead_temps(dir: &Path) -> usize {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for e in rd.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        let Some(stem) = name.strip_suffix(".tmp") else {
+            continue;
+        };
+        let mut parts = stem.rsplitn(3, '.');
+        let (Some(n), Some(pid), Some(_)) = (parts.next(), parts.next(), parts.next()) else {
+            continue;
+        };
+        let (Ok(_), Ok(pid)) = (n.parse::<u64>(), pid.parse::<u32>()) else {
+            continue;
+        };
+        let alive = pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists();
+        if !alive && e.path().is_file() && std::fs::remove_file(e.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
 /// The crate version every output file carries, e.g. `0.1.0`.
 pub const CRATE_VERSION: &str = env!("CARGO_PKG_VERSION");
 
@@ -130,6 +158,23 @@ mod tests {
             .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
             .collect();
         assert!(tmp.is_empty(), "{tmp:?}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn dead_writers_temporaries_are_removed_and_live_ones_kept() {
+        let d = std::env::temp_dir().join(format!("ductbench-temps-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        // pid 4194304 is above Linux's largest (2^22): never a live process.
+        let dead = d.join("ckpt-20.state.4194304.0.tmp");
+        let live = d.join(format!("run.id.{}.3.tmp", std::process::id()));
+        let other = d.join("notes.tmp");
+        for p in [&dead, &live, &other] {
+            std::fs::write(p, b"x").unwrap();
+        }
+        assert_eq!(remove_dead_temps(&d), 1);
+        assert!(!dead.exists() && live.exists() && other.exists());
         let _ = std::fs::remove_dir_all(&d);
     }
 }

@@ -477,12 +477,9 @@ pub fn run_report(a: ReportArgs) -> Result<()> {
                     .is_some()
                 && super::runs::run_complete(spec, &dir);
             if done {
-                let secs = crate::base::io::read_to_string(&dir.join("wallclock_s.txt"))
-                    .ok()
-                    .and_then(|t| t.trim().parse::<f64>().ok());
                 prov.push((
                     format!("run {} seed {seed}", spec.name),
-                    secs.map(|s| format!("{s:.1} s")).unwrap_or("?".into()),
+                    super::runs::run_seconds_cell(&dir),
                 ));
             } else {
                 all = false;

@@ -122,6 +122,7 @@ pub fn run_profile(
     jobs: usize,
     threads: usize,
 ) -> Result<Vec<(String, u64, f64, bool)>> {
+    crate::base::io::remove_dead_temps(out);
     let mut work = Vec::new();
     for (_, spec) in &profile.specs {
         for &seed in &profile.seeds {
@@ -255,13 +256,21 @@ pub fn run_reproduce(a: ReproduceArgs) -> Result<()> {
         "wall-clock of this invocation".to_string(),
         format!("{wall:.1} s"),
     ));
-    for (name, seed, secs, skipped) in &runs {
+    for (name, seed, _, skipped) in &runs {
+        let spec = profile
+            .specs
+            .iter()
+            .map(|(_, s)| s)
+            .find(|s| &s.name == name)
+            .expect("a run of the profile");
+        let dir = crate::experiment::profile::run_dir(&a.out, spec, *seed);
         prov.push((
             format!("run {name} seed {seed}"),
             format!(
-                "{secs:.1} s{}",
+                "{}{}",
+                super::runs::run_seconds_cell(&dir),
                 if *skipped {
-                    " (earlier invocation)"
+                    " (an earlier invocation)"
                 } else {
                     ""
                 }

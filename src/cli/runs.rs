@@ -21,3 +21,67 @@ pub fn run_identity(spec: &Spec, seed: u64) -> RunId {
         crate::experiment::report::algo_label(spec),
     )
 }
+
+/// The seconds a learner run spent training: the sum of its `timing.csv` per-row seconds
+/// (`update_s` for PPO, `interval_s` for SAC; evaluations and state writes excluded). It
+/// spans every invocation that made the run (`train --resume`, a requeued task), where
+/// `wallclock_s.txt` holds only the last one's. `None` without a readable `timing.csv`.
+pub fn training_seconds(dir: &Path) -> Option<f64> {
+    let text = std::fs::read_to_string(dir.join("timing.csv")).ok()?;
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next()?.split(',').collect();
+    let col = header
+        .iter()
+        .position(|&h| h == "update_s" || h == "interval_s")?;
+    let mut sum = 0.0;
+    for line in lines {
+        sum += line.split(',').nth(col)?.parse::<f64>().ok()?;
+    }
+    Some(sum)
+}
+
+/// The provenance cell of a run's time: `wallclock_s.txt` (the last invocation's wall-clock)
+/// and, for a learner, [`training_seconds`]; `?` when neither is there.
+pub fn run_seconds_cell(dir: &Path) -> String {
+    let wall = crate::base::io::read_to_string(&dir.join("wallclock_s.txt"))
+        .ok()
+        .and_then(|t| t.trim().parse::<f64>().ok());
+    match (wall, training_seconds(dir)) {
+        (Some(w), Some(t)) => format!("{w:.1} s wall-clock, {t:.1} s training (timing.csv)"),
+        (Some(w), None) => format!("{w:.1} s wall-clock"),
+        (None, Some(t)) => format!("{t:.1} s training (timing.csv)"),
+        (None, None) => "?".into(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn training_seconds_sum_the_timing_column_of_either_learner() {
+        let d = std::env::temp_dir().join(format!("ductbench-runs-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(
+            d.join("timing.csv"),
+            "update,env_steps,rollout_s,learn_s,update_s,env_steps_per_s,spec_hash,crate_version\n\
+             1,10,0.5,1.0,1.5,6.6,h,v\n2,20,0.5,2.0,2.5,4.0,h,v\n",
+        )
+        .unwrap();
+        assert_eq!(training_seconds(&d), Some(4.0));
+        assert_eq!(run_seconds_cell(&d), "4.0 s training (timing.csv)");
+        std::fs::write(d.join("wallclock_s.txt"), "9.25\n").unwrap();
+        assert_eq!(
+            run_seconds_cell(&d),
+            "9.2 s wall-clock, 4.0 s training (timing.csv)"
+        );
+        std::fs::write(
+            d.join("timing.csv"),
+            "timestep,env_steps,interval_s,env_steps_per_s,grad_steps_per_s,spec_hash,crate_version\n\
+             1000,4096000,14.25,1.0,2.0,h,v\n",
+        )
+        .unwrap();
+        assert_eq!(training_seconds(&d), Some(14.25));
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}

@@ -133,7 +133,11 @@ pub fn holds_files(dir: &Path) -> bool {
 /// Checks that `dir` may receive the run `id`: empty or missing, or holding that same run
 /// (`run.id` equal), or holding other files with `force`. A run folder without `run.id` (an
 /// older ductbench's) is refused too: its identity cannot be checked.
+///
+/// First removes the temporary files of a writer killed mid-write
+/// ([`crate::base::io::remove_dead_temps`]).
 pub fn admit(dir: &Path, id: &RunId, force: bool) -> Result<()> {
+    crate::base::io::remove_dead_temps(dir);
     if holds_run(dir) {
         return match RunId::read(dir)? {
             Some(found) if found == *id => Ok(()),

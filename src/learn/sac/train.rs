@@ -194,7 +194,8 @@ impl<E: Env> Run<'_, '_, E> {
     fn note_snapshot(&mut self, t: u64, force: bool) {
         let cfg = &self.learner.cfg;
         let rows = cfg.buffer_rows() as u64;
-        let due = force || t % SNAPSHOT_EVERY == 0 || cfg.checkpoints.contains(&(t + rows));
+        let due =
+            force || t.is_multiple_of(SNAPSHOT_EVERY) || cfg.checkpoints.contains(&(t + rows));
         if due && self.snaps.back().map(|s| s.t) != Some(t) {
             self.snaps.push_back(Snapshot {
                 t,
