@@ -1,7 +1,7 @@
 //! Output helpers: atomic file writes (no partial output files) and fixed float formatting.
 
 use crate::base::error::{Error, Result};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// Writes `bytes` to `path` atomically: to a temporary file beside it first
 /// (`<name>.<pid>.<n>.tmp`, unique per process and call, so concurrent writers never share
@@ -57,25 +57,38 @@ fn write_via_tmp(path: &Path, bytes: &[u8], durable: bool) -> Result<()> {
 /// writer that no longer runs (`<name>.<pid>.<n>.tmp` with no live process `pid`: one killed
 /// mid-write); returns how many. Another live process's temporaries are kept.
 pub fn remove_dead_temps(dir: &Path) -> usize {
+    remove_left_by_dead(dir, |name| {
+        let mut parts = name.strip_suffix(".tmp")?.rsplitn(3, '.');
+        let (n, pid, _) = (parts.next()?, parts.next()?, parts.next()?);
+        n.parse::<u64>().ok()?;
+        pid.parse().ok()
+    })
+    .len()
+}
+
+/// Removes the entries of `dir` (files, or folders with their contents) whose name `owner`
+/// maps to the pid of a process that no longer runs (never this process's); returns their
+/// paths. Linux: a live pid has `/proc/<pid>`.
+pub fn remove_left_by_dead(dir: &Path, owner: impl Fn(&str) -> Option<u32>) -> Vec<PathBuf> {
     let Ok(rd) = std::fs::read_dir(dir) else {
-        return 0;
+        return Vec::new();
     };
-    let mut removed = 0;
+    let mut removed = Vec::new();
     for e in rd.flatten() {
-        let name = e.file_name().to_string_lossy().to_string();
-        let Some(stem) = name.strip_suffix(".tmp") else {
+        let Some(pid) = owner(&e.file_name().to_string_lossy()) else {
             continue;
         };
-        let mut parts = stem.rsplitn(3, '.');
-        let (Some(n), Some(pid), Some(_)) = (parts.next(), parts.next(), parts.next()) else {
+        if pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists() {
             continue;
+        }
+        let p = e.path();
+        let gone = if p.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
         };
-        let (Ok(_), Ok(pid)) = (n.parse::<u64>(), pid.parse::<u32>()) else {
-            continue;
-        };
-        let alive = pid == std::process::id() || Path::new(&format!("/proc/{pid}")).exists();
-        if !alive && e.path().is_file() && std::fs::remove_file(e.path()).is_ok() {
-            removed += 1;
+        if gone.is_ok() {
+            removed.push(p);
         }
     }
     removed

@@ -317,32 +317,19 @@ fn temp_dir(tag: &str) -> PathBuf {
 /// longer run (killed with SIGKILL, or a power loss): each name carries its writer's pid.
 /// Returns how many were removed.
 pub fn remove_stale_temp_dirs() -> usize {
-    let Ok(rd) = std::fs::read_dir(std::env::temp_dir()) else {
-        return 0;
-    };
-    let mut n = 0;
-    for e in rd.flatten() {
-        let name = e.file_name().to_string_lossy().to_string();
-        let Some(rest) = name.strip_prefix("ductbench-") else {
-            continue;
-        };
-        let mut it = rest.rsplitn(3, '-');
-        let (Some(nanos), Some(pid), Some(_tag)) = (it.next(), it.next(), it.next()) else {
-            continue;
-        };
-        let (Ok(_), Ok(pid)) = (nanos.parse::<u128>(), pid.parse::<u32>()) else {
-            continue;
-        };
-        let alive = Path::new(&format!("/proc/{pid}")).exists();
-        if !alive && pid != std::process::id() && std::fs::remove_dir_all(e.path()).is_ok() {
-            eprintln!(
-                "removed {} (left by process {pid}, which no longer runs)",
-                e.path().display()
-            );
-            n += 1;
-        }
+    let gone = crate::base::io::remove_left_by_dead(&std::env::temp_dir(), |name| {
+        let mut it = name.strip_prefix("ductbench-")?.rsplitn(3, '-');
+        let (nanos, pid, _tag) = (it.next()?, it.next()?, it.next()?);
+        nanos.parse::<u128>().ok()?;
+        pid.parse().ok()
+    });
+    for p in &gone {
+        eprintln!(
+            "removed {} (left by a process that no longer runs)",
+            p.display()
+        );
     }
-    n
+    gone.len()
 }
 
 /// Re-derives every golden file of `profile` into a temporary folder; returns it.

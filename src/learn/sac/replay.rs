@@ -181,8 +181,9 @@ impl ReplayBuffer {
             + self.flags.len()
     }
 
-    pub(crate) fn put(&self, w: &mut Writer) {
-        w.magic(REPLAY_MAGIC);
+    /// A section's magic, shape and position.
+    fn put_header(&self, w: &mut Writer, magic: &[u8; 8]) {
+        w.magic(magic);
         for x in [
             self.num_envs,
             self.rows,
@@ -193,6 +194,23 @@ impl ReplayBuffer {
         ] {
             w.u64(x as u64);
         }
+    }
+
+    /// Reads what follows a section's magic: checks the shape, returns `(index, full)`.
+    fn get_position(&self, r: &mut Reader) -> Result<(usize, bool)> {
+        let shape = [self.num_envs, self.rows, self.obs_dim, self.act_dim];
+        for s in shape {
+            if r.u64()? as usize != s {
+                return Err(r.err("replay buffer shape differs"));
+            }
+        }
+        let index = r.u64()? as usize;
+        let full = r.u64()? != 0;
+        Ok((index, full))
+    }
+
+    pub(crate) fn put(&self, w: &mut Writer) {
+        self.put_header(w, REPLAY_MAGIC);
         w.buf.reserve(self.stored_bytes() + 64);
         w.f32s(&self.obs);
         w.f32s(&self.actions);
@@ -210,14 +228,7 @@ impl ReplayBuffer {
         if &magic != REPLAY_MAGIC {
             return Err(r.err("bad replay section"));
         }
-        let shape = [self.num_envs, self.rows, self.obs_dim, self.act_dim];
-        for s in shape {
-            if r.u64()? as usize != s {
-                return Err(r.err("replay buffer shape differs"));
-            }
-        }
-        let index = r.u64()? as usize;
-        let full = r.u64()? != 0;
+        let (index, full) = self.get_position(r)?;
         let (obs, actions, rewards, next_obs) = (r.f32s()?, r.f32s()?, r.f32s()?, r.f32s()?);
         let flags = r.bytes()?.to_vec();
         let filled = if full { self.rows } else { index } * self.num_envs;
@@ -245,17 +256,7 @@ impl ReplayBuffer {
 
     /// Writes the compact section: shape, position and the actions (slot order).
     pub(crate) fn put_compact(&self, w: &mut Writer) {
-        w.magic(COMPACT_MAGIC);
-        for x in [
-            self.num_envs,
-            self.rows,
-            self.obs_dim,
-            self.act_dim,
-            self.index,
-            self.full as usize,
-        ] {
-            w.u64(x as u64);
-        }
+        self.put_header(w, COMPACT_MAGIC);
         w.f32s(&self.actions);
     }
 
@@ -272,14 +273,7 @@ impl ReplayBuffer {
             *r = at;
             return self.get(r).map(|()| None);
         }
-        let shape = [self.num_envs, self.rows, self.obs_dim, self.act_dim];
-        for s in shape {
-            if r.u64()? as usize != s {
-                return Err(r.err("replay buffer shape differs"));
-            }
-        }
-        let index = r.u64()? as usize;
-        let full = r.u64()? != 0;
+        let (index, full) = self.get_position(r)?;
         let actions = r.f32s()?;
         let filled = if full { self.rows } else { index } * self.num_envs;
         if index >= self.rows || actions.len() != filled * self.act_dim {
