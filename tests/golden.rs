@@ -268,4 +268,22 @@ fn reproduce_writes_a_report_matching_its_csvs_and_resumes_to_the_same_bytes() {
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("not complete"));
     assert!(!g2.exists());
+    // With `--seeds` naming the seed whose runs are complete, only that seed is blessed.
+    let one = d.path().join("one-seed.txt");
+    std::fs::write(&one, "20250822\n").unwrap();
+    let o = bin()
+        .args(["bless", "--profile", "ci", "--from"])
+        .arg(&full)
+        .arg("--golden")
+        .arg(&g2)
+        .arg("--seeds")
+        .arg(&one)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let blessed = tree(&g2);
+    assert_eq!(blessed.len(), ci.len() / 2);
+    assert!(blessed
+        .iter()
+        .all(|(p, _)| p.to_string_lossy().contains("seed-20250822")));
 }

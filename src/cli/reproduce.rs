@@ -57,6 +57,10 @@ pub struct VerifyArgs {
     /// `reproduce --set` (the committed goldens are of the plain profile).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     pub set: Vec<String>,
+    /// Seed file overriding the profile's (one u64 per line), e.g. the seeds of a long profile
+    /// that have run.
+    #[arg(long)]
+    pub seeds: Option<PathBuf>,
 }
 
 /// Arguments of `ductbench bless`.
@@ -77,6 +81,10 @@ pub struct BlessArgs {
     /// build gives it; otherwise nothing is written.
     #[arg(long, value_name = "DIR")]
     pub from: Option<PathBuf>,
+    /// Seed file overriding the profile's (one u64 per line), e.g. the seeds of a long profile
+    /// that have run.
+    #[arg(long)]
+    pub seeds: Option<PathBuf>,
 }
 
 /// Runs (or resumes) one spec × seed into `dir`; returns wall-clock seconds. A duct that cannot
@@ -348,7 +356,7 @@ fn derive(profile: &Profile, jobs: usize) -> Result<PathBuf> {
 /// Runs `ductbench verify`.
 pub fn run_verify(a: VerifyArgs) -> Result<()> {
     check_counts(a.jobs, 2)?;
-    let profile = load(Path::new("."), &a.profile, None, &a.set)?;
+    let profile = load(Path::new("."), &a.profile, a.seeds.as_deref(), &a.set)?;
     if !a.golden.is_dir() {
         return Err(Error::Read {
             path: a.golden.clone(),
@@ -459,7 +467,7 @@ fn files_under(dir: &Path) -> Vec<PathBuf> {
 /// Runs `ductbench bless`.
 pub fn run_bless(a: BlessArgs) -> Result<()> {
     check_counts(a.jobs, 2)?;
-    let profile = load(Path::new("."), &a.profile, None, &[])?;
+    let profile = load(Path::new("."), &a.profile, a.seeds.as_deref(), &[])?;
     let tmp = match &a.from {
         Some(from) => {
             for (_, spec) in &profile.specs {
