@@ -470,12 +470,7 @@ pub fn run_report(a: ReportArgs) -> Result<()> {
         let mut all = true;
         for (_, spec) in &p.specs {
             let dir = crate::experiment::profile::run_dir(&a.out, spec, seed);
-            let done = super::runs::run_identity(spec, seed).check(&dir).is_ok()
-                && crate::learn::runfolder::RunId::read(&dir)
-                    .ok()
-                    .flatten()
-                    .is_some()
-                && super::runs::run_complete(spec, &dir);
+            let done = matches!(super::runs::recorded_complete(spec, seed, &dir), Ok(true));
             if done {
                 prov.push((
                     format!("run {} seed {seed}", spec.name),

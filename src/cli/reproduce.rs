@@ -4,7 +4,7 @@ use super::runs::{run_complete, run_identity};
 use crate::base::error::{Error, Result};
 use crate::experiment::profile::{golden_files, load, run_dir, Profile};
 use crate::experiment::spec::{Algo, Spec};
-use crate::learn::runfolder::{self, RunId};
+use crate::learn::runfolder;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
@@ -473,8 +473,7 @@ pub fn run_bless(a: BlessArgs) -> Result<()> {
             for (_, spec) in &profile.specs {
                 for &seed in &profile.seeds {
                     let dir = run_dir(from, spec, seed);
-                    run_identity(spec, seed).check(&dir)?;
-                    if RunId::read(&dir)?.is_none() || !run_complete(spec, &dir) {
+                    if !super::runs::recorded_complete(spec, seed, &dir)? {
                         return Err(Error::Usage(format!(
                             "bless --from {}: the run {} is not complete (run `ductbench \
                              reproduce --profile {} --out {}` to finish it)",

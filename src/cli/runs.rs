@@ -22,6 +22,14 @@ pub fn run_identity(spec: &Spec, seed: u64) -> RunId {
     )
 }
 
+/// Does `dir` hold the complete run of `spec` with `seed`, its identity recorded? A folder
+/// recording another identity is an error ([`RunId::check`]); a missing or unfinished run,
+/// or one without `run.id`, is `Ok(false)`.
+pub fn recorded_complete(spec: &Spec, seed: u64, dir: &Path) -> crate::base::error::Result<bool> {
+    run_identity(spec, seed).check(dir)?;
+    Ok(RunId::read(dir)?.is_some() && run_complete(spec, dir))
+}
+
 /// The seconds a learner run spent training: the sum of its `timing.csv` per-row seconds
 /// (`update_s` for PPO, `interval_s` for SAC; evaluations and state writes excluded). It
 /// spans every invocation that made the run (`train --resume`, a requeued task), where
