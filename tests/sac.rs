@@ -558,7 +558,7 @@ fn compact_states_of_a_wrapped_replay_resume_byte_identically() {
     let st = checkpoint_path(e.path(), 140, "state");
     let mut bytes = std::fs::read(&st).unwrap();
     let at = bytes.windows(8).position(|w| w == b"DBSACRC1").unwrap();
-    for i in 0..16 * 4 {
+    for i in 0..cfg.num_envs as usize * 4 {
         bytes[at + 8 + 6 * 8 + 8 + 4 * i + 3] ^= 0x80;
     }
     let body = bytes.len() - 8;

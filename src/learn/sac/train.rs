@@ -22,7 +22,7 @@
 //!   timestep of its oldest row; loading steps the env from there with the stored actions,
 //!   which re-derives every other column bit for bit, and checks that it ends at the stored
 //!   env states' digest. A full 1e6 buffer is then ≈ 16 MB of actions plus one env snapshot
-//!   (≈ 23 MB in all at 4096 envs, against ≈ 189 MB stored whole) and takes under a second to
+//!   (24.1 MB in all at 4096 envs, against ≈ 189 MB stored whole) and takes under a second to
 //!   re-derive. The training loop keeps an env snapshot every [`SNAPSHOT_EVERY`] timesteps
 //!   and `buffer_rows` before each checkpoint; a stop on a signal goes on up to
 //!   [`SNAPSHOT_EVERY`] − 1 timesteps to a timestep it can store compactly. States whose
@@ -270,9 +270,9 @@ impl<E: Env> Run<'_, '_, E> {
         if self.learner.timesteps != k {
             return Err(r.err("learner timestep does not match the checkpoint"));
         }
-        let compact = self.replay.get_any(&mut r)?;
-        let snap_t = match compact {
-            Some(_) => Some(r.u64()?),
+        // A compact replay section is followed by its snapshot's timestep.
+        let compact = match self.replay.get_any(&mut r)? {
+            Some(c) => Some((c, r.u64()?)),
             None => None,
         };
         let n = r.u64()? as usize;
@@ -298,8 +298,8 @@ impl<E: Env> Run<'_, '_, E> {
             return Err(r.err("an episode counter is past the seed streams' 2^40 episodes"));
         }
         self.snaps.clear();
-        match (compact, snap_t) {
-            (Some(c), Some(s)) => {
+        match compact {
+            Some((c, s)) => {
                 // Re-derive the replay: step the env from the snapshot with the stored actions.
                 let rows = self.learner.cfg.buffer_rows();
                 let filled = if c.full { rows } else { c.index };
@@ -312,13 +312,11 @@ impl<E: Env> Run<'_, '_, E> {
                     states,
                     episodes,
                 });
-                let order: Vec<usize> = if c.full {
-                    (c.index..rows).chain(0..c.index).collect()
-                } else {
-                    (0..c.index).collect()
-                };
+                // Oldest row first: from the next write position once wrapped, else from 0.
+                let first = if c.full { c.index } else { 0 };
                 let row = n * self.venv.env().act_dim();
-                for (j, slot) in order.into_iter().enumerate() {
+                for j in 0..filled {
+                    let slot = (first + j) % rows;
                     let obs = self.venv.obs().to_vec();
                     let a = &c.actions[slot * row..(slot + 1) * row];
                     step_into_replay(&mut self.venv, &obs, a, &mut self.replay);
@@ -331,7 +329,7 @@ impl<E: Env> Run<'_, '_, E> {
                     ));
                 }
             }
-            _ => self.venv.restore(states, episodes),
+            None => self.venv.restore(states, episodes),
         }
         self.interval = Interval::get(&mut r)?;
         let (train, checkpoints) = (r.string()?, r.string()?);
