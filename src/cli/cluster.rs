@@ -229,9 +229,9 @@ pub fn run_run(a: RunArgs) -> Result<()> {
     }
     let t0 = std::time::Instant::now();
     eprintln!(
-        "task {index} of {}: {} threads",
+        "task {index} of {}: {threads} thread{}",
         a.manifest.display(),
-        threads
+        if threads == 1 { "" } else { "s" }
     );
     let (t, ran) = run_task(&a.manifest, index, threads)?;
     eprintln!(

@@ -373,9 +373,10 @@ pub fn run_verify(a: VerifyArgs) -> Result<()> {
             println!("{c}");
         }
         println!(
-            "verify --profile {} --checkpoint {k}: {} runs identical",
+            "verify --profile {} --checkpoint {k}: {} run{} identical",
             profile.name,
-            checked.len()
+            checked.len(),
+            if checked.len() == 1 { "" } else { "s" }
         );
         return Ok(());
     }
