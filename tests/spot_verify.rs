@@ -63,11 +63,21 @@ fn an_interval_re_derives_byte_for_byte_and_an_altered_value_is_named() {
     assert!(t.contains("ci-sac: 5 is not one of its checkpoints"), "{t}");
     assert!(t.contains("2 runs identical"), "{t}");
     // SAC timestep 100 from the state at 80, both SAC specs; and the first checkpoint (from
-    // the start).
+    // the start). A seed whose run folder is absent is named once, not checked.
+    std::fs::remove_dir_all(runs.join("ci-sac-lr3e-4/seed-20250822")).unwrap();
     let o = verify(&runs, "100");
     assert!(o.status.success(), "{}", text(&o));
-    assert!(text(&o).contains("ci-sac-lr3e-4 seed 7340113: 80..100 identical"));
-    assert!(text(&o).contains("4 runs identical"), "{}", text(&o));
+    let t = text(&o);
+    assert!(
+        t.contains("ci-sac-lr3e-4 seed 7340113: 80..100 identical"),
+        "{t}"
+    );
+    assert!(
+        t.contains("not checked: ci-sac-lr3e-4: no run folder in")
+            && t.contains("for seed 20250822"),
+        "{t}"
+    );
+    assert!(t.contains("3 runs identical"), "{t}");
     let o = verify(&runs, "1");
     assert!(o.status.success(), "{}", text(&o));
     assert!(text(&o).contains("ci-ppo seed 20250822: 0..1 identical"));

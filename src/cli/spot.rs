@@ -62,9 +62,14 @@ pub fn spot_verify(
         }
         let prev = cks.iter().copied().filter(|&c| c < k).max().unwrap_or(0);
         let last = *cks.iter().max().expect("not empty");
+        let mut absent = Vec::new();
         for &seed in &profile.seeds {
             let g = run_dir(golden, spec, seed);
             let d = run_dir(tmp, spec, seed);
+            if !g.is_dir() {
+                absent.push(seed.to_string());
+                continue;
+            }
             if prev > 0 {
                 let state = g.join(format!("ckpt-{prev}.state"));
                 if !state.is_file() {
@@ -106,6 +111,15 @@ pub fn spot_verify(
                 "{} seed {seed}: {prev}..{k} identical ({:.1} s)",
                 spec.name,
                 t0.elapsed().as_secs_f64()
+            ));
+        }
+        if !absent.is_empty() {
+            skipped.push(format!(
+                "{}: no run folder in {} for seed{} {}",
+                spec.name,
+                golden.display(),
+                if absent.len() == 1 { "" } else { "s" },
+                absent.join(", ")
             ));
         }
     }
