@@ -24,6 +24,9 @@ pub struct PaperTable {
     pub checkpoint_unit: String,
     /// Checkpoint labels.
     pub checkpoints: Vec<f64>,
+    /// A label times this is the checkpoint in our units (updates, timesteps): 1000 for
+    /// labels in thousands of timesteps.
+    pub checkpoint_scale: f64,
     /// Average reward per checkpoint.
     pub avg_reward: Vec<f64>,
     /// Waypoints passed per checkpoint.
@@ -59,6 +62,24 @@ impl PaperTable {
             _ => &[],
         }
     }
+
+    /// The paper's column compared with each of `ours` (checkpoints in our units): the paper's
+    /// own checkpoint where any of ours is one of the paper's (a profile at the paper's
+    /// budget; the others get none), else the column at the same position (a profile scaled
+    /// down from the paper's budget). Columns the paper left empty are never matched.
+    pub fn columns_for(&self, ours: &[f64]) -> Vec<Option<usize>> {
+        // A column the paper left empty (NaN in the transcription) is not one of its own.
+        let has = |j: usize| self.avg_reward.get(j).is_some_and(|r| r.is_finite());
+        let at = |c: f64| {
+            (0..self.checkpoints.len())
+                .find(|&j| has(j) && self.checkpoints[j] * self.checkpoint_scale == c)
+        };
+        if ours.iter().any(|&c| at(c).is_some()) {
+            ours.iter().map(|&c| at(c)).collect()
+        } else {
+            (0..ours.len()).map(|k| has(k).then_some(k)).collect()
+        }
+    }
 }
 
 /// Loads `reports/paper-tables.toml` under `root`.
@@ -78,7 +99,7 @@ pub struct LearnerData {
     pub checkpoints: Vec<f64>,
     /// Env steps per checkpoint (first seed's).
     pub env_steps: Vec<f64>,
-    /// metric → per checkpoint → values over seeds.
+    /// metric ([`TABLE_METRICS`] and `avg_violations`) → per checkpoint → values over seeds.
     pub metrics: BTreeMap<String, Vec<Vec<f64>>>,
 }
 
@@ -105,8 +126,15 @@ pub fn learner_data(out: &Path, spec: &Spec, seeds: &[u64]) -> Result<LearnerDat
             d.checkpoints = c.col("checkpoint");
             d.env_steps = c.col("env_steps");
         }
-        for (m, _) in TABLE_METRICS {
+        for m in TABLE_METRICS
+            .iter()
+            .map(|(m, _)| *m)
+            .chain(["avg_violations"])
+        {
             let col = c.col(m);
+            if col.is_empty() && m == "avg_violations" {
+                continue; // a CSV from before the column existed
+            }
             let e = d
                 .metrics
                 .entry(m.to_string())
@@ -150,29 +178,44 @@ pub fn learner_table(d: &LearnerData, paper: Option<&PaperTable>, total: u32, un
     let mut h = vec![format!("Checkpoint ({unit})")];
     h.extend(d.checkpoints.iter().map(|c| format!("{c}")));
     let mut rows = Vec::new();
+    let cols = paper.map(|p| p.columns_for(&d.checkpoints));
     for (m, label) in TABLE_METRICS {
         let mut r = vec![label.to_string()];
         let cells = d.metrics.get(m).cloned().unwrap_or_default();
         for (k, v) in cells.iter().enumerate() {
             let mut c = format!("{} ± {}", fmt_val(m, mean(v), total), fmt_std(m, std(v)));
-            if let Some(p) = paper {
-                if let Some(pv) = p.row(m).get(k) {
+            if let (Some(p), Some(cols)) = (paper, &cols) {
+                let pv = cols.get(k).copied().flatten().and_then(|j| p.row(m).get(j));
+                if let Some(pv) = pv {
                     let _ = write!(c, " (paper {})", fmt_val(m, *pv, p.waypoints_total));
+                } else if !p.row(m).is_empty() {
+                    c.push_str(" (paper —)");
                 }
             }
             r.push(c);
         }
         rows.push(r);
     }
-    if let Some(p) = paper {
+    if let (Some(p), Some(cols)) = (paper, &cols) {
         let mut r = vec![format!("Paper's checkpoint ({})", p.checkpoint_unit)];
-        r.extend(
-            p.checkpoints
-                .iter()
-                .take(d.checkpoints.len())
-                .map(|c| format!("{c}")),
-        );
+        r.extend(cols.iter().map(|j| match j {
+            Some(j) => format!("{}", p.checkpoints[*j]),
+            None => "—".to_string(),
+        }));
         rows.push(r);
+        let unmatched: Vec<String> = (0..p.checkpoints.len())
+            .filter(|j| !cols.contains(&Some(*j)) && p.avg_reward[*j].is_finite())
+            .map(|j| format!("{}", p.checkpoints[j]))
+            .collect();
+        if !unmatched.is_empty() {
+            let mut r = vec![format!(
+                "Paper's checkpoints without a column here ({})",
+                p.checkpoint_unit
+            )];
+            r.push(unmatched.join(", "));
+            r.extend((1..d.checkpoints.len()).map(|_| String::new()));
+            rows.push(r);
+        }
     }
     Block::Table(h, rows)
 }
@@ -315,9 +358,16 @@ pub fn claims(
         claim: "SAC (paper settings) never finishes and collides every episode".into(),
         supported: sfin.iter().all(|&f| f <= 0.0) && scol.iter().all(|&c| c >= 1.0),
         evidence: format!(
-            "max finish rate {:.0}%, min collisions/episode {:.2}",
+            "max finish rate {:.0}%, min collisions/episode {:.2}{}",
             100.0 * sfin.iter().copied().fold(0.0, f64::max),
-            scol.iter().copied().fold(f64::INFINITY, f64::min)
+            scol.iter().copied().fold(f64::INFINITY, f64::min),
+            match means(sac, "avg_violations") {
+                v if v.is_empty() => String::new(),
+                v => format!(
+                    ", min violations/episode {:.2}",
+                    v.iter().copied().fold(f64::INFINITY, f64::min)
+                ),
+            }
         ),
     });
     out.push(Claim {
@@ -412,9 +462,11 @@ fn tables(
     let total = ppo_spec.duct.segments;
     b.push(Block::Para(format!(
         "Tayar et al., \"Autonomous UAV Flight Navigation in Confined Spaces: A Reinforcement Learning Approach\": Tables II and III \
-         reproduced from fixed seeds ({} seeds: {}). Cells are our mean ± std over seeds, the paper's value in parentheses. \
-         Checkpoint columns are matched to the paper's by position.",
+         reproduced from fixed seeds ({} seed{}: {}). Cells are our mean ± std over seeds, the paper's value in parentheses. \
+         A table's last rows name the paper's checkpoint each column is compared with: the same checkpoint where the paper has it, \
+         else (a profile scaled down from the paper's budget) the paper's column at the same position.",
         prof.seeds.len(),
+        if prof.seeds.len() == 1 { "" } else { "s" },
         prof.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
     )));
     b.push(Block::Heading(
@@ -823,5 +875,50 @@ mod tests {
         );
         assert_eq!(thousands(1_000_000), "1,000,000");
         assert_eq!(thousands(999), "999");
+    }
+
+    #[test]
+    fn columns_match_the_papers_checkpoints_by_value_at_its_budget_else_by_position() {
+        let t = load_paper_tables(Path::new(".")).unwrap();
+        // Paper-size SAC: 50k, 100k, 200k, 300k are the paper's; 530k and 650k are not.
+        let ours = [50e3, 100e3, 200e3, 300e3, 400e3, 500e3, 530e3, 650e3];
+        let cols = t.sac.columns_for(&ours);
+        // Table III stops at 300k: its 400 and 500 columns are empty.
+        let none = [None; 4];
+        assert_eq!(cols[..4], [Some(0), Some(2), Some(4), Some(5)]);
+        assert_eq!(cols[4..], none);
+        // Scaled down (quick SAC: 1500 .. 12000 timesteps): by position.
+        let quick: Vec<f64> = (1..=8).map(|k| 1500.0 * k as f64).collect();
+        let cols = t.sac.columns_for(&quick);
+        assert_eq!(cols[..6], (0..6).map(Some).collect::<Vec<_>>());
+        assert_eq!(cols[6..], [None, None]);
+        // More columns than the paper's: the extra ones get none.
+        assert_eq!(t.ppo.columns_for(&[1.0, 2.0])[1], Some(1));
+        assert_eq!(
+            t.ppo
+                .columns_for(&(1..=9).map(f64::from).collect::<Vec<_>>())[8],
+            None
+        );
+
+        let d = LearnerData {
+            checkpoints: ours.to_vec(),
+            env_steps: vec![0.0; 8],
+            metrics: TABLE_METRICS
+                .iter()
+                .map(|(m, _)| (m.to_string(), vec![vec![1.0]; 8]))
+                .collect(),
+        };
+        let Block::Table(_, rows) = learner_table(&d, Some(&t.sac), 7, "timesteps") else {
+            panic!("not a table")
+        };
+        // Our 100k is compared with the paper's 100k (3.6k), not its 75k (3.0k).
+        assert_eq!(rows[0][2], "1 ± 0 (paper 3.6k)");
+        assert_eq!(rows[0][5], "1 ± 0 (paper —)");
+        let last = &rows[rows.len() - 1];
+        assert_eq!(last[1], "75, 150");
+        assert_eq!(
+            rows[rows.len() - 2][1..],
+            ["50", "100", "200", "300", "—", "—", "—", "—"]
+        );
     }
 }
