@@ -150,7 +150,7 @@ fn tasks_run_from_the_manifest_give_the_goldens_and_the_report_says_what_is_miss
     assert_eq!(missing, 4, "{}", stderr(&o));
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(
-        report.contains("1 seeds: 20250822"),
+        report.contains("(1 seed: 20250822)"),
         "the report is over the complete seed"
     );
     assert!(report.contains("missing runs (not in this report)"));
