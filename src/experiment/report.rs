@@ -63,13 +63,17 @@ impl PaperTable {
         }
     }
 
+    /// Whether the paper has values in column `j` (an empty one is NaN in the transcription).
+    fn has_column(&self, j: usize) -> bool {
+        j < self.checkpoints.len() && self.avg_reward.get(j).is_some_and(|r| r.is_finite())
+    }
+
     /// The paper's column compared with each of `ours` (checkpoints in our units): the paper's
     /// own checkpoint where any of ours is one of the paper's (a profile at the paper's
     /// budget; the others get none), else the column at the same position (a profile scaled
     /// down from the paper's budget). Columns the paper left empty are never matched.
     pub fn columns_for(&self, ours: &[f64]) -> Vec<Option<usize>> {
-        // A column the paper left empty (NaN in the transcription) is not one of its own.
-        let has = |j: usize| self.avg_reward.get(j).is_some_and(|r| r.is_finite());
+        let has = |j: usize| self.has_column(j);
         let at = |c: f64| {
             (0..self.checkpoints.len())
                 .find(|&j| has(j) && self.checkpoints[j] * self.checkpoint_scale == c)
@@ -204,7 +208,7 @@ pub fn learner_table(d: &LearnerData, paper: Option<&PaperTable>, total: u32, un
         }));
         rows.push(r);
         let unmatched: Vec<String> = (0..p.checkpoints.len())
-            .filter(|j| !cols.contains(&Some(*j)) && p.avg_reward[*j].is_finite())
+            .filter(|&j| !cols.contains(&Some(j)) && p.has_column(j))
             .map(|j| format!("{}", p.checkpoints[j]))
             .collect();
         if !unmatched.is_empty() {
