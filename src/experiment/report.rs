@@ -73,15 +73,16 @@ impl PaperTable {
     /// budget; the others get none), else the column at the same position (a profile scaled
     /// down from the paper's budget). Columns the paper left empty are never matched.
     pub fn columns_for(&self, ours: &[f64]) -> Vec<Option<usize>> {
-        let has = |j: usize| self.has_column(j);
         let at = |c: f64| {
             (0..self.checkpoints.len())
-                .find(|&j| has(j) && self.checkpoints[j] * self.checkpoint_scale == c)
+                .find(|&j| self.has_column(j) && self.checkpoints[j] * self.checkpoint_scale == c)
         };
         if ours.iter().any(|&c| at(c).is_some()) {
             ours.iter().map(|&c| at(c)).collect()
         } else {
-            (0..ours.len()).map(|k| has(k).then_some(k)).collect()
+            (0..ours.len())
+                .map(|k| self.has_column(k).then_some(k))
+                .collect()
         }
     }
 }
@@ -916,7 +917,9 @@ mod tests {
             panic!("not a table")
         };
         // Our 100k is compared with the paper's 100k (3.6k), not its 75k (3.0k).
-        assert_eq!(rows[0][2], "1 ± 0 (paper 3.6k)");
+        let paper_100k = fmt_val("avg_reward", t.sac.avg_reward[2], 7);
+        assert_ne!(paper_100k, fmt_val("avg_reward", t.sac.avg_reward[1], 7));
+        assert_eq!(rows[0][2], format!("1 ± 0 (paper {paper_100k})"));
         assert_eq!(rows[0][5], "1 ± 0 (paper —)");
         let last = &rows[rows.len() - 1];
         assert_eq!(last[1], "75, 150");
