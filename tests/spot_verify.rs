@@ -62,6 +62,66 @@ fn an_interval_re_derives_byte_for_byte_and_an_altered_value_is_named() {
     assert!(t.contains("ci-ppo seed 7340113: 4..5 identical"), "{t}");
     assert!(t.contains("ci-sac: 5 is not one of its checkpoints"), "{t}");
     assert!(t.contains("2 runs identical"), "{t}");
+
+    // Goldens with CSVs only (as `bless` writes them): the states are found in
+    // `reports/<profile>/` under the working folder, or in the folder `--states` names.
+    let w = d.path().join("work");
+    let csvs = w.join("golden");
+    for seed in ["20250822", "7340113"] {
+        let from = runs.join(format!("ci-ppo/seed-{seed}"));
+        let to = csvs.join(format!("ci-ppo/seed-{seed}"));
+        std::fs::create_dir_all(&to).unwrap();
+        for f in ["train.csv", "checkpoints.csv"] {
+            std::fs::copy(from.join(f), to.join(f)).unwrap();
+        }
+    }
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    for f in ["bench-spec", "seeds"] {
+        std::os::unix::fs::symlink(root.join(f), w.join(f)).unwrap();
+    }
+    let in_work = |extra: &[&str]| {
+        Command::new(BIN)
+            .current_dir(&w)
+            .args([
+                "verify",
+                "--profile",
+                "ci",
+                "--set",
+                KEEP,
+                "--checkpoint",
+                "5",
+            ])
+            .args(extra)
+            .output()
+            .unwrap()
+    };
+    let o = in_work(&["--states"]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "--states needs a folder: {}",
+        text(&o)
+    );
+    let o = in_work(&[]);
+    assert_eq!(o.status.code(), Some(2), "{}", text(&o));
+    let t = text(&o);
+    assert!(
+        t.contains("ci-ppo: no ckpt-4.state (the state at checkpoint 4) in golden/ci-ppo/seed-")
+            && t.contains("or reports/ci/ci-ppo/seed-"),
+        "{t}"
+    );
+    let o = in_work(&["--states", runs.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(text(&o).contains("2 runs identical"), "{}", text(&o));
+    std::fs::create_dir_all(w.join("reports")).unwrap();
+    std::os::unix::fs::symlink(&runs, w.join("reports/ci")).unwrap();
+    let o = in_work(&[]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert!(
+        text(&o).contains("ci-ppo seed 7340113: 4..5 identical"),
+        "{}",
+        text(&o)
+    );
     // SAC timestep 100 from the state at 80, both SAC specs; and the first checkpoint (from
     // the start). A seed whose run folder is absent is named once, not checked.
     std::fs::remove_dir_all(runs.join("ci-sac-lr3e-4/seed-20250822")).unwrap();

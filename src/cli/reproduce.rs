@@ -48,11 +48,16 @@ pub struct VerifyArgs {
     #[arg(long, default_value_t = 2)]
     pub jobs: usize,
     /// Spot check: re-derive only the interval ending at checkpoint K (an update for PPO, a
-    /// timestep for SAC) of each learner run, from the golden folder's state at the checkpoint
-    /// before (`ckpt-<k'>.state`), and compare the rows of `train.csv` and `checkpoints.csv`
+    /// timestep for SAC) of each learner run, from its state at the checkpoint before
+    /// (`ckpt-<k'>.state`; see `--states`), and compare the rows of `train.csv` and `checkpoints.csv`
     /// up to K (minutes for a profile that takes hours).
     #[arg(long, value_name = "K")]
     pub checkpoint: Option<u64>,
+    /// Spot check: folder of run folders (`<spec>/seed-<s>/`) holding the `ckpt-<k'>.state`
+    /// files to start from. Default: the golden folder's runs, then `reports/<profile>/`,
+    /// where a long profile's runs commit their states (`bless` copies only CSVs).
+    #[arg(long, value_name = "DIR")]
+    pub states: Option<PathBuf>,
     /// Override a spec field of every spec (repeatable), as the runs were made with
     /// `reproduce --set` (the committed goldens are of the plain profile).
     #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -366,7 +371,11 @@ pub fn run_verify(a: VerifyArgs) -> Result<()> {
     if let Some(k) = a.checkpoint {
         remove_stale_temp_dirs();
         let tmp = temp_dir(&format!("{}-ck{k}", profile.name));
-        let r = super::spot::spot_verify(&profile, &a.golden, k, a.jobs.max(2), &tmp);
+        let states = match &a.states {
+            Some(d) => vec![d.clone()],
+            None => vec![a.golden.clone(), Path::new("reports").join(&profile.name)],
+        };
+        let r = super::spot::spot_verify(&profile, &a.golden, &states, k, a.jobs.max(2), &tmp);
         let _ = std::fs::remove_dir_all(&tmp);
         let checked = r?;
         for c in &checked {

@@ -1,7 +1,7 @@
 //! `ductbench verify --checkpoint K`: a spot check of a long profile. For each learner run of
 //! the profile that has `K` among its checkpoints, the interval that ends at `K` is trained
-//! again from the state the golden folder holds at the checkpoint before it
-//! (`ckpt-<k'>.state`; from the start when `K` is the first checkpoint), and the rows of
+//! again from the state at the checkpoint before it (`ckpt-<k'>.state`, from the first of the
+//! state folders that holds it; from the start when `K` is the first checkpoint), and the rows of
 //! `train.csv` and `checkpoints.csv` up to `K` are compared with the golden ones byte for byte:
 //! minutes for one interval of a run that took hours. A run without that state is skipped,
 //! saying so; if no run can be checked the command is refused (exit 2).
@@ -35,11 +35,13 @@ fn rows_upto(text: &str, k: u64) -> String {
     out
 }
 
-/// Runs the spot check of checkpoint `k` against `golden`, training in `tmp`; returns the runs
-/// checked, or the first mismatch as [`Error::CheckFailed`] naming file, row and column.
+/// Runs the spot check of checkpoint `k` against `golden`, starting each run from its state in
+/// the first folder of `states` that holds it, training in `tmp`; returns the runs checked, or
+/// the first mismatch as [`Error::CheckFailed`] naming file, row and column.
 pub fn spot_verify(
     profile: &Profile,
     golden: &Path,
+    states: &[std::path::PathBuf],
     k: u64,
     threads: usize,
     tmp: &Path,
@@ -71,15 +73,18 @@ pub fn spot_verify(
                 continue;
             }
             if prev > 0 {
-                let state = g.join(format!("ckpt-{prev}.state"));
-                if !state.is_file() {
+                let name = format!("ckpt-{prev}.state");
+                let looked: Vec<_> = states.iter().map(|s| run_dir(s, spec, seed)).collect();
+                let Some(state) = looked.iter().map(|r| r.join(&name)).find(|p| p.is_file()) else {
+                    let places: Vec<String> =
+                        looked.iter().map(|r| r.display().to_string()).collect();
                     skipped.push(format!(
-                        "{}: no {} (the state at checkpoint {prev})",
-                        g.display(),
-                        state.file_name().unwrap_or_default().to_string_lossy()
+                        "{}: no {name} (the state at checkpoint {prev}) in {}",
+                        spec.name,
+                        places.join(" or ")
                     ));
                     continue;
-                }
+                };
                 std::fs::create_dir_all(&d).map_err(|source| Error::Write {
                     path: d.clone(),
                     source,
@@ -98,7 +103,7 @@ pub fn spot_verify(
                 if let Some(m) = diff_csv(&rows_upto(&want, k), &got) {
                     return Err(Error::CheckFailed(format!(
                         "verify --checkpoint {k}: {} differs at row {}, column `{}`: golden {} \
-                         vs re-derived {} (interval {prev}..{k} re-derived from the golden state)",
+                         vs re-derived {} (interval {prev}..{k} re-derived from the state at {prev})",
                         g.join(f).display(),
                         m.row,
                         m.column,
