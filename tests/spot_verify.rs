@@ -9,21 +9,23 @@ const BIN: &str = env!("CARGO_BIN_EXE_ductbench");
 /// SAC keeps only its newest state by default (its replay buffer makes states large).
 const KEEP: &str = "sac.keep_states=0";
 
+/// `verify --profile ci --checkpoint K` (with the runs' `--set`), to be completed.
+fn spot(k: &str) -> Command {
+    let mut c = Command::new(BIN);
+    c.args([
+        "verify",
+        "--profile",
+        "ci",
+        "--set",
+        KEEP,
+        "--checkpoint",
+        k,
+    ]);
+    c
+}
+
 fn verify(golden: &Path, k: &str) -> Output {
-    Command::new(BIN)
-        .args([
-            "verify",
-            "--profile",
-            "ci",
-            "--set",
-            KEEP,
-            "--checkpoint",
-            k,
-            "--golden",
-        ])
-        .arg(golden)
-        .output()
-        .unwrap()
+    spot(k).arg("--golden").arg(golden).output().unwrap()
 }
 
 fn text(o: &Output) -> String {
@@ -79,22 +81,7 @@ fn an_interval_re_derives_byte_for_byte_and_an_altered_value_is_named() {
     for f in ["bench-spec", "seeds"] {
         std::os::unix::fs::symlink(root.join(f), w.join(f)).unwrap();
     }
-    let in_work = |extra: &[&str]| {
-        Command::new(BIN)
-            .current_dir(&w)
-            .args([
-                "verify",
-                "--profile",
-                "ci",
-                "--set",
-                KEEP,
-                "--checkpoint",
-                "5",
-            ])
-            .args(extra)
-            .output()
-            .unwrap()
-    };
+    let in_work = |extra: &[&str]| spot("5").current_dir(&w).args(extra).output().unwrap();
     let o = in_work(&["--states"]);
     assert_eq!(
         o.status.code(),

@@ -159,7 +159,9 @@ fn fmt_val(metric: &str, x: f64, total: u32) -> String {
     match metric {
         "avg_reward" if x.abs() >= 1000.0 => format!("{:.1}k", x / 1000.0),
         "avg_reward" => format!("{x:.0}"),
-        "avg_waypoints_passed" => format!("{x:.1}/{total}"),
+        // Two decimals: 20 evaluation episodes make the mean a multiple of 0.05, and one
+        // decimal would show 6.95/7 as 7.0/7.
+        "avg_waypoints_passed" => format!("{x:.2}/{total}"),
         "finish_rate" => format!("{:.0}%", 100.0 * x),
         "avg_collisions" => format!("{x:.2}"),
         _ => format!("{x:.3}"),
@@ -170,7 +172,7 @@ fn fmt_std(metric: &str, x: f64) -> String {
     match metric {
         "avg_reward" if x.abs() >= 1000.0 => format!("{:.1}k", x / 1000.0),
         "avg_reward" => format!("{x:.0}"),
-        "avg_waypoints_passed" => format!("{x:.1}"),
+        "avg_waypoints_passed" => format!("{x:.2}"),
         "finish_rate" => format!("{:.0}%", 100.0 * x),
         "avg_collisions" => format!("{x:.2}"),
         _ => format!("{x:.3}"),
@@ -862,6 +864,13 @@ fn ppo_vs_audit(ppo: &LearnerData, spec: &Spec) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn waypoint_means_keep_two_decimals() {
+        assert_eq!(fmt_val("avg_waypoints_passed", 6.95, 7), "6.95/7");
+        assert_eq!(fmt_val("avg_waypoints_passed", 0.35, 7), "0.35/7");
+        assert_eq!(fmt_std("avg_waypoints_passed", 0.05), "0.05");
+    }
 
     #[test]
     fn budgets_are_stated_as_fractions_of_the_papers() {
