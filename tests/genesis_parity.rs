@@ -2,7 +2,8 @@
 //! trajectories (tests/fixtures/genesis/, whose README gives their source and settings).
 //!
 //! - f64 Genesis is the reference: `ductbench dynamics` with `bench-spec/paper-ppo.toml` (the
-//!   defaults) must stay within 1e-5 m and 1e-3° of it at every step of every sequence.
+//!   defaults) must stay within 1e-6 m, 1e-4°, 1e-6 m/s and 1e-6 rad/s of it at every step of
+//!   all nine sequences, the five single-axis ones and the four multi-axis ones.
 //! - f32 Genesis (as the paper ran it) is held to what f32 explains, see
 //!   [`f32_trajectories_sit_within_the_f32_solvers_own_bounds`].
 
@@ -12,7 +13,14 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_ductbench");
-const SEQUENCES: [&str; 5] = ["hover", "climb", "roll", "pitch", "yaw"];
+/// Rotation about one body axis at a time.
+const SINGLE_AXIS: [&str; 5] = ["hover", "climb", "roll", "pitch", "yaw"];
+/// Rotation that mixes axes: the gyroscopic term `ω × Jω` is not zero.
+const MULTI_AXIS: [&str; 4] = ["tumble", "random-a", "random-b", "sine"];
+
+fn sequences() -> impl Iterator<Item = &'static str> {
+    SINGLE_AXIS.into_iter().chain(MULTI_AXIS)
+}
 
 fn root() -> &'static Path {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -98,7 +106,11 @@ fn replay_cli(name: &str, dir: &Path) -> Vec<Vec<f64>> {
 
 /// The same replay through the library with other vehicle constants.
 fn replay_lib(name: &str, params: &QuadrotorParams) -> Vec<Vec<f64>> {
-    let m = Model::new(params, &DynamicsSpec::default());
+    replay_model(name, params, Model::new(params, &DynamicsSpec::default()))
+}
+
+/// A replay through `m` (actions read as f64, as `ductbench dynamics` and Genesis read them).
+fn replay_model(name: &str, params: &QuadrotorParams, m: Model) -> Vec<Vec<f64>> {
     let mut s = State::at_rest(Vec3::ZERO, params);
     let row = |t: f64, s: &State| {
         let mut r = vec![t];
@@ -113,34 +125,63 @@ fn replay_lib(name: &str, params: &QuadrotorParams) -> Vec<Vec<f64>> {
         .iter()
         .enumerate()
     {
-        let a = [a[0] as f32, a[1] as f32, a[2] as f32, a[3] as f32];
-        s = m.step(s, m.action_to_rpm(a), &[]);
+        s = m.step(s, m.action_to_rpm_f64([a[0], a[1], a[2], a[3]]), &[]);
         out.push(row((k + 1) as f64 * 0.01, &s));
     }
     out
 }
 
 #[test]
-fn default_dynamics_match_f64_genesis_within_1e_5_m_and_1e_3_deg_at_every_step() {
+fn default_dynamics_match_f64_genesis_on_all_nine_sequences_at_every_step() {
     let dir = tempfile::tempdir().unwrap();
-    for name in SEQUENCES {
+    for name in sequences() {
         let ours = replay_cli(name, dir.path());
         let genesis = rows(&fixture("genesis-f64-substeps2", &format!("{name}.csv")));
         assert_eq!(ours.len(), 301, "{name}: 300 steps + t = 0");
         let g = gap(&ours, &genesis);
         eprintln!("{name}: {g:?}");
-        assert!(g.pos_m <= 1e-5, "{name}: position off by {} m", g.pos_m);
-        assert!(g.att_deg <= 1e-3, "{name}: attitude off by {}°", g.att_deg);
+        assert!(g.pos_m <= 1e-6, "{name}: position off by {} m", g.pos_m);
+        assert!(g.att_deg <= 1e-4, "{name}: attitude off by {}°", g.att_deg);
         assert!(
-            g.vel_m_s <= 1e-5,
+            g.vel_m_s <= 1e-6,
             "{name}: velocity off by {} m/s",
             g.vel_m_s
         );
         assert!(
-            g.rate_rad_s <= 1e-5,
+            g.rate_rad_s <= 1e-6,
             "{name}: rate off by {} rad/s",
             g.rate_rad_s
         );
+    }
+}
+
+/// The multi-axis sequences tell the midpoint gyroscopic term from the old-rate one: taken at
+/// the substep's old rate, the model misses `tumble` by more than 1° (and still meets the
+/// single-axis sequences, where `ω × Jω` is zero, within the parity tolerance).
+#[test]
+fn old_rate_gyroscopic_term_misses_tumble_by_more_than_a_degree() {
+    let p = QuadrotorParams::crazyflie2();
+    let old = Model::new(&p, &DynamicsSpec::default()).with_old_rate_gyroscopic_term();
+    let tumble = gap(
+        &replay_model("tumble", &p, old),
+        &rows(&fixture("genesis-f64-substeps2", "tumble.csv")),
+    );
+    assert!(tumble.att_deg > 1.0, "{tumble:?}");
+    assert!(tumble.pos_m > 1e-2, "{tumble:?}");
+    for name in MULTI_AXIS {
+        let g = gap(
+            &replay_model(name, &p, old),
+            &rows(&fixture("genesis-f64-substeps2", &format!("{name}.csv"))),
+        );
+        eprintln!("old rate, {name}: {g:?}");
+        assert!(g.att_deg > 1e-2 && g.pos_m > 1e-3, "{name}: {g:?}");
+    }
+    for name in ["roll", "pitch", "yaw"] {
+        let g = gap(
+            &replay_model(name, &p, old),
+            &rows(&fixture("genesis-f64-substeps2", &format!("{name}.csv"))),
+        );
+        assert!(g.pos_m <= 1e-6 && g.att_deg <= 1e-4, "{name}: {g:?}");
     }
 }
 
@@ -162,11 +203,7 @@ fn legacy_euler_model_misses_the_f64_reference() {
         let genesis = rows(&fixture("genesis-f64-substeps2", &format!("{name}.csv")));
         let mut s = State::at_rest(Vec3::ZERO, &p);
         for a in &acts {
-            s = m.step(
-                s,
-                m.action_to_rpm([a[0], a[1], a[2], a[3]].map(|x| x as f32)),
-                &[],
-            );
+            s = m.step(s, m.action_to_rpm_f64([a[0], a[1], a[2], a[3]]), &[]);
         }
         let (_, q, _, _) = state(genesis.last().unwrap());
         assert!(angle_deg(s.q, q) > 1.0, "{name}: {}°", angle_deg(s.q, q));
@@ -254,5 +291,15 @@ fn f32_trajectories_sit_within_the_f32_solvers_own_bounds() {
             w32[axis],
             w64[axis]
         );
+    }
+    // The multi-axis sequences: the same bound as roll and pitch (the f32 solver's own gap to
+    // f64 Genesis is the whole of ours).
+    for name in MULTI_AXIS {
+        let f32g = rows(&fixture("genesis-f32-substeps2", &format!("{name}.csv")));
+        let f64g = rows(&fixture("genesis-f64-substeps2", &format!("{name}.csv")));
+        let (g_ours, g_genesis) = (gap(&replay_lib(name, &cf2), &f32g), gap(&f64g, &f32g));
+        eprintln!("{name}: ours vs f32 {g_ours:?}; f64 vs f32 Genesis {g_genesis:?}");
+        assert!((g_ours.pos_m - g_genesis.pos_m).abs() <= 1e-5, "{name}");
+        assert!((g_ours.att_deg - g_genesis.att_deg).abs() <= 1e-3, "{name}");
     }
 }

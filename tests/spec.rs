@@ -53,6 +53,31 @@ fn hash_ignores_formatting_order_comments_and_description() {
 }
 
 #[test]
+fn hash_covers_the_own_learner_section_only() {
+    let h = |algo: &str, extra: &str| {
+        parse(&format!("name = \"a\"\nalgo = \"{algo}\"\n{extra}"))
+            .unwrap()
+            .hash()
+    };
+    let (sac_change, ppo_change) = ("[sac]\nbatch_size = 256\n", "[ppo]\nlearning_epochs = 4\n");
+    // The learner that does not run: no hash moves.
+    assert_eq!(h("ppo", ""), h("ppo", sac_change));
+    assert_eq!(h("sac", ""), h("sac", ppo_change));
+    assert_eq!(h("scripted", ""), h("scripted", sac_change));
+    assert_eq!(h("scripted", ""), h("scripted", ppo_change));
+    // The own learner's section moves it.
+    assert_ne!(h("ppo", ""), h("ppo", ppo_change));
+    assert_ne!(h("sac", ""), h("sac", sac_change));
+    let json = parse("name = \"a\"\nalgo = \"ppo\"")
+        .unwrap()
+        .canonical_json();
+    assert!(
+        json.contains("\"ppo\":{") && !json.contains("\"sac\":"),
+        "{json}"
+    );
+}
+
+#[test]
 fn fnv1a_matches_the_published_test_vectors() {
     use ductbench::base::hash::fnv1a64;
     assert_eq!(fnv1a64(b""), 0xcbf29ce484222325);
@@ -72,7 +97,7 @@ fn hash_of_the_default_spec_is_pinned() {
     assert_eq!(s.hash(), PINNED_DEFAULT_HASH);
 }
 
-const PINNED_DEFAULT_HASH: &str = "d39c1e9e9b49fbdf";
+const PINNED_DEFAULT_HASH: &str = "9f3e47b041c32680";
 
 fn err(text: &str) -> String {
     let e = parse(text).unwrap_err();

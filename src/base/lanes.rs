@@ -23,6 +23,29 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 /// Number of lanes.
 pub(crate) const LANES: usize = 4;
 
+/// Arithmetic shared by `f64` and [`F4`], for code written once for the scalar and the
+/// four-lane path (the same operations in the same order, so the same bits per lane).
+pub(crate) trait Lane:
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self>
+{
+    /// The value `x` (every lane).
+    fn splat(x: f64) -> Self;
+}
+
+impl Lane for f64 {
+    #[inline(always)]
+    fn splat(x: f64) -> f64 {
+        x
+    }
+}
+
+impl Lane for F4 {
+    #[inline(always)]
+    fn splat(x: f64) -> F4 {
+        F4([x; LANES])
+    }
+}
+
 /// Four f64 values.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 #[repr(C, align(32))]

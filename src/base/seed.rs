@@ -39,6 +39,10 @@ pub enum Component {
     Bootstrap = 10,
     /// Free stream for tests and toy tasks.
     Test = 11,
+    /// Observation noise of training episodes (`[perturb]`); word position = step × 40.
+    ObsNoise = 12,
+    /// Observation noise of evaluation episodes.
+    EvalObsNoise = 13,
 }
 
 /// The address of one stream.
@@ -100,6 +104,13 @@ impl Stream {
         rng.set_stream(id.pack());
         rng.set_word_pos(0);
         Stream { rng }
+    }
+
+    /// This stream moved to 32-bit word `pos` (ChaCha's counter: random access, so a draw
+    /// addressed by a step index needs no state carried between steps).
+    pub fn at_word(mut self, pos: u128) -> Stream {
+        self.rng.set_word_pos(pos);
+        self
     }
 
     /// Next 32 random bits.

@@ -3,11 +3,13 @@
 //! Input and output formats (all CSV, comma-separated, one header line, blank lines ignored,
 //! surrounding spaces trimmed):
 //! - actions: header `a0,a1,a2,a3`, one row per control step; finite values, clipped to
-//!   [−1, 1] and mapped by the paper's Eq. 3 (`ω_i = (1 + gain·a_i)·ω_hover`). Parsed as f32,
-//!   as the env's actions are.
+//!   [−1, 1] and mapped by the paper's Eq. 3 (`ω_i = (1 + gain·a_i)·ω_hover`). Parsed as f64
+//!   decimals, as Genesis reads them (the env's own actions are f32; an f32 value written out
+//!   in full replays to the same bits).
 //! - init (optional): header `x,y,z,qw,qx,qy,qz,vx,vy,vz,wx,wy,wz`, optionally followed by
 //!   `rpm0,rpm1,rpm2,rpm3` (initial rotor speeds, default hover; they matter only with motor
-//!   lag), exactly one data row. The quaternion must be unit to 1e-6 and is renormalised.
+//!   lag), exactly one data row. The quaternion must be unit to 1e-6 and is renormalised (kept
+//!   as it is when already unit to rounding, as in this command's own output).
 //!   Default: at rest at the origin, level, rotors at hover.
 //! - walls (optional, used only with `dynamics.wall_effect = true`): header
 //!   `px,py,pz,nx,ny,nz`, one plane per row (a point and the normal pointing into free space),
@@ -84,7 +86,7 @@ pub fn run(args: DynamicsArgs) -> Result<()> {
     let prov = crate::base::io::provenance(&spec.hash());
     write_row(&mut out, 0.0, &state, &prov);
     for (k, a) in actions.iter().enumerate() {
-        state = model.step(state, model.action_to_rpm(*a), &walls);
+        state = model.step(state, model.action_to_rpm_f64(*a), &walls);
         write_row(&mut out, (k + 1) as f64 * dt, &state, &prov);
     }
     crate::base::io::write_atomic(&args.out, out.as_bytes())?;
@@ -211,11 +213,9 @@ fn f64_cell(s: &str) -> Option<f64> {
     s.parse::<f64>().ok().filter(|x| x.is_finite())
 }
 
-/// Actions are parsed as f32 directly (the env's action type), not via f64.
-fn read_actions(path: &Path) -> Result<Vec<[f32; 4]>> {
-    let rows = read_table(path, &ACTION_COLS, &[4], |s| {
-        s.parse::<f32>().ok().filter(|x| x.is_finite())
-    })?;
+/// Actions are parsed as f64 (finite values only).
+fn read_actions(path: &Path) -> Result<Vec<[f64; 4]>> {
+    let rows = read_table(path, &ACTION_COLS, &[4], f64_cell)?;
     Ok(rows
         .into_iter()
         .map(|(_, r)| [r[0], r[1], r[2], r[3]])
@@ -258,7 +258,13 @@ fn read_init(path: &Path, hover_rpm: f64) -> Result<State> {
     }
     Ok(State {
         p: Vec3::new(r[0], r[1], r[2]),
-        q: q.normalize(),
+        // A quaternion already unit to rounding (a row of this command's output) is kept as
+        // it is, so the replay continues bit for bit; otherwise it is renormalised.
+        q: if (q.norm() - 1.0).abs() <= 4.0 * f64::EPSILON {
+            q
+        } else {
+            q.normalize()
+        },
         v: Vec3::new(r[7], r[8], r[9]),
         w: Vec3::new(r[10], r[11], r[12]),
         rpm,

@@ -228,11 +228,35 @@ pub struct Metrics {
     /// Fraction of all evaluation steps with speed along the duct below
     /// [`LOITER_SPEED_M_S`].
     pub loiter_fraction: f64,
+    /// Evaluation episodes the rates are over.
+    pub episodes: u32,
     /// Mean contribution of each term to the return.
     pub terms: Terms,
 }
 
+/// The rate columns that carry a Wilson 95% interval (`<name>_lo`, `<name>_hi`).
+pub const RATE_COLUMNS: [&str; 4] = [
+    "finish_rate",
+    "avg_collisions",
+    "avg_violations",
+    "timeout_rate",
+];
+
 impl Metrics {
+    /// The Wilson 95% interval of each of [`RATE_COLUMNS`], in that order.
+    pub fn intervals(&self) -> [(f64, f64); 4] {
+        let n = self.episodes as u64;
+        // The rates are counts over `episodes`: recover the count exactly.
+        let k = |rate: f64| (rate * n as f64).round() as u64;
+        [
+            self.finish_rate,
+            self.avg_collisions,
+            self.avg_violations,
+            self.timeout_rate,
+        ]
+        .map(|r| crate::experiment::stats::wilson(k(r), n))
+    }
+
     /// Aggregates episode results (sums in episode order).
     pub fn from_results(results: &[EpisodeResult], waypoints_total: u32) -> Metrics {
         let n = results.len().max(1) as f64;
@@ -255,16 +279,22 @@ impl Metrics {
             max_deviation_m: results.iter().map(|r| r.dev_max).fold(0.0, f64::max),
             loiter_fraction: results.iter().map(|r| r.loiter_steps as u64).sum::<u64>() as f64
                 / steps.max(1) as f64,
+            episodes: results.len() as u32,
             terms: terms.map(|t| t / n),
         }
     }
 
     /// CSV header of the metrics columns (without `checkpoint, env_steps`), ending in
-    /// `spec_hash, crate_version`.
+    /// `spec_hash, crate_version`: the means and rates, `eval_episodes`, the Wilson 95%
+    /// interval of each rate (`finish_rate_lo`, `finish_rate_hi`, … in [`RATE_COLUMNS`]'s
+    /// order), then one `term_<name>` column per reward term.
     pub fn header() -> String {
         let mut h = String::from(
-            "avg_reward,avg_waypoints_passed,waypoints_total,avg_collisions,avg_violations,timeout_rate,finish_rate,avg_deviation_m,max_deviation_m,loiter_fraction",
+            "avg_reward,avg_waypoints_passed,waypoints_total,avg_collisions,avg_violations,timeout_rate,finish_rate,avg_deviation_m,max_deviation_m,loiter_fraction,eval_episodes",
         );
+        for n in RATE_COLUMNS {
+            h.push_str(&format!(",{n}_lo,{n}_hi"));
+        }
         for n in TERM_NAMES {
             h.push_str(",term_");
             h.push_str(n);
@@ -287,7 +317,12 @@ impl Metrics {
             f6(self.avg_deviation_m),
             f6(self.max_deviation_m),
             f6(self.loiter_fraction),
+            self.episodes.to_string(),
         ];
+        for (lo, hi) in self.intervals() {
+            v.push(f6(lo));
+            v.push(f6(hi));
+        }
         v.extend(self.terms.iter().map(|&t| f6(t)));
         v.push(crate::base::io::provenance(spec_hash));
         v.join(",")
@@ -358,5 +393,10 @@ mod tests {
         assert_eq!(at("avg_violations"), "0.200000");
         assert_eq!(at("timeout_rate"), "0.200000");
         assert_eq!(at("loiter_fraction"), "0.200000");
+        assert_eq!(at("eval_episodes"), "5");
+        // 2 of 5: Wilson [0.1176, 0.7693].
+        assert_eq!(at("avg_collisions_lo"), "0.117621");
+        assert_eq!(at("avg_collisions_hi"), "0.769276");
+        assert_eq!(at("finish_rate_lo"), at("timeout_rate_lo"));
     }
 }

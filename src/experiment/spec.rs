@@ -3,12 +3,13 @@
 //! A spec is read with serde (`deny_unknown_fields` everywhere; every section and field has a
 //! default, documented with its unit on the section's struct), then validated. Its content hash
 //! is FNV-1a 64 ([`crate::base::hash`]) of the canonical JSON serialisation of the fully defaulted
-//! spec with `description` cleared: two files that differ only in comments, formatting, field
-//! order or description hash the same; any change of a number changes the hash.
+//! spec with `description` cleared and only the spec's own learner section: two files that
+//! differ only in comments, formatting, field order, description or the section of the learner
+//! that does not run hash the same; any other change of a number changes the hash.
 
 use crate::base::error::{Error, Result};
 use crate::base::validate::Validator;
-use crate::flight::spec::{EnvSpec, EvalSpec, FlightSpec, RewardWeights};
+use crate::flight::spec::{EnvSpec, EvalSpec, FlightSpec, PerturbSpec, RewardWeights};
 use crate::learn::ppo::PpoConfig;
 use crate::learn::sac::SacConfig;
 use crate::sim::duct::DuctSpec;
@@ -59,6 +60,9 @@ pub struct Spec {
     /// Evaluation protocol.
     #[serde(default)]
     pub eval: EvalSpec,
+    /// Observation noise and action latency (off by default).
+    #[serde(default)]
+    pub perturb: PerturbSpec,
     /// PPO hyperparameters.
     #[serde(default)]
     pub ppo: PpoConfig,
@@ -77,6 +81,7 @@ impl Spec {
             env: self.env.clone(),
             reward: self.reward.clone(),
             eval: self.eval.clone(),
+            perturb: self.perturb.clone(),
             spec_hash: self.hash(),
         }
     }
@@ -159,6 +164,7 @@ impl Spec {
         self.env.validate(&mut v, "env");
         self.reward.validate(&mut v, "reward");
         self.eval.validate(&mut v, "eval");
+        self.perturb.validate(&mut v, "perturb");
         // Both learners' sections, whichever runs: a spec never carries an invalid one.
         self.ppo.validate(&mut v, "ppo");
         self.sac.validate(&mut v, "sac");
@@ -167,9 +173,42 @@ impl Spec {
 
     /// The canonical serialisation hashed by [`Spec::hash`]: compact JSON of the defaulted spec,
     /// `description` cleared, fields in declaration order, floats in shortest round-trip form.
+    /// Of the learner sections only the spec's own learner's is in it (`[ppo]` for PPO, `[sac]`
+    /// for SAC, neither for the scripted pilot): a change to the learner that does not run
+    /// moves no hash. `[perturb]` is in it only when one of its perturbations is on.
     pub fn canonical_json(&self) -> String {
-        let mut c = self.clone();
-        c.description.clear();
+        #[derive(Serialize)]
+        struct Canonical<'a> {
+            name: &'a str,
+            description: &'a str,
+            algo: Algo,
+            duct: &'a DuctSpec,
+            vehicle: &'a QuadrotorParams,
+            dynamics: &'a DynamicsSpec,
+            env: &'a EnvSpec,
+            reward: &'a RewardWeights,
+            eval: &'a EvalSpec,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            perturb: Option<&'a PerturbSpec>,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            ppo: Option<&'a PpoConfig>,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            sac: Option<&'a SacConfig>,
+        }
+        let c = Canonical {
+            name: &self.name,
+            description: "",
+            algo: self.algo,
+            duct: &self.duct,
+            vehicle: &self.vehicle,
+            dynamics: &self.dynamics,
+            env: &self.env,
+            reward: &self.reward,
+            eval: &self.eval,
+            perturb: (!self.perturb.is_off()).then_some(&self.perturb),
+            ppo: (self.algo == Algo::Ppo).then_some(&self.ppo),
+            sac: (self.algo == Algo::Sac).then_some(&self.sac),
+        };
         serde_json::to_string(&c).expect("spec serialises")
     }
 

@@ -59,6 +59,35 @@ pub fn iqm(xs: &[f64]) -> f64 {
     acc / (hi - lo)
 }
 
+/// z of a two-sided 95% normal interval (the 0.975 quantile).
+pub const Z95: f64 = 1.959963984540054;
+
+/// Wilson score 95% interval of a binomial rate: `k` successes of `n` trials, as
+/// `(lo, hi)` within [0, 1] (exactly 0 at k = 0 and 1 at k = n; (0, 1) for n = 0). Wilson (1927);
+/// unlike the normal interval it is not degenerate at 0 or n successes.
+pub fn wilson(k: u64, n: u64) -> (f64, f64) {
+    if n == 0 {
+        return (0.0, 1.0);
+    }
+    let nf = n as f64;
+    let p = k as f64 / nf;
+    let z2 = Z95 * Z95;
+    let denom = 1.0 + z2 / nf;
+    let centre = p + z2 / (2.0 * nf);
+    let half = Z95 * (p * (1.0 - p) / nf + z2 / (4.0 * nf * nf)).sqrt();
+    let lo = if k == 0 {
+        0.0
+    } else {
+        ((centre - half) / denom).max(0.0)
+    };
+    let hi = if k >= n {
+        1.0
+    } else {
+        ((centre + half) / denom).min(1.0)
+    };
+    (lo, hi)
+}
+
 /// Number of bootstrap resamples.
 pub const BOOTSTRAP_RESAMPLES: usize = 2000;
 
@@ -121,6 +150,14 @@ mod tests {
             summarize(&[1.0, 2.0, 3.0, 4.0, 100.0], 1),
             "deterministic"
         );
+        // Wilson: 475 of 500 (a finish rate of 0.95) -> [0.927, 0.966]; 25 of 500 -> [0.034, 0.073].
+        let r3 = |(a, b): (f64, f64)| ((a * 1e3).round() / 1e3, (b * 1e3).round() / 1e3);
+        assert_eq!(r3(wilson(475, 500)), (0.927, 0.966));
+        assert_eq!(r3(wilson(25, 500)), (0.034, 0.073));
+        assert_eq!(wilson(0, 20).0, 0.0);
+        assert_eq!(wilson(20, 20).1, 1.0);
+        assert_eq!(r3(wilson(0, 20)), (0.0, 0.161));
+        assert_eq!(wilson(0, 0), (0.0, 1.0));
         let c = summarize(&[3.0, 3.0, 3.0], 9);
         assert_eq!((c.ci_lo, c.ci_hi, c.std), (3.0, 3.0, 0.0));
     }

@@ -162,7 +162,7 @@ impl DuctFlight {
         out: &mut [Step],
         info: &mut [StepInfo],
     ) {
-        if states.len() == LANES && self.model.lanes_apply() {
+        if states.len() == LANES && self.lanes_step() {
             self.advance4(states, actions, out, |k, i| info[k] = *i);
             return;
         }

@@ -203,6 +203,10 @@ pub struct DuctFlight {
     np_grace: u32,
     /// d_h along the horizontal velocity (else toward the waypoint).
     heading_velocity: bool,
+    /// `[perturb] action_latency_steps` = 1: the rotors run the previous action.
+    latency: bool,
+    /// `[perturb] observation_noise_std` per observation value (None: off).
+    obs_noise: Option<[f64; OBS_DIM]>,
 }
 
 impl DuctFlight {
@@ -229,6 +233,42 @@ impl DuctFlight {
             np_window: spec.env.no_progress_window_steps(spec.dynamics.dt_s),
             np_grace: (spec.env.no_progress_grace_s / spec.dynamics.dt_s).round() as u32,
             heading_velocity: spec.env.heading == Heading::Velocity,
+            latency: spec.perturb.action_latency_steps > 0,
+            obs_noise: spec
+                .perturb
+                .observation_noise_std
+                .iter()
+                .any(|&x| x > 0.0)
+                .then(|| {
+                    let mut per = [0.0; OBS_DIM];
+                    let mut i = 0;
+                    for (b, (_, len)) in spec::OBS_BLOCKS.iter().enumerate() {
+                        for _ in 0..*len {
+                            per[i] = spec.perturb.observation_noise_std[b];
+                            i += 1;
+                        }
+                    }
+                    per
+                }),
+        }
+    }
+
+    /// Whether the four-lane step applies (the dynamics allow it, no action latency).
+    #[inline(always)]
+    fn lanes_step(&self) -> bool {
+        self.model.lanes_apply() && !self.latency
+    }
+
+    /// Adds the observation noise of `s`'s episode at its step to `obs` (one row): σ_i·n_i with
+    /// n the 20 standard normals at word `40·steps` of the episode's noise stream.
+    fn add_obs_noise(&self, s: &FlightState, std: &[f64; OBS_DIM], obs: &mut [f32]) {
+        let mut n = [0.0f32; OBS_DIM];
+        s.key
+            .stream(Component::ObsNoise, Component::EvalObsNoise)
+            .at_word(40 * s.steps as u128)
+            .fill_normal_f32(&mut n);
+        for ((o, sd), x) in obs.iter_mut().zip(std).zip(n) {
+            *o = (*o as f64 + sd * x as f64) as f32;
         }
     }
 
@@ -337,7 +377,9 @@ impl DuctFlight {
     ) -> (DynState, u32, [f32; ACT_DIM], StepInfo, f64) {
         let duct = self.duct(s);
         let a = clip_action(action);
-        let cmd = self.model.action_to_rpm(a);
+        let cmd = self
+            .model
+            .action_to_rpm(if self.latency { s.prev_action } else { a });
         let seg_i = (s.target as usize).min(duct.num_segments() - 1);
         let (seg_start, seg_dir, seg_u, seg_w) = duct.frame(seg_i);
         let walls;
@@ -637,6 +679,9 @@ impl Env for DuctFlight {
         let (ps, vs, ws) = (env.pos_obs_scale, env.vel_obs_scale, env.ang_obs_scale);
         let o = obs_row(rel * ps, rel_b, d.q, v_b * vs, d.w * ws, s.prev_action);
         write_obs(&o, obs);
+        if let Some(std) = &self.obs_noise {
+            self.add_obs_noise(s, std, obs);
+        }
     }
 
     fn step(&self, s: &FlightState, action: &[f32]) -> (FlightState, Step) {
@@ -649,7 +694,7 @@ impl Env for DuctFlight {
     }
 
     fn step_many(&self, states: &mut [FlightState], actions: &[f32], out: &mut [Step]) {
-        if states.len() == LANES && self.model.lanes_apply() {
+        if states.len() == LANES && self.lanes_step() {
             self.advance4(states, actions, out, |_, _| {});
             return;
         }
@@ -661,7 +706,7 @@ impl Env for DuctFlight {
     }
 
     fn observe_many(&self, states: &[FlightState], obs: &mut [f32]) {
-        if states.len() == LANES {
+        if states.len() == LANES && self.obs_noise.is_none() {
             self.observe4(states, obs);
             return;
         }

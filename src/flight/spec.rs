@@ -40,6 +40,8 @@ pub struct FlightSpec {
     pub reward: RewardWeights,
     /// `[eval]`.
     pub eval: EvalSpec,
+    /// `[perturb]`.
+    pub perturb: PerturbSpec,
     /// The whole bench spec's content hash (16 hex digits).
     pub spec_hash: String,
 }
@@ -48,6 +50,59 @@ impl FlightSpec {
     /// The bench spec's content hash.
     pub fn hash(&self) -> String {
         self.spec_hash.clone()
+    }
+}
+
+/// The observation blocks, in observation order: p_rel (3), the body-frame unit vector to the
+/// waypoint (3), q (4), body velocity (3), body rates (3), the last action (4).
+pub const OBS_BLOCKS: [(&str, usize); 6] = [
+    ("p_rel", 3),
+    ("p_rel_body_unit", 3),
+    ("q", 4),
+    ("v_body", 3),
+    ("w_body", 3),
+    ("a_prev", 4),
+];
+
+/// `[perturb]`: imperfections of sensing and actuation that the nominal task does not have
+/// (all off by default; the robustness suite turns them on one at a time). While every field
+/// is off the section is left out of the spec hash, so specs without it keep their hash.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PerturbSpec {
+    /// Standard deviation of zero-mean Gaussian noise added to each observation block
+    /// ([`OBS_BLOCKS`] order), in the observation's own units (after scaling, before the
+    /// policy; default all 0: off). Drawn per (episode, step) from its own seed stream, so an
+    /// episode's noise does not depend on anything else the run draws.
+    pub observation_noise_std: [f64; 6],
+    /// Control steps between a policy's action and its effect on the rotors (default 0; 1: the
+    /// rotors run the previous step's action, zeros on the first step). 0 or 1.
+    pub action_latency_steps: u32,
+}
+
+impl PerturbSpec {
+    /// Whether every perturbation is off (the nominal task).
+    pub fn is_off(&self) -> bool {
+        self.observation_noise_std.iter().all(|&x| x == 0.0) && self.action_latency_steps == 0
+    }
+
+    /// Checks ranges; `at` is the section's dotted path.
+    pub fn validate(&self, v: &mut Validator, at: &str) {
+        for (i, (name, _)) in OBS_BLOCKS.iter().enumerate() {
+            v.range(
+                &format!("{at}.observation_noise_std[{i}]"),
+                self.observation_noise_std[i],
+                0.0,
+                10.0,
+                &format!("(observation units of block {name})"),
+            );
+        }
+        v.int_range(
+            &format!("{at}.action_latency_steps"),
+            self.action_latency_steps as u64,
+            0,
+            1,
+        );
     }
 }
 
@@ -333,6 +388,7 @@ impl FlightSpec {
             env: EnvSpec,
             reward: RewardWeights,
             eval: EvalSpec,
+            perturb: PerturbSpec,
         }
         let text = std::fs::read_to_string(path).expect("the spec file reads");
         let s: Sections = toml::from_str(&text).expect("the spec file parses");
@@ -343,6 +399,7 @@ impl FlightSpec {
             env: s.env,
             reward: s.reward,
             eval: s.eval,
+            perturb: s.perturb,
             spec_hash: "test".into(),
         }
     }

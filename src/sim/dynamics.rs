@@ -15,33 +15,41 @@
 //!   (see [`Model::wrench`]).
 //!
 //! Integrators ([`Integrator`]):
-//! - `genesis` (default): Genesis' free-body update under its default integrator
-//!   (`approximate_implicitfast`), which this model reproduces to ≤ 1e-5 m and ≤ 1e-3° over 3 s
-//!   against Genesis run in f64 (the fixtures under `tests/fixtures/genesis/`). The wrench is
-//!   computed once per control step, at the state when the rpm are set, and held **in the world
-//!   frame** over the substeps (`set_propellers_rpm` stores a world-frame force and torque about
-//!   the centre of mass); each substep then takes the damping implicitly and the gyroscopic term
-//!   at the old rate, `(J + c·h)·(ω' − ω)/h = τ − c·ω − ω × Jω` (Genesis adds `c·h` to the mass
-//!   matrix's diagonal and `−c·ω` to the passive force), `v' = v + h·F/m`, `p' = p + h·v'`, and
-//!   turns the attitude by the midpoint rate, `q' = q ⊗ exp(h·(ω + ω')/2)`.
+//! - `genesis` (default): Genesis 1.4.5's free-body update under its default integrator
+//!   (`approximate_implicitfast`, `func_midpoint_free_body` in its rigid solver), which this
+//!   model reproduces to ≤ 1e-9 m and ≤ 1e-8° over 3 s against Genesis run in f64, on
+//!   single-axis and multi-axis motion alike (the nine fixtures under `tests/fixtures/genesis/`).
+//!   The wrench is computed once per control step, at the state when the rpm are set, and held
+//!   **in the world frame** over the substeps (`set_propellers_rpm` stores a world-frame force
+//!   and torque about the centre of mass). Each substep h, with τ_b that torque in the current
+//!   body frame, solves the implicit midpoint rule with the damping implicit and the
+//!   gyroscopic term at the **midpoint rate** ω_m = (ω + ω')/2,
+//!   `(J + c·h)·(ω' − ω)/h = τ_b − c·ω − ω_m × (J·ω_m)`, for ω_m by Newton's method (a fixed
+//!   [`NEWTON_ITERATIONS`] steps after an explicit first estimate, so every machine runs the
+//!   same operations), then `ω' = 2ω_m − ω`, `v' = v + h·F/m`, `p' = p + h·v'` and
+//!   `q' = q ⊗ exp(h·ω_m)`.
 //! - `euler`: semi-implicit Euler with the rotor wrench re-evaluated in the body frame on every
 //!   substep (v and ω first, then p with the new v, then `q ← q ⊗ exp(ω'·h)` with the new body
-//!   rates; damping explicit), as Genesis' `integrator=Euler` free joint but without the
-//!   world-frame hold.
+//!   rates; damping and gyroscopic term explicit), as Genesis' `integrator=Euler` free joint but
+//!   without the world-frame hold.
 //! - `rk4`: classic RK4 on the whole state over each substep (learning-to-fly), the wrench
 //!   re-evaluated at every stage.
 //!
 //! The quaternion is renormalised after every substep.
 //!
 //! Determinism: f64 throughout, no `mul_add`, transcendentals only via `libm`; the hot path has
-//! no allocation. The gyroscopic term is explicit in `genesis` and `euler` (as Genesis and
+//! no allocation. The scalar and the four-lane step share one generic midpoint solve
+//! (`base::lanes::Lane`), so their bits agree. The gyroscopic term is explicit in `euler` (as
 //! gym-pybullet-drones' `DYN`): stable while `h·|ω|·|I_z − I_x|/I_x` stays well below 1
 //! (|ω| ≲ 300 rad/s for the CF2X at h = 5 ms), far beyond what a flying Crazyflie reaches.
+//!
+//! Cost: the Newton solve (two 3×3 solves per substep) is measured by `ductbench bench env`
+//! against a build with the old-rate term (README, *Speed*).
 
 // Per-rotor loops index several parallel [_; 4] arrays; `for i in 0..4` is the clearest form.
 #![allow(clippy::needless_range_loop)]
 
-use crate::base::lanes::{F4, LANES, M4, Q4, V3};
+use crate::base::lanes::{Lane, F4, LANES, M4, Q4, V3};
 use crate::base::math::{Quat, Vec3};
 use crate::base::validate::Validator;
 use serde::{Deserialize, Serialize};
@@ -146,13 +154,16 @@ impl QuadrotorParams {
 pub enum Integrator {
     /// `"genesis"` (default): Genesis 1.4.5's default free-body update
     /// (`approximate_implicitfast`): world-frame wrench hold over the substeps, semi-implicit
-    /// translation, implicit damping, attitude by the midpoint of the old and new body rates.
+    /// translation, the implicit midpoint rule for the body rate (damping implicit, gyroscopic
+    /// term at the midpoint rate, solved by Newton), attitude by the midpoint rate.
     #[default]
     Genesis,
     /// `"euler"`: semi-implicit Euler with the wrench re-evaluated in the body frame on each
-    /// substep and the attitude turned by the new body rate.
+    /// substep, damping and gyroscopic term explicit, and the attitude turned by the new body
+    /// rate (Genesis' `integrator=Euler` without the world-frame hold).
     Euler,
-    /// `"rk4"`: classic fourth-order Runge–Kutta over each substep (learning-to-fly).
+    /// `"rk4"`: classic fourth-order Runge–Kutta on the whole state over each substep, the
+    /// wrench re-evaluated at every stage (learning-to-fly).
     Rk4,
 }
 
@@ -211,8 +222,8 @@ impl DynamicsSpec {
     pub fn describe(&self, vehicle: &QuadrotorParams) -> String {
         let model = match self.integrator {
             Integrator::Genesis => {
-                "genesis (Genesis 1.4.5 free body: world-frame wrench hold, implicit damping, \
-                 midpoint attitude)"
+                "genesis (Genesis 1.4.5 free body: world-frame wrench hold, implicit midpoint \
+                 rule with the gyroscopic term at the midpoint rate)"
             }
             Integrator::Euler => "euler (semi-implicit Euler, body-frame wrench per substep)",
             Integrator::Rk4 => "rk4 (classic Runge-Kutta per substep)",
@@ -345,7 +356,7 @@ pub struct Wrench {
 }
 
 /// [`QuadrotorParams`] and [`DynamicsSpec`] with everything that can be precomputed
-/// (J⁻¹, 1/m, `h/(J + c·h)`, substep length, per-rotor torque arms, lag factors). Build once, step many times;
+/// (J⁻¹, 1/m, `(2/h)(J + c·h)`, substep length, per-rotor torque arms, lag factors). Build once, step many times;
 /// `Copy` and free of heap data.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Model {
@@ -358,7 +369,9 @@ pub struct Model {
     inertia: Vec3,
     inv_inertia: Vec3,
     damping: f64,
-    implicit: Vec3,
+    mid_a: Vec3,
+    gyro_d: Vec3,
+    newton: u32,
     rotor: [Vec3; 4],
     kf: f64,
     yaw: [f64; 4],
@@ -374,6 +387,12 @@ pub struct Model {
     ge_c: f64,
     ge_hmin: f64,
 }
+
+/// Newton steps of the `genesis` midpoint solve after its explicit first estimate, fixed (no
+/// stopping rule), so every machine and every lane does the same operations. Two reach the
+/// root to the last bits of f64 at every rate a flying Crazyflie has (|ω| ≲ 50 rad/s: the step
+/// h·|ω|·|J_z − J_x|/J_x is then ≲ 0.1, and each step squares the relative error).
+pub const NEWTON_ITERATIONS: u32 = 2;
 
 /// rpm → rad/s.
 const RPM_TO_RAD_S: f64 = 2.0 * std::f64::consts::PI / 60.0;
@@ -397,11 +416,17 @@ impl Model {
             inertia,
             inv_inertia: Vec3::new(1.0 / inertia.x, 1.0 / inertia.y, 1.0 / inertia.z),
             damping: c,
-            implicit: Vec3::new(
-                h / (inertia.x + c * h),
-                h / (inertia.y + c * h),
-                h / (inertia.z + c * h),
+            mid_a: Vec3::new(
+                2.0 / h * (inertia.x + c * h),
+                2.0 / h * (inertia.y + c * h),
+                2.0 / h * (inertia.z + c * h),
             ),
+            gyro_d: Vec3::new(
+                inertia.z - inertia.y,
+                inertia.x - inertia.z,
+                inertia.y - inertia.x,
+            ),
+            newton: NEWTON_ITERATIONS,
             rotor: params.rotor_positions_m.map(Vec3::from_array),
             kf: params.kf,
             yaw: [0, 1, 2, 3].map(|i| params.km * params.spin[i]),
@@ -420,6 +445,14 @@ impl Model {
         }
     }
 
+    /// This model with the `genesis` integrator's gyroscopic term taken at the substep's old
+    /// rate (no Newton step: the solve's explicit first estimate, `ω × Jω` at ω), for showing
+    /// what the midpoint term changes. Exact only while the rotation stays about one body axis.
+    pub fn with_old_rate_gyroscopic_term(mut self) -> Model {
+        self.newton = 0;
+        self
+    }
+
     /// Substep length `dt_s / substeps`, s.
     pub fn substep_s(&self) -> f64 {
         self.h
@@ -429,12 +462,16 @@ impl Model {
     /// NaN maps to 0 (hover), so the state stays finite whatever the policy outputs.
     #[inline]
     pub fn action_to_rpm(&self, a: [f32; 4]) -> [f64; 4] {
+        self.action_to_rpm_f64(a.map(f64::from))
+    }
+
+    /// [`action_to_rpm`](Self::action_to_rpm) of f64 actions (`ductbench dynamics` reads its
+    /// action files as f64 decimals, as Genesis does). For an f32 action `a`, the same bits as
+    /// `action_to_rpm(a)`: widening is exact and ±1 are representable in both.
+    #[inline]
+    pub fn action_to_rpm_f64(&self, a: [f64; 4]) -> [f64; 4] {
         a.map(|x| {
-            let x = if x.is_nan() {
-                0.0
-            } else {
-                x.clamp(-1.0, 1.0) as f64
-            };
+            let x = if x.is_nan() { 0.0 } else { x.clamp(-1.0, 1.0) };
             self.hover_rpm + self.gain_rpm * x
         })
     }
@@ -609,13 +646,70 @@ impl Model {
     #[inline(always)]
     fn genesis_update(&self, s: &mut State, dv: Vec3, torque: Vec3) -> Quat {
         let h = self.h;
-        let w1 = s.w + self.net_torque(s.w, torque).mul_elem(self.implicit);
+        let [x, y, z] = self.midpoint_rate(s.w.to_array(), torque.to_array());
+        let wm = Vec3::new(x, y, z);
         s.v += dv;
         s.p += s.v * h;
-        let dq = exp_map((s.w + w1) * (0.5 * h));
+        let dq = exp_map(wm * h);
         s.q = s.q.mul(dq).normalize();
-        s.w = w1;
+        s.w = wm * 2.0 - s.w;
         dq
+    }
+
+    /// The midpoint body rate `ω_m = (ω + ω')/2` of one substep: the root of Genesis' implicit
+    /// midpoint residual
+    /// `f(ω_m) = (2/h)(J + c·h)(ω_m − ω) + ω_m × (J·ω_m) − (τ − c·ω)`,
+    /// from the explicit estimate (the gyroscopic term at the old rate) and then exactly
+    /// [`NEWTON_ITERATIONS`] full Newton steps with the Jacobian
+    /// `(2/h)(J + c·h) + [ω_m]×J − [J·ω_m]×`, each solved by Cramer's rule. Generic over the lane
+    /// type, so the scalar and the four-lane step run the same operations in the same order.
+    #[inline(always)]
+    fn midpoint_rate<T: Lane>(&self, w: [T; 3], tau: [T; 3]) -> [T; 3] {
+        let sp = T::splat;
+        let a = self.mid_a.to_array().map(sp);
+        let d = self.gyro_d.to_array().map(sp);
+        let c = sp(self.damping);
+        // τ' = τ − c·ω, the torque the midpoint equation balances.
+        let t = [tau[0] - w[0] * c, tau[1] - w[1] * c, tau[2] - w[2] * c];
+        // ω × Jω for diagonal J: (d_x ω_y ω_z, d_y ω_z ω_x, d_z ω_x ω_y).
+        let gyro = |m: &[T; 3]| [d[0] * m[1] * m[2], d[1] * m[2] * m[0], d[2] * m[0] * m[1]];
+        let g0 = gyro(&w);
+        let mut m = [
+            w[0] + (t[0] - g0[0]) / a[0],
+            w[1] + (t[1] - g0[1]) / a[1],
+            w[2] + (t[2] - g0[2]) / a[2],
+        ];
+        for _ in 0..self.newton {
+            let g = gyro(&m);
+            // −f(ω_m).
+            let r = [
+                t[0] - g[0] - a[0] * (m[0] - w[0]),
+                t[1] - g[1] - a[1] * (m[1] - w[1]),
+                t[2] - g[2] - a[2] * (m[2] - w[2]),
+            ];
+            // The Jacobian, rows [a_x, d_x ω_z, d_x ω_y], [d_y ω_z, a_y, d_y ω_x],
+            // [d_z ω_y, d_z ω_x, a_z] (J diagonal, d = (J_z − J_y, J_x − J_z, J_y − J_x)).
+            let (j01, j02) = (d[0] * m[2], d[0] * m[1]);
+            let (j10, j12) = (d[1] * m[2], d[1] * m[0]);
+            let (j20, j21) = (d[2] * m[1], d[2] * m[0]);
+            // Cofactors of the first row, the determinant, then J⁻¹·r by Cramer's rule.
+            let c00 = a[1] * a[2] - j12 * j21;
+            let c01 = j12 * j20 - j10 * a[2];
+            let c02 = j10 * j21 - a[1] * j20;
+            let det = a[0] * c00 + j01 * c01 + j02 * c02;
+            let inv = sp(1.0) / det;
+            let dx =
+                (r[0] * c00 + (j02 * j21 - j01 * a[2]) * r[1] + (j01 * j12 - j02 * a[1]) * r[2])
+                    * inv;
+            let dy =
+                (c01 * r[0] + (a[0] * a[2] - j02 * j20) * r[1] + (j02 * j10 - a[0] * j12) * r[2])
+                    * inv;
+            let dz =
+                (c02 * r[0] + (j01 * j20 - a[0] * j21) * r[1] + (a[0] * a[1] - j01 * j10) * r[2])
+                    * inv;
+            m = [m[0] + dx, m[1] + dy, m[2] + dz];
+        }
+        m
     }
 
     fn step_euler(&self, mut s: State, cmd: &[f64; 4], walls: &[WallPlane]) -> State {
@@ -810,14 +904,14 @@ impl Model {
         let dv = force * (self.inv_mass * h);
         for k in 0..self.substeps {
             // genesis_update
-            let jw = s.w.mul_elem(self.inertia);
-            let net = torque - s.w.cross(jw) - s.w * self.damping;
-            let w1 = s.w + net.mul_elem(self.implicit);
+            let [x, y, z] =
+                self.midpoint_rate([s.w.x, s.w.y, s.w.z], [torque.x, torque.y, torque.z]);
+            let wm = V3 { x, y, z };
             s.v = s.v + dv;
             s.p = s.p + s.v * h;
-            let dq = exp_map4((s.w + w1) * (0.5 * h));
+            let dq = exp_map4(wm * h);
             s.q = s.q.mul(dq).normalize();
-            s.w = w1;
+            s.w = wm * 2.0 - s.w;
             if k + 1 < self.substeps {
                 torque = dq.inverse_rotate(torque);
             }
@@ -891,4 +985,57 @@ pub fn step(
     walls: &[WallPlane],
 ) -> State {
     Model::new(params, spec).step(s, cmd, walls)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// `f(ω_m)` of the midpoint equation, N·m.
+    fn residual(m: &Model, w: Vec3, tau: Vec3, wm: Vec3) -> Vec3 {
+        let a = m.mid_a;
+        let jw = m.inertia.mul_elem(wm);
+        a.mul_elem(wm - w) + wm.cross(jw) - (tau - w * m.damping)
+    }
+
+    /// The fixed Newton count reaches the root: at every rate up to 50 rad/s about any axis,
+    /// with torques up to 10× a full-scale roll command, the residual is at f64 rounding
+    /// (1e-14 of the momentum scale `(2/h)·J·|ω_m|`), one more step moves ω_m by at most a few
+    /// ulps, and with no step (the old-rate estimate) the residual is far larger on mixed axes.
+    #[test]
+    fn two_newton_steps_reach_the_midpoint_root() {
+        let m = Model::new(&QuadrotorParams::crazyflie2(), &DynamicsSpec::default());
+        let more = Model {
+            newton: NEWTON_ITERATIONS + 1,
+            ..m
+        };
+        let old = m.with_old_rate_gyroscopic_term();
+        let mut worst_old: f64 = 0.0;
+        for i in 0..2000u32 {
+            let u = |k: u32| {
+                let x = (i.wrapping_mul(2654435761).wrapping_add(k * 40503)) % 10007;
+                x as f64 / 10006.0 * 2.0 - 1.0
+            };
+            let w = Vec3::new(u(1), u(2), u(3)).normalize() * (50.0 * (i as f64 / 1999.0));
+            let tau = Vec3::new(u(4), u(5), u(6) * 0.1) * 1e-4;
+            let solve = |m: &Model| {
+                let [x, y, z] = m.midpoint_rate(w.to_array(), tau.to_array());
+                Vec3::new(x, y, z)
+            };
+            let (wm, wm3) = (solve(&m), solve(&more));
+            let scale = m.mid_a.mul_elem(wm).norm() + 1e-12;
+            let r = residual(&m, w, tau, wm).norm();
+            assert!(
+                r <= 1e-14 * scale,
+                "|ω| {}: residual {r} vs {scale}",
+                w.norm()
+            );
+            assert!(
+                (wm - wm3).norm() <= 8.0 * f64::EPSILON * wm.norm().max(1e-12),
+                "{i}"
+            );
+            worst_old = worst_old.max(residual(&m, w, tau, solve(&old)).norm() / scale);
+        }
+        assert!(worst_old > 1e-6, "{worst_old}");
+    }
 }
