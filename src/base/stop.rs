@@ -2,37 +2,48 @@
 //! `verify`, `bless`): the learner writes a resume point there and the command exits with
 //! 128 + the signal (130, 143). A second signal ends the process at once.
 //!
-//! The handler only stores the signal in an atomic (or calls `_exit` for the second one): both
-//! are async-signal-safe. Nothing is installed unless [`install`] is called (the library's own
-//! users and the tests keep the default behaviour).
+//! The handlers come from signal-hook: the first signal stores its number in an atomic, a
+//! second one ends the process with 128 + its number (signal-hook's conditional shutdown, armed
+//! by the first). Nothing is installed unless [`install`] is called (the library's own users and
+//! the tests keep the default behaviour).
 
-use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, OnceLock};
 
-static SIGNAL: AtomicI32 = AtomicI32::new(0);
+/// The signal that asked to stop (0: none), and whether one has arrived.
+fn state() -> &'static (Arc<AtomicUsize>, Arc<AtomicBool>) {
+    static S: OnceLock<(Arc<AtomicUsize>, Arc<AtomicBool>)> = OnceLock::new();
+    S.get_or_init(|| {
+        (
+            Arc::new(AtomicUsize::new(0)),
+            Arc::new(AtomicBool::new(false)),
+        )
+    })
+}
 
 /// The signal that asked to stop, if any.
 pub fn requested() -> Option<i32> {
-    match SIGNAL.load(Ordering::SeqCst) {
+    match state().0.load(Ordering::SeqCst) {
         0 => None,
-        s => Some(s),
+        s => Some(s as i32),
     }
 }
 
-/// Installs the handlers for SIGINT and SIGTERM (Linux; elsewhere the default stays).
+/// Installs the handlers for SIGINT and SIGTERM (Unix; elsewhere the default stays).
 pub fn install() {
-    #[cfg(target_os = "linux")]
+    #[cfg(unix)]
     {
-        extern "C" fn on_signal(sig: libc::c_int) {
-            if SIGNAL.swap(sig, Ordering::SeqCst) != 0 {
-                // SAFETY: `_exit` is async-signal-safe.
-                unsafe { libc::_exit(128 + sig) };
+        use signal_hook::consts::{SIGINT, SIGTERM};
+        use signal_hook::flag;
+        let (sig, any) = state();
+        for s in [SIGINT, SIGTERM] {
+            // The shutdown first: it only fires once the flag below is set (the second signal).
+            let ok = flag::register_conditional_shutdown(s, 128 + s, any.clone()).is_ok()
+                && flag::register_usize(s, sig.clone(), s as usize).is_ok()
+                && flag::register(s, any.clone()).is_ok();
+            if !ok {
+                eprintln!("warning: cannot install the handler of signal {s}");
             }
-        }
-        let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-        // SAFETY: installing a handler that only touches an atomic or calls `_exit`.
-        unsafe {
-            libc::signal(libc::SIGINT, handler);
-            libc::signal(libc::SIGTERM, handler);
         }
     }
 }

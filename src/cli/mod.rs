@@ -4,6 +4,7 @@ pub mod bench;
 pub mod cluster;
 pub mod duct;
 pub mod dynamics;
+pub mod evaluate;
 pub mod export;
 pub mod fly;
 pub mod reproduce;
@@ -35,6 +36,10 @@ pub enum Command {
     Fly(fly::FlyArgs),
     /// Train PPO or SAC on a spec, writing checkpoints and metrics.
     Train(train::TrainArgs),
+    /// Re-fly every saved checkpoint policy of a run folder (more episodes, other settings).
+    Evaluate(evaluate::EvaluateArgs),
+    /// Fly one policy under the robustness suite of named perturbations.
+    Robustness(evaluate::RobustnessArgs),
     /// Measure speed: `bench env|dynamics|nn|ppo|sac`.
     Bench(bench::BenchArgs),
     /// Run a whole profile (every spec × seed) and write the report.
@@ -61,6 +66,8 @@ pub fn run(cli: Cli) -> crate::base::error::Result<()> {
         Command::Export(a) => export::run(a),
         Command::Fly(a) => fly::run(a),
         Command::Train(a) => train::run(a),
+        Command::Evaluate(a) => evaluate::run_evaluate(a),
+        Command::Robustness(a) => evaluate::run_robustness(a),
         Command::Bench(a) => bench::run(a),
         Command::Reproduce(a) => reproduce::run_reproduce(a),
         Command::Verify(a) => reproduce::run_verify(a),

@@ -1,7 +1,6 @@
 //! `ductbench train`: train PPO or SAC on a spec, evaluating at its checkpoints.
 
 use crate::base::error::{Error, Result};
-use crate::experiment::eval::{evaluate, Metrics};
 use crate::experiment::spec::{Algo, Spec};
 use crate::flight::DuctFlight;
 use crate::learn::policy::MeanPolicy;
@@ -135,17 +134,6 @@ fn with_tensorboard(out: &Path, dir: &Path, train: impl FnOnce() -> Result<()>) 
     }
 }
 
-/// The metrics of `policy` on the evaluation ducts as `checkpoints.csv` columns.
-pub fn eval_columns(env: &DuctFlight, policy: &MeanPolicy, seed: u64) -> Vec<(String, String)> {
-    let (m, _) = evaluate(env, policy, seed);
-    let hash = env.spec().hash();
-    Metrics::header()
-        .split(',')
-        .map(str::to_string)
-        .zip(m.csv(&hash).split(',').map(str::to_string))
-        .collect()
-}
-
 /// Trains `spec` with `seed` into `out` (the learner the spec names); `out` must be new, empty
 /// or hold this run, or, with `force`, hold other files and no run ([`crate::learn::runfolder`]).
 pub fn train_spec(
@@ -184,7 +172,8 @@ pub fn train_spec_until(
     opts.spec_toml = toml::to_string(spec).ok();
     match spec.algo {
         Algo::Ppo => {
-            let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, seed);
+            let mut ev =
+                |p: &MeanPolicy, _k: u32| crate::experiment::eval::eval_columns(&env, p, seed);
             train_ppo(&env, &spec.ppo, seed, &opts, &mut ev)?;
             Ok(())
         }
@@ -202,7 +191,8 @@ pub fn train_spec_until(
                 c.buffer_size.to_string(),
                 n.saturating_mul(row),
             )?;
-            let mut ev = |p: &MeanPolicy, _k: u32| eval_columns(&env, p, seed);
+            let mut ev =
+                |p: &MeanPolicy, _k: u32| crate::experiment::eval::eval_columns(&env, p, seed);
             crate::learn::sac::train::train_sac(&env, &spec.sac, seed, &opts, &mut ev)?;
             Ok(())
         }

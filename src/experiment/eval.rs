@@ -284,28 +284,37 @@ impl Metrics {
         }
     }
 
-    /// CSV header of the metrics columns (without `checkpoint, env_steps`), ending in
+    /// The names of the metrics columns (without `checkpoint, env_steps`), ending in
     /// `spec_hash, crate_version`: the means and rates, `eval_episodes`, the Wilson 95%
     /// interval of each rate (`finish_rate_lo`, `finish_rate_hi`, … in [`RATE_COLUMNS`]'s
-    /// order), then one `term_<name>` column per reward term.
-    pub fn header() -> String {
-        let mut h = String::from(
-            "avg_reward,avg_waypoints_passed,waypoints_total,avg_collisions,avg_violations,timeout_rate,finish_rate,avg_deviation_m,max_deviation_m,loiter_fraction,eval_episodes",
-        );
+    /// order), one `term_<name>` column per reward term.
+    pub fn names() -> Vec<String> {
+        let mut h: Vec<String> = [
+            "avg_reward",
+            "avg_waypoints_passed",
+            "waypoints_total",
+            "avg_collisions",
+            "avg_violations",
+            "timeout_rate",
+            "finish_rate",
+            "avg_deviation_m",
+            "max_deviation_m",
+            "loiter_fraction",
+            "eval_episodes",
+        ]
+        .map(String::from)
+        .to_vec();
         for n in RATE_COLUMNS {
-            h.push_str(&format!(",{n}_lo,{n}_hi"));
+            h.push(format!("{n}_lo"));
+            h.push(format!("{n}_hi"));
         }
-        for n in TERM_NAMES {
-            h.push_str(",term_");
-            h.push_str(n);
-        }
-        h.push(',');
-        h.push_str(crate::base::io::PROVENANCE_HEADER);
+        h.extend(TERM_NAMES.iter().map(|n| format!("term_{n}")));
+        h.extend(["spec_hash", "crate_version"].map(String::from));
         h
     }
 
-    /// The CSV cells matching [`Metrics::header`] (no newline).
-    pub fn csv(&self, spec_hash: &str) -> String {
+    /// The CSV cells under [`Metrics::names`], in order (floats `{:.6}`).
+    pub fn values(&self, spec_hash: &str) -> Vec<String> {
         let mut v = vec![
             f6(self.avg_reward),
             f6(self.avg_waypoints_passed),
@@ -324,9 +333,39 @@ impl Metrics {
             v.push(f6(hi));
         }
         v.extend(self.terms.iter().map(|&t| f6(t)));
-        v.push(crate::base::io::provenance(spec_hash));
-        v.join(",")
+        v.push(spec_hash.to_string());
+        v.push(crate::base::io::CRATE_VERSION.to_string());
+        v
     }
+
+    /// CSV header of the metrics columns: [`Metrics::names`] joined by commas.
+    pub fn header() -> String {
+        Self::names().join(",")
+    }
+
+    /// The CSV cells matching [`Metrics::header`] (no newline).
+    pub fn csv(&self, spec_hash: &str) -> String {
+        self.values(spec_hash).join(",")
+    }
+
+    /// (column name, cell) pairs, as `checkpoints.csv` has them.
+    pub fn columns(&self, spec_hash: &str) -> Vec<(String, String)> {
+        Self::names()
+            .into_iter()
+            .zip(self.values(spec_hash))
+            .collect()
+    }
+}
+
+/// The metrics of `policy` on the evaluation ducts of `seed` as `checkpoints.csv`'s
+/// (column, cell) pairs (the spec hash is the env spec's).
+pub fn eval_columns(
+    env: &DuctFlight,
+    policy: &crate::learn::policy::MeanPolicy,
+    seed: u64,
+) -> Vec<(String, String)> {
+    let (m, _) = evaluate(env, policy, seed);
+    m.columns(&env.spec().hash())
 }
 
 /// Runs the evaluation protocol: `spec.eval.episodes` evaluation ducts of `master`.

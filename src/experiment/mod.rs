@@ -2,6 +2,7 @@
 //! manifests, evaluation metrics, goldens, statistics, the report (Markdown, HTML, SVG figures,
 //! the sweep's Sensitivity section) and TensorBoard output.
 
+pub mod claims;
 pub mod doc;
 pub mod eval;
 pub mod fly;
@@ -9,7 +10,9 @@ pub mod golden;
 pub mod manifest;
 pub mod plot;
 pub mod profile;
+pub mod reevaluate;
 pub mod report;
+pub mod robustness;
 pub mod sensitivity;
 pub mod spec;
 pub mod stats;

@@ -1,17 +1,20 @@
-//! The reproduction report: the paper's Tables II and III beside ours (mean ± std over seeds),
-//! the scripted pilot's row, the SAC ablation, rliable-style statistics, learning curves,
-//! best trajectories, a verdict per paper claim computed from the data, and provenance.
+//! The reproduction report: the paper's Tables II and III beside ours (mean ± std over seeds,
+//! rates with their pooled Wilson 95% interval), the scripted pilot's row, the SAC ablation,
+//! rliable-style statistics, learning curves, best trajectories, a verdict per paper claim
+//! ([`crate::experiment::claims`]) and provenance.
 //! Written as `report.md` and `index.html` (the same content) plus SVG figures.
 
 use crate::base::error::{Error, Result};
+use crate::experiment::eval::RATE_COLUMNS;
 use crate::experiment::profile::{run_dir, Profile, Role};
 use crate::experiment::spec::{Algo, Spec};
-use crate::experiment::stats::{mean, std, summarize};
+use crate::experiment::stats::{mean, std, summarize, wilson};
 use serde::Deserialize;
 use std::collections::BTreeMap;
 use std::fmt::Write;
 use std::path::{Path, PathBuf};
 
+pub use crate::experiment::claims::{budget, claims, Claim, Verdict};
 pub use crate::experiment::doc::{to_html, to_markdown, Block, Csv};
 
 /// One table of the paper, transcribed in `reports/paper-tables.toml`.
@@ -106,6 +109,47 @@ pub struct LearnerData {
     pub env_steps: Vec<f64>,
     /// metric ([`TABLE_METRICS`] and `avg_violations`) → per checkpoint → values over seeds.
     pub metrics: BTreeMap<String, Vec<Vec<f64>>>,
+    /// Per checkpoint → evaluation episodes of each seed (NaN where its CSV predates the
+    /// `eval_episodes` column).
+    pub eval_episodes: Vec<Vec<f64>>,
+}
+
+impl LearnerData {
+    /// The mean over seeds of `metric` per checkpoint; empty when absent.
+    pub fn means(&self, metric: &str) -> Vec<f64> {
+        self.metrics
+            .get(metric)
+            .map(|v| v.iter().map(|x| mean(x)).collect())
+            .unwrap_or_default()
+    }
+
+    /// The episodes of the rate `metric` (one of [`RATE_COLUMNS`]) pooled over the seeds and
+    /// `checkpoints` (indices), as (k, n): k = Σ round(rate · eval_episodes), n = Σ
+    /// eval_episodes. None where any of them lacks the rate or its episode count (an old CSV),
+    /// or n = 0.
+    pub fn pooled(
+        &self,
+        metric: &str,
+        checkpoints: impl IntoIterator<Item = usize>,
+    ) -> Option<(u64, u64)> {
+        let rates = self.metrics.get(metric)?;
+        let (mut k, mut n) = (0, 0);
+        for c in checkpoints {
+            let (r, e) = (rates.get(c)?, self.eval_episodes.get(c)?);
+            if r.len() != e.len() {
+                return None;
+            }
+            for (&r, &e) in r.iter().zip(e) {
+                if !(r.is_finite() && e.is_finite() && e >= 1.0) {
+                    return None;
+                }
+                let e = e.round() as u64;
+                k += ((r * e as f64).round().max(0.0) as u64).min(e);
+                n += e;
+            }
+        }
+        (n > 0).then_some((k, n))
+    }
 }
 
 /// Metrics shown in the tables, with their labels.
@@ -120,16 +164,27 @@ pub const TABLE_METRICS: [(&str, &str); 6] = [
 
 /// Reads `checkpoints.csv` of every seed of a learner spec.
 pub fn learner_data(out: &Path, spec: &Spec, seeds: &[u64]) -> Result<LearnerData> {
+    read_seeds(out, spec, seeds, "checkpoints.csv")
+}
+
+/// Reads `file` of every seed of `spec`, a row per checkpoint (as many as the first seed's).
+fn read_seeds(out: &Path, spec: &Spec, seeds: &[u64], file: &str) -> Result<LearnerData> {
     let mut d = LearnerData {
         checkpoints: Vec::new(),
         env_steps: Vec::new(),
         metrics: BTreeMap::new(),
+        eval_episodes: Vec::new(),
     };
     for (i, &s) in seeds.iter().enumerate() {
-        let c = Csv::read(&run_dir(out, spec, s).join("checkpoints.csv"))?;
+        let c = Csv::read(&run_dir(out, spec, s).join(file))?;
         if i == 0 {
             d.checkpoints = c.col("checkpoint");
             d.env_steps = c.col("env_steps");
+            d.eval_episodes = vec![Vec::new(); c.rows.len()];
+        }
+        let eps = c.col("eval_episodes");
+        for (k, e) in d.eval_episodes.iter_mut().enumerate() {
+            e.push(eps.get(k).copied().unwrap_or(f64::NAN));
         }
         for m in TABLE_METRICS
             .iter()
@@ -143,7 +198,7 @@ pub fn learner_data(out: &Path, spec: &Spec, seeds: &[u64]) -> Result<LearnerDat
             let e = d
                 .metrics
                 .entry(m.to_string())
-                .or_insert_with(|| vec![Vec::new(); d.checkpoints.len()]);
+                .or_insert_with(|| vec![Vec::new(); d.eval_episodes.len()]);
             for (k, v) in col.into_iter().enumerate().take(e.len()) {
                 e[k].push(v);
             }
@@ -162,25 +217,49 @@ fn fmt_val(metric: &str, x: f64, total: u32) -> String {
         // Two decimals: 20 evaluation episodes make the mean a multiple of 0.05, and one
         // decimal would show 6.95/7 as 7.0/7.
         "avg_waypoints_passed" => format!("{x:.2}/{total}"),
-        "finish_rate" => format!("{:.0}%", 100.0 * x),
-        "avg_collisions" => format!("{x:.2}"),
+        "finish_rate" | "timeout_rate" => format!("{:.0}%", 100.0 * x),
+        "avg_collisions" | "avg_violations" => format!("{x:.2}"),
         _ => format!("{x:.3}"),
     }
 }
 
 fn fmt_std(metric: &str, x: f64) -> String {
     match metric {
-        "avg_reward" if x.abs() >= 1000.0 => format!("{:.1}k", x / 1000.0),
-        "avg_reward" => format!("{x:.0}"),
         "avg_waypoints_passed" => format!("{x:.2}"),
-        "finish_rate" => format!("{:.0}%", 100.0 * x),
-        "avg_collisions" => format!("{x:.2}"),
-        _ => format!("{x:.3}"),
+        _ => fmt_val(metric, x, 0),
     }
 }
 
+/// The cell of `metric` at checkpoint `k` of `d`: the mean over seeds, ` ± std` over two or
+/// more seeds, then for a rate ([`RATE_COLUMNS`]) whose episodes [`LearnerData::pooled`] has
+/// its Wilson 95% interval in brackets, in the mean's units: `95% ± 2% [93–97]`, `0.05 [0.03–0.07]`.
+fn cell(d: &LearnerData, metric: &str, k: usize, total: u32) -> String {
+    let v = d
+        .metrics
+        .get(metric)
+        .and_then(|v| v.get(k))
+        .map_or(&[][..], |v| v);
+    let mut c = fmt_val(metric, mean(v), total);
+    if v.len() > 1 {
+        let _ = write!(c, " ± {}", fmt_std(metric, std(v)));
+    }
+    let ci = RATE_COLUMNS
+        .contains(&metric)
+        .then(|| d.pooled(metric, [k]));
+    if let Some((k, n)) = ci.flatten() {
+        let (lo, hi) = wilson(k, n);
+        let b = |x: f64| match metric {
+            "finish_rate" | "timeout_rate" => format!("{:.0}", 100.0 * x),
+            _ => format!("{x:.2}"),
+        };
+        let _ = write!(c, " [{}–{}]", b(lo), b(hi));
+    }
+    c
+}
+
 /// The table of one learner in the paper's layout: rows = metrics, columns = checkpoints;
-/// each cell "ours mean ± std (paper value)".
+/// each cell "ours (paper value)" as [`cell`] writes it: mean (± std over seeds, none for one
+/// seed), rates with their Wilson 95% interval pooled over seeds where the CSVs have it.
 pub fn learner_table(d: &LearnerData, paper: Option<&PaperTable>, total: u32, unit: &str) -> Block {
     let mut h = vec![format!("Checkpoint ({unit})")];
     h.extend(d.checkpoints.iter().map(|c| format!("{c}")));
@@ -188,9 +267,8 @@ pub fn learner_table(d: &LearnerData, paper: Option<&PaperTable>, total: u32, un
     let cols = paper.map(|p| p.columns_for(&d.checkpoints));
     for (m, label) in TABLE_METRICS {
         let mut r = vec![label.to_string()];
-        let cells = d.metrics.get(m).cloned().unwrap_or_default();
-        for (k, v) in cells.iter().enumerate() {
-            let mut c = format!("{} ± {}", fmt_val(m, mean(v), total), fmt_std(m, std(v)));
+        for k in 0..d.metrics.get(m).map_or(0, Vec::len) {
+            let mut c = cell(d, m, k, total);
             if let (Some(p), Some(cols)) = (paper, &cols) {
                 let pv = cols.get(k).copied().flatten().and_then(|j| p.row(m).get(j));
                 if let Some(pv) = pv {
@@ -225,168 +303,6 @@ pub fn learner_table(d: &LearnerData, paper: Option<&PaperTable>, total: u32, un
         }
     }
     Block::Table(h, rows)
-}
-
-/// A verdict on one paper claim.
-#[derive(Clone, Debug, PartialEq)]
-pub struct Claim {
-    /// The claim as the paper makes it.
-    pub claim: String,
-    /// Supported by our data?
-    pub supported: bool,
-    /// What our data shows.
-    pub evidence: String,
-    /// The training budget behind it, as a fraction of the paper's ([`budget`]).
-    pub budget: String,
-}
-
-/// PPO's budget in the paper: 4096 envs × 256 steps × 500 updates (paper §III-C, Table II).
-pub const PAPER_PPO_ENV_STEPS: u64 = 4096 * 256 * 500;
-/// SAC's budget in the paper: 650k timesteps (vector env steps; paper §III-C, Table III).
-pub const PAPER_SAC_TIMESTEPS: u64 = 650_000;
-
-/// A learner spec's training budget beside the paper's, e.g. `8.2 M of the paper's 524.3 M env
-/// steps (1.6%)` (PPO) or `12,000 of the paper's 650,000 timesteps (1.8%), 64 envs` (SAC).
-pub fn budget(spec: &Spec) -> String {
-    let pct = |a: u64, b: u64| 100.0 * a as f64 / b as f64;
-    match spec.algo {
-        crate::experiment::spec::Algo::Ppo => {
-            let p = &spec.ppo;
-            let n = p.num_envs as u64 * p.rollout_steps as u64 * p.updates as u64;
-            format!(
-                "{:.1} M of the paper's {:.1} M env steps ({:.1}%)",
-                n as f64 / 1e6,
-                PAPER_PPO_ENV_STEPS as f64 / 1e6,
-                pct(n, PAPER_PPO_ENV_STEPS)
-            )
-        }
-        crate::experiment::spec::Algo::Sac => format!(
-            "{} of the paper's {} timesteps ({:.1}%), {} envs",
-            thousands(spec.sac.timesteps),
-            thousands(PAPER_SAC_TIMESTEPS),
-            pct(spec.sac.timesteps, PAPER_SAC_TIMESTEPS),
-            spec.sac.num_envs
-        ),
-        crate::experiment::spec::Algo::Scripted => "no training".into(),
-    }
-}
-
-/// `12345678` as `12,345,678`.
-fn thousands(n: u64) -> String {
-    let d = n.to_string();
-    let mut out = String::new();
-    for (i, c) in d.chars().enumerate() {
-        if i > 0 && (d.len() - i).is_multiple_of(3) {
-            out.push(',');
-        }
-        out.push(c);
-    }
-    out
-}
-
-fn means(d: &LearnerData, m: &str) -> Vec<f64> {
-    d.metrics
-        .get(m)
-        .map(|v| v.iter().map(|x| mean(x)).collect())
-        .unwrap_or_default()
-}
-
-/// The paper's claims, judged on our data (PPO and SAC learner data), each with its learner's
-/// budget (`ppo_budget`, `sac_budget`: [`budget`]).
-pub fn claims(
-    ppo: &LearnerData,
-    sac: &LearnerData,
-    ppo_budget: &str,
-    sac_budget: &str,
-) -> Vec<Claim> {
-    let mut out = Vec::new();
-    let n = ppo.checkpoints.len();
-    // Claim 1: by the 6th of 8 checkpoints (paper: 300 updates) PPO finishes every episode
-    // with no collisions, and stays so.
-    let fin = means(ppo, "finish_rate");
-    let col = means(ppo, "avg_collisions");
-    let clean: Vec<bool> = (0..n).map(|k| fin[k] >= 1.0 && col[k] <= 0.0).collect();
-    let first_clean_from = (0..n).find(|&k| clean[k..].iter().all(|&c| c));
-    let pos = (n * 6).div_ceil(8).saturating_sub(1);
-    out.push(Claim {
-        budget: ppo_budget.to_string(),
-        claim: "PPO completes the course with no collisions by checkpoint 300 (6th of 8) and from then on".into(),
-        supported: first_clean_from.is_some_and(|k| k <= pos),
-        evidence: match first_clean_from {
-            Some(k) => format!(
-                "mean finish rate 100% and 0 collisions from checkpoint {} (column {} of {n}) on",
-                ppo.checkpoints[k],
-                k + 1
-            ),
-            None => format!(
-                "final checkpoint: finish rate {:.0}%, collisions {:.2}",
-                100.0 * fin.last().copied().unwrap_or(f64::NAN),
-                col.last().copied().unwrap_or(f64::NAN)
-            ),
-        },
-    });
-    let wp = means(ppo, "avg_waypoints_passed");
-    out.push(Claim {
-        budget: ppo_budget.to_string(),
-        claim: "PPO passes all 7/7 waypoints at the final checkpoints".into(),
-        supported: n >= 2 && wp[n - 2..].iter().all(|&w| w >= 7.0 - 1e-9),
-        evidence: format!(
-            "mean waypoints at the last two checkpoints: {:?}",
-            wp.iter()
-                .rev()
-                .take(2)
-                .rev()
-                .map(|w| format!("{w:.2}"))
-                .collect::<Vec<_>>()
-        ),
-    });
-    // The deviation claim is about a policy that flies the course: only checkpoints where PPO
-    // finishes at least 90% of the evaluation ducts count.
-    let dev = means(ppo, "avg_deviation_m");
-    let late_min = (pos.min(n.saturating_sub(1))..n)
-        .filter(|&k| fin[k] >= 0.9)
-        .map(|k| dev[k])
-        .fold(f64::INFINITY, f64::min);
-    out.push(Claim {
-        budget: ppo_budget.to_string(),
-        claim: "PPO's average deviation falls to about 0.06 m on completed courses (paper 0.063–0.064 m; we accept 0.034–0.094 m)".into(),
-        supported: (late_min - 0.064).abs() <= 0.03,
-        evidence: if late_min.is_finite() {
-            format!("lowest mean average deviation from the 6th checkpoint on, where PPO finishes ≥ 90%: {late_min:.3} m")
-        } else {
-            "no checkpoint from the 6th on where PPO finishes ≥ 90% of the ducts".to_string()
-        },
-    });
-    let sfin = means(sac, "finish_rate");
-    let scol = means(sac, "avg_collisions");
-    let swp = means(sac, "avg_waypoints_passed");
-    out.push(Claim {
-        budget: sac_budget.to_string(),
-        claim: "SAC (paper settings) never finishes and collides every episode".into(),
-        supported: sfin.iter().all(|&f| f <= 0.0) && scol.iter().all(|&c| c >= 1.0),
-        evidence: format!(
-            "max finish rate {:.0}%, min collisions/episode {:.2}{}",
-            100.0 * sfin.iter().copied().fold(0.0, f64::max),
-            scol.iter().copied().fold(f64::INFINITY, f64::min),
-            match means(sac, "avg_violations") {
-                v if v.is_empty() => String::new(),
-                v => format!(
-                    ", min violations/episode {:.2}",
-                    v.iter().copied().fold(f64::INFINITY, f64::min)
-                ),
-            }
-        ),
-    });
-    out.push(Claim {
-        budget: sac_budget.to_string(),
-        claim: "SAC passes at most 3 of 7 waypoints".into(),
-        supported: swp.iter().all(|&w| w <= 3.0 + 1e-9),
-        evidence: format!(
-            "max mean waypoints passed: {:.2}",
-            swp.iter().copied().fold(0.0, f64::max)
-        ),
-    });
-    out
 }
 
 /// Where the figures of a report go, and what flies the best trajectories.
@@ -467,31 +383,40 @@ fn tables(
     let sac = learner_data(out, sac_spec, &prof.seeds)?;
     let abl = learner_data(out, abl_spec, &prof.seeds)?;
     let total = ppo_spec.duct.segments;
+    let one = prof.seeds.len() == 1;
+    // "1 seed" once per table, instead of a "± 0" in every cell.
+    let seeds = if one { ", 1 seed" } else { "" };
     b.push(Block::Para(format!(
         "Tayar et al., \"Autonomous UAV Flight Navigation in Confined Spaces: A Reinforcement Learning Approach\": Tables II and III \
-         reproduced from fixed seeds ({} seed{}: {}). Cells are our mean ± std over seeds, the paper's value in parentheses. \
+         reproduced from fixed seeds ({} seed{}: {}). Cells are our {}, the paper's value in parentheses. Rate cells (finish rate, \
+         collisions) add in brackets the Wilson 95% interval of the rate over the evaluation episodes of every seed at that checkpoint \
+         (in percent for the finish rate); a cell without brackets comes from CSVs that predate the episode counts. \
          A table's last rows name the paper's checkpoint each column is compared with: the same checkpoint where the paper has it, \
          else (a profile scaled down from the paper's budget) the paper's column at the same position.",
         prof.seeds.len(),
-        if prof.seeds.len() == 1 { "" } else { "s" },
-        prof.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", ")
+        if one { "" } else { "s" },
+        prof.seeds.iter().map(|s| s.to_string()).collect::<Vec<_>>().join(", "),
+        if one { "single seed's value" } else { "mean ± std over seeds" },
     )));
     b.push(Block::Heading(
         2,
-        format!("Table II — PPO (`{}`)", ppo_spec.name),
+        format!("Table II — PPO (`{}`{seeds})", ppo_spec.name),
     ));
     b.push(learner_table(&ppo, Some(&paper.ppo), total, "updates"));
     b.push(Block::Heading(
         2,
         format!(
-            "Table III — SAC with the paper's settings (`{}`)",
+            "Table III — SAC with the paper's settings (`{}`{seeds})",
             sac_spec.name
         ),
     ));
     b.push(learner_table(&sac, Some(&paper.sac), total, "timesteps"));
     b.push(Block::Heading(
         2,
-        format!("SAC ablation: learning rate 3e-4 (`{}`)", abl_spec.name),
+        format!(
+            "SAC ablation: learning rate 3e-4 (`{}`{seeds})",
+            abl_spec.name
+        ),
     ));
     b.push(Block::Para(
         "The paper's §III-D leaves this run out; its 3e-2 is probably a typo for 3e-4.".into(),
@@ -503,23 +428,16 @@ fn tables(
         format!("Reference: scripted pilot (`{}`)", scr_spec.name),
     ));
     let mut h = vec!["Metric".to_string()];
-    let mut scripted_vals: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
-    for &s in &prof.seeds {
-        let c = Csv::read(&run_dir(out, scr_spec, s).join("eval.csv"))?;
-        for (m, _) in TABLE_METRICS {
-            scripted_vals.entry(m).or_default().extend(c.col(m));
-        }
-    }
-    h.push("Scripted pilot (mean ± std over seeds)".into());
+    // The evaluations of every seed as one "checkpoint".
+    let scr = read_seeds(out, scr_spec, &prof.seeds, "eval.csv")?;
+    h.push(if one {
+        "Scripted pilot (1 seed)".into()
+    } else {
+        "Scripted pilot (mean ± std over seeds)".into()
+    });
     let rows = TABLE_METRICS
         .iter()
-        .map(|(m, l)| {
-            let v = &scripted_vals[m];
-            vec![
-                l.to_string(),
-                format!("{} ± {}", fmt_val(m, mean(v), total), fmt_std(m, std(v))),
-            ]
-        })
+        .map(|(m, l)| vec![l.to_string(), cell(&scr, m, 0, total)])
         .collect();
     b.push(Block::Table(h, rows));
 
@@ -581,32 +499,11 @@ fn tables(
         .collect(),
         rows,
     ));
-    b.push(Block::Heading(
-        2,
-        "The paper's claims, checked against our data".into(),
-    ));
-    let cl = claims(&ppo, &sac, &budget(ppo_spec), &budget(sac_spec));
-    b.push(Block::Table(
-        vec![
-            "Claim".into(),
-            "Our runs".into(),
-            "Evidence".into(),
-            "Budget (of the paper's)".into(),
-        ],
-        cl.iter()
-            .map(|c| {
-                vec![
-                    c.claim.clone(),
-                    if c.supported {
-                        "**supported**".into()
-                    } else {
-                        "**not supported**".into()
-                    },
-                    c.evidence.clone(),
-                    c.budget.clone(),
-                ]
-            })
-            .collect(),
+    b.extend(crate::experiment::claims::section(
+        &ppo,
+        &sac,
+        &budget(ppo_spec),
+        &budget(sac_spec),
     ));
 
     // Figures.
@@ -668,6 +565,47 @@ fn tables(
                 }
                 Err(e) => b.push(Block::Para(format!("{label} trajectory not drawn: {e}"))),
             }
+        }
+    }
+    robustness_section(
+        out,
+        prof,
+        [(ppo_spec, &ppo, "PPO"), (sac_spec, &sac, "SAC")],
+        b,
+    )
+}
+
+/// The *Robustness* section: the best PPO and SAC checkpoint (highest evaluation return) flown
+/// under the robustness suite, on the spec's evaluation episodes.
+fn robustness_section(
+    out: &Path,
+    prof: &Profile,
+    learners: [(&Spec, &LearnerData, &str); 2],
+    b: &mut Vec<Block>,
+) -> Result<()> {
+    use crate::experiment::robustness::{fly_suite, table, SUITE_VERSION};
+    b.push(Block::Heading(2, "Robustness".into()));
+    b.push(Block::Para(format!(
+        "The best checkpoint of each learner (highest evaluation return) flown under the suite \
+         `{SUITE_VERSION}`: each row changes one thing the policy never trained on, and flies the \
+         same evaluation ducts; rates carry their Wilson 95% interval (`ductbench robustness`)."
+    )));
+    for (spec, d, label) in learners {
+        let Some((seed, ck)) = best_run(d, &prof.seeds) else {
+            continue;
+        };
+        let path = run_dir(out, spec, seed).join(format!("ckpt-{ck}.policy"));
+        b.push(Block::Heading(
+            3,
+            format!("{label}: `{}` seed {seed}, checkpoint {ck}", spec.name),
+        ));
+        let flown = crate::experiment::fly::load_policy_file(&path).and_then(|p| {
+            let episodes = spec.eval.episodes;
+            fly_suite(spec, p.as_ref(), seed, episodes, 2)
+        });
+        match flown {
+            Ok(rows) => b.push(table(&rows, spec.duct.segments)),
+            Err(e) => b.push(Block::Para(format!("{label}: not flown: {e}"))),
         }
     }
     Ok(())
@@ -841,8 +779,8 @@ pub fn reward_audit(spec: &Spec) -> (Vec<Vec<String>>, String) {
 
 /// What our PPO did relative to the audit: its best checkpoint's mean return and finish rate.
 fn ppo_vs_audit(ppo: &LearnerData, spec: &Spec) -> String {
-    let r = means(ppo, "avg_reward");
-    let f = means(ppo, "finish_rate");
+    let r = ppo.means("avg_reward");
+    let f = ppo.means("finish_rate");
     let Some(k) = (0..r.len()).max_by(|&a, &b| r[a].total_cmp(&r[b])) else {
         return String::new();
     };
@@ -870,25 +808,6 @@ mod tests {
         assert_eq!(fmt_val("avg_waypoints_passed", 6.95, 7), "6.95/7");
         assert_eq!(fmt_val("avg_waypoints_passed", 0.35, 7), "0.35/7");
         assert_eq!(fmt_std("avg_waypoints_passed", 0.05), "0.05");
-    }
-
-    #[test]
-    fn budgets_are_stated_as_fractions_of_the_papers() {
-        let load = |n: &str| Spec::load(Path::new(&format!("bench-spec/{n}.toml"))).unwrap();
-        assert_eq!(
-            budget(&load("quick-ppo")),
-            "8.2 M of the paper's 524.3 M env steps (1.6%)"
-        );
-        assert_eq!(
-            budget(&load("paper-ppo")),
-            "524.3 M of the paper's 524.3 M env steps (100.0%)"
-        );
-        assert_eq!(
-            budget(&load("quick-sac")),
-            "12,000 of the paper's 650,000 timesteps (1.8%), 64 envs"
-        );
-        assert_eq!(thousands(1_000_000), "1,000,000");
-        assert_eq!(thousands(999), "999");
     }
 
     #[test]
@@ -921,6 +840,7 @@ mod tests {
                 .iter()
                 .map(|(m, _)| (m.to_string(), vec![vec![1.0]; 8]))
                 .collect(),
+            eval_episodes: vec![vec![f64::NAN]; 8],
         };
         let Block::Table(_, rows) = learner_table(&d, Some(&t.sac), 7, "timesteps") else {
             panic!("not a table")
@@ -928,13 +848,49 @@ mod tests {
         // Our 100k is compared with the paper's 100k (3.6k), not its 75k (3.0k).
         let paper_100k = fmt_val("avg_reward", t.sac.avg_reward[2], 7);
         assert_ne!(paper_100k, fmt_val("avg_reward", t.sac.avg_reward[1], 7));
-        assert_eq!(rows[0][2], format!("1 ± 0 (paper {paper_100k})"));
-        assert_eq!(rows[0][5], "1 ± 0 (paper —)");
+        // One seed: no "± 0"; no episode counts (an old CSV): no interval.
+        assert_eq!(rows[0][2], format!("1 (paper {paper_100k})"));
+        assert_eq!(rows[0][5], "1 (paper —)");
+        assert_eq!(rows[3][1], "100%");
         let last = &rows[rows.len() - 1];
         assert_eq!(last[1], "75, 150");
         assert_eq!(
             rows[rows.len() - 2][1..],
             ["50", "100", "200", "300", "—", "—", "—", "—"]
         );
+    }
+
+    #[test]
+    fn rate_cells_carry_the_wilson_interval_pooled_over_seeds() {
+        // 2 seeds of 250 episodes: finish 0.94 and 0.96 → 475 of 500, Wilson [0.927, 0.966];
+        // collisions 0.04 and 0.06 → 25 of 500, [0.034, 0.073].
+        let metrics = [("avg_reward", 10.0, 20.0), ("finish_rate", 0.94, 0.96)]
+            .into_iter()
+            .chain([("avg_collisions", 0.04, 0.06)])
+            .map(|(m, a, b)| (m.to_string(), vec![vec![a, b]]))
+            .collect();
+        let mut d = LearnerData {
+            checkpoints: vec![100.0],
+            env_steps: vec![0.0],
+            metrics,
+            eval_episodes: vec![vec![250.0, 250.0]],
+        };
+        assert_eq!(d.pooled("finish_rate", [0]), Some((475, 500)));
+        assert_eq!(d.pooled("avg_collisions", 0..1), Some((25, 500)));
+        assert_eq!(d.pooled("avg_violations", [0]), None);
+        let Block::Table(_, rows) = learner_table(&d, None, 7, "updates") else {
+            panic!("not a table")
+        };
+        assert_eq!(rows[0][1], "15 ± 7");
+        assert_eq!(rows[2][1], "0.05 ± 0.01 [0.03–0.07]");
+        assert_eq!(rows[3][1], "95% ± 1% [93–97]");
+        // A seed without its episode count (an old CSV): no interval.
+        d.eval_episodes[0][1] = f64::NAN;
+        assert_eq!(d.pooled("finish_rate", [0]), None);
+        assert_eq!(cell(&d, "finish_rate", 0, 7), "95% ± 1%");
+        // One seed of 500: no ±.
+        d.metrics.insert("finish_rate".into(), vec![vec![0.95]]);
+        d.eval_episodes = vec![vec![500.0]];
+        assert_eq!(cell(&d, "finish_rate", 0, 7), "95% [93–97]");
     }
 }

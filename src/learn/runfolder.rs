@@ -6,7 +6,7 @@
 //!   re-running and `reproduce`'s skip compare it with what they are about to write; a
 //!   different identity is refused (exit 2, both identities named), so one folder never holds
 //!   the results of two specs, seeds or versions. `done` repeats it.
-//! - `.lock` — an OS advisory lock (`flock`, exclusive, non-blocking) held for the writer's
+//! - `.lock` — an OS advisory lock (`File::try_lock`, exclusive, non-blocking) held for the writer's
 //!   life and released by the OS when the process ends, however it ends: a second writer is
 //!   refused with the holder's pid; a stale lock of a dead process cannot block.
 //! - A folder that holds files but no run (no `run.id`, `done` or checkpoint state) is refused
@@ -213,16 +213,15 @@ pub fn lock(dir: &Path) -> Result<RunLock> {
     Ok(RunLock { _file: file, path })
 }
 
-#[cfg(target_os = "linux")]
+/// An exclusive, non-blocking OS lock (`File::try_lock`: `flock` on Unix, `LockFileEx` on
+/// Windows), released by the OS when the process ends however it ends. An OS without file
+/// locks reports it as an error, and the folder is then taken as unlocked.
 fn try_lock(file: &File) -> bool {
-    use std::os::unix::io::AsRawFd;
-    // SAFETY: flock on a valid, open descriptor.
-    unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) == 0 }
-}
-
-#[cfg(not(target_os = "linux"))]
-fn try_lock(_file: &File) -> bool {
-    true
+    match file.try_lock() {
+        Ok(()) => true,
+        Err(std::fs::TryLockError::WouldBlock) => false,
+        Err(std::fs::TryLockError::Error(_)) => true,
+    }
 }
 
 /// How to run.

@@ -21,7 +21,7 @@
 //! 6 × 16 (AVX2) or 12 × 32 (AVX-512) written with intrinsics; operands already laid out for the
 //! tile are read in place; bias and ELU are applied in registers as a tile is stored (the vector
 //! ELU repeats the scalar one's operations, bit-identical, tested). The bytes do not depend on the
-//! thread count, the chunking, the tile or the vector width: `tests/nn.rs` checks 1–4 threads × 5
+//! thread count, the chunking, the tile or the vector width: `tests/it/nn.rs` checks 1–4 threads × 5
 //! chunk sizes against a pinned digest, a unit test runs the AVX-512 tile beside the AVX2 one on
 //! every layout, and the v4 build reproduces all `ci` goldens and the `quick` goldens byte for
 //! byte. faer stays in `Cargo.toml` only as the benchmark's reference. Multi-thread passes use a

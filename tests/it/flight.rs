@@ -317,3 +317,61 @@ fn batch_env_is_identical_for_1_2_and_3_threads_and_for_single_envs() {
     }
     assert_eq!(obs, one.0);
 }
+
+/// `[perturb]`: observation noise is a function of (episode, step) alone, in its own stream;
+/// it adds σ·N(0, 1) per block and is absent at σ = 0; with one step of latency the rotors run
+/// the previous action (zeros first) while the reward's smoothness term still sees the new one.
+#[test]
+fn observation_noise_is_addressed_by_episode_and_step_and_latency_delays_the_rotors() {
+    let clean = env_with("");
+    let noisy = env_with("[perturb]\nobservation_noise_std = [0.1, 0.0, 0.0, 0.0, 0.0, 0.0]\n");
+    let key = EpisodeKey::eval(9, 4);
+    let s = clean.reset(&key);
+    let obs = |e: &DuctFlight, s: &FlightState| {
+        let mut o = [0f32; OBS_DIM];
+        e.observe(s, &mut o);
+        o
+    };
+    let (c, n1, n2) = (obs(&clean, &s), obs(&noisy, &s), obs(&noisy, &s));
+    assert_eq!(n1, n2, "same episode and step, same noise");
+    assert!((0..3).all(|i| n1[i] != c[i]), "p_rel is noisy");
+    assert_eq!(n1[3..], c[3..], "σ = 0 blocks are untouched");
+    let d: Vec<f64> = (0..3).map(|i| (n1[i] - c[i]) as f64).collect();
+    assert!(d.iter().all(|x| x.abs() < 0.6), "{d:?}");
+    // The next step draws other noise; another episode at the same step too.
+    let (s1, _) = noisy.step(&s, &[0.0; 4]);
+    let (c1, m1) = (obs(&clean, &s1), obs(&noisy, &s1));
+    assert_ne!(
+        (0..3).map(|i| m1[i] - c1[i]).collect::<Vec<_>>(),
+        d.iter().map(|&x| x as f32).collect::<Vec<_>>()
+    );
+    let other = clean.reset(&EpisodeKey::eval(9, 5));
+    assert_ne!(obs(&noisy, &other)[..3], obs(&clean, &other)[..3]);
+    // Over many episodes the noise has the stated σ.
+    let mut sum2 = 0.0;
+    for e in 0..400u64 {
+        let s = clean.reset(&EpisodeKey::train(1, 0, e));
+        let (a, b) = (obs(&clean, &s), obs(&noisy, &s));
+        sum2 += (0..3).map(|i| ((b[i] - a[i]) as f64).powi(2)).sum::<f64>();
+    }
+    let sd = (sum2 / 1200.0).sqrt();
+    assert!((sd - 0.1).abs() < 0.01, "σ {sd}");
+
+    let late = env_with("[perturb]\naction_latency_steps = 1\n");
+    let up = [0.5f32; 4];
+    let (l1, i1) = late.step_info(&s, &up);
+    let (h1, _) = clean.step_info(&s, &[0.0; 4]);
+    assert_eq!(l1.dynamics, h1.dynamics, "first step: the rotors run zeros");
+    assert_eq!(l1.prev_action, up, "the commanded action is remembered");
+    let (_, ic) = clean.step_info(&s, &up);
+    assert_eq!(
+        i1.terms[5], ic.terms[5],
+        "smoothness sees the commanded action"
+    );
+    let (l2, _) = late.step_info(&l1, &[0.0; 4]);
+    let (c2, _) = clean.step_info(&h1, &up);
+    assert_eq!(
+        l2.dynamics, c2.dynamics,
+        "second step: the first action acts"
+    );
+}

@@ -1,7 +1,7 @@
 //! PPO tests: hand-computed pieces, the loss gradient against finite differences, learning the
 //! toy tasks, and the determinism / resume contract of the training driver.
 
-mod common;
+use crate::common;
 use common::toy::{eval_return, Balance, PointMass};
 use ductbench::base::io::f6;
 use ductbench::base::seed::{stream, Component};

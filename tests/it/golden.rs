@@ -206,9 +206,34 @@ fn reproduce_writes_a_report_matching_its_csvs_and_resumes_to_the_same_bytes() {
         .arg(&part)
         .spawn()
         .unwrap();
-    std::thread::sleep(std::time::Duration::from_millis(1500));
+    // Kill it once a run has written its first rows and before the report: mid-run.
+    let started = |dir: &Path| {
+        std::fs::read_dir(dir)
+            .into_iter()
+            .flatten()
+            .flatten()
+            .any(|spec| {
+                std::fs::read_dir(spec.path())
+                    .into_iter()
+                    .flatten()
+                    .flatten()
+                    .any(|run| {
+                        std::fs::read_to_string(run.path().join("train.csv"))
+                            .is_ok_and(|t| t.lines().count() >= 2)
+                    })
+            })
+    };
+    let t0 = std::time::Instant::now();
+    while !started(&part) {
+        assert!(t0.elapsed().as_secs() < 120, "no run started in 120 s");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
     let _ = child.kill();
     let _ = child.wait();
+    assert!(
+        !part.join("report.md").exists(),
+        "the kill landed after the report: not mid-run"
+    );
     let o = bin()
         .args(["reproduce", "--profile", "ci", "--out"])
         .arg(&part)
@@ -286,4 +311,42 @@ fn reproduce_writes_a_report_matching_its_csvs_and_resumes_to_the_same_bytes() {
     assert!(blessed
         .iter()
         .all(|(p, _)| p.to_string_lossy().contains("seed-20250822")));
+}
+
+/// `reports/quick/report.md` is the report of the committed goldens: Tables II and III, the
+/// ablation and the claims, rebuilt from `golden/quick-*` alone, appear in it verbatim.
+#[test]
+fn the_committed_quick_report_is_the_report_of_the_committed_goldens() {
+    use ductbench::experiment::profile::{load, Role};
+    use ductbench::experiment::report::{
+        budget, learner_data, learner_table, load_paper_tables, to_markdown,
+    };
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let prof = load(root, "quick", None, &[]).unwrap();
+    let golden = root.join("golden");
+    let spec = |role| prof.of(role)[0];
+    let data = |role| learner_data(&golden, spec(role), &prof.seeds).unwrap();
+    let (ppo, sac, abl) = (data(Role::Ppo), data(Role::Sac), data(Role::SacAblation));
+    let paper = load_paper_tables(root).unwrap();
+    let total = spec(Role::Ppo).duct.segments;
+    let report = std::fs::read_to_string(root.join("reports/quick/report.md")).unwrap();
+    let mut blocks = vec![
+        learner_table(&ppo, Some(&paper.ppo), total, "updates"),
+        learner_table(&sac, Some(&paper.sac), total, "timesteps"),
+        learner_table(&abl, None, total, "timesteps"),
+    ];
+    blocks.extend(ductbench::experiment::claims::section(
+        &ppo,
+        &sac,
+        &budget(spec(Role::Ppo)),
+        &budget(spec(Role::Sac)),
+    ));
+    for b in &blocks {
+        let md = to_markdown(std::slice::from_ref(b));
+        assert!(
+            report.contains(md.trim()),
+            "reports/quick/report.md lacks, rebuilt from golden/:\n{md}\n(regenerate it: \
+             ductbench reproduce --profile quick --jobs 2 --out reports/quick)"
+        );
+    }
 }

@@ -4,10 +4,10 @@
 
 #![allow(clippy::needless_range_loop)] // index loops mirror the hand-written formulas
 
-mod common;
+use crate::common;
 use common::toy::{eval_return, PointMass};
 use ductbench::base::io::f6;
-use ductbench::cli::train::eval_columns;
+use ductbench::experiment::eval::eval_columns;
 use ductbench::experiment::spec::Spec;
 use ductbench::flight::DuctFlight;
 use ductbench::learn::policy::{MeanPolicy, HALF_LN_2PI};

@@ -2,7 +2,8 @@
 //! the Crazyflie's Cortex-M4F; bad input exits 2 and writes nothing.
 //!
 //! Needs a host C compiler (`cc`) and, for the size check, `arm-none-eabi-gcc` (installed by
-//! `.ci/install-arm-gcc`); each part says SKIP and why when its tool is missing.
+//! `.ci/install-arm-gcc`); each part says SKIP and why when its tool is missing, and fails
+//! instead under `CI=true`.
 
 use ductbench::base::seed::{stream, Component};
 use ductbench::learn::policy::MeanPolicy;
@@ -169,11 +170,20 @@ fn c_actions(out: &Path, obs: &[f32]) -> Vec<f32> {
         .collect()
 }
 
+/// A tool the test needs is missing: SKIP with the reason, except under `CI=true`, where
+/// `.ci/run` installs every tool these tests use, so its absence fails the test.
+fn skip_or_fail(why: &str) {
+    if std::env::var("CI").is_ok_and(|v| v == "true") {
+        panic!("{why}; under CI=true the project's scripts install it, so this fails");
+    }
+    eprintln!("SKIP: {why}");
+}
+
 /// Exports `policy(tanh)`, runs it in Rust and in C on the same observations: (temp dir, out
 /// folder, Rust actions, C actions); `None` (and a SKIP line) without a host C compiler.
 fn both(tanh: bool) -> Option<(tempfile::TempDir, PathBuf, Vec<f32>, Vec<f32>)> {
     if !have("cc") {
-        eprintln!("SKIP: no host C compiler (cc) to build the exported policy");
+        skip_or_fail("no host C compiler (cc) to build the exported policy");
         return None;
     }
     let dir = tempfile::tempdir().unwrap();
@@ -248,9 +258,9 @@ fn exported_tanh_policy_is_within_one_f32_ulp() {
 #[test]
 fn exported_policy_fits_the_crazyflie_cortex_m4() {
     if !have("arm-none-eabi-gcc") || !have("arm-none-eabi-size") {
-        eprintln!(
-            "SKIP: arm-none-eabi-gcc not installed (.ci/install-arm-gcc installs Debian's \
-             gcc-arm-none-eabi)"
+        skip_or_fail(
+            "arm-none-eabi-gcc not installed (.ci/install-arm-gcc installs Debian's \
+             gcc-arm-none-eabi)",
         );
         return;
     }

@@ -5,7 +5,7 @@
 //! decoder itself is reached), and the `dynamics` command's action and init CSVs.
 
 #[allow(dead_code)] // fuzz uses only the toy tasks
-mod common;
+use crate::common;
 
 use ductbench::base::seed::{stream, Component};
 use ductbench::experiment::spec::Spec;
