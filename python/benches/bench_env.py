@@ -56,6 +56,7 @@ def main() -> None:
             spec=a.spec,
             seed=1,
             threads=t,
+            copy=False,  # the batch's views, as the docstring says (the default copies)
         )
         env.reset(seed=1)
         for k in range(20):

@@ -15,6 +15,8 @@ from gymnasium.vector.utils import batch_space
 from ._ductbench import ACT_DIM, ENDINGS, OBS_DIM, TERM_NAMES, Duct, DuctBatch
 
 DEFAULT_SPEC = "bench-spec/paper-ppo.toml"
+# The two seed-stream splits of an episode: train on "train", score on "eval".
+SPLITS = ("train", "eval")
 _U64 = 1 << 64
 
 # Every observation is clipped or normalised to [-1, 1] (p_rel/3, unit vector, quaternion,
@@ -65,19 +67,88 @@ def _seed(field: str, seed: Any) -> int:
     return seed
 
 
+def _slot(field: str, v: Any) -> int:
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+        raise ValueError(f"{field} {v!r}: allowed 0..65535 (a batch's env slots)")
+    if not 0 <= v < 65535:
+        raise ValueError(f"{field} {v!r}: allowed 0..65535 (a batch's env slots)")
+    return int(v)
+
+
+def _split(field: str, v: Any) -> str:
+    if v not in SPLITS:
+        raise ValueError(f"{field} {v!r}: allowed 'train' or 'eval'")
+    return str(v)
+
+
+class SlotCounter(int):
+    """Numbers the sub-envs of one ``gym.make_vec(..., vectorization_mode="sync")`` call 0, 1, …
+    in creation order: their batch slots, so that sub-env ``i`` flies the ducts of env ``i`` of
+    the Rust vector env.
+
+    Registered as the ``slots`` keyword of ``ductbench/Duct-v0`` (an internal argument: leave it
+    out). ``make_vec`` deep-copies the registered spec once per call and hands that copy's
+    keywords to each of its ``num_envs`` ``gym.make`` calls, so the sub-envs of one call share
+    one counter; ``gym.make`` deep-copies a spec's keywords for each env, and a deep copy is a
+    fresh counter, so a single env (also one made from another env's ``spec``) is slot 0. The
+    worker processes of ``vectorization_mode="async"`` each hold their own copy: there every
+    sub-env is slot 0 (use ``"sync"`` or ``"vector_entry_point"`` for the batch's ducts).
+
+    It is an ``int`` (0) to JSON, so ``env.spec.to_json()`` works (a spec read back from JSON
+    has ``slots=0``: slot 0, as from ``gym.make``).
+    """
+
+    _next: int
+
+    def __new__(cls) -> "SlotCounter":
+        self = super().__new__(cls, 0)
+        self._next = 0
+        return self
+
+    def take(self) -> int:
+        """The next slot (0 first)."""
+        i = self._next
+        self._next += 1
+        return i
+
+    def __deepcopy__(self, memo: dict) -> "SlotCounter":
+        return SlotCounter()
+
+    def __repr__(self) -> str:
+        return "SlotCounter()"
+
+
 class DuctEnv(gym.Env):
     """One duct-flight env: observation float32 (20,), action float32 (4,), both in [-1, 1].
 
-    ``reset(seed=s)`` starts evaluation episode 0 of master seed ``s`` (the duct of
-    ``ductbench fly --seed s --episode 0``); a reset without a seed starts the next episode.
-    ``options``: ``episode`` (the episode index, 0..2^40), ``split`` (``"eval"``, default,
-    or ``"train"``: the training duct of env ``env_index`` of ``ductbench train --seed s``'s
-    batch) and ``env_index``.
+    An episode is addressed as in the Rust core, by master seed, env slot, episode index and
+    split:
 
-    ``info`` of a step: ``reward_terms`` (the nine weighted terms, summing to the reward),
-    ``event`` (``trajectories.csv``'s spelling: ``waypoint``, ``collision``,
+    * ``split="train"`` (default): the training duct ``EpisodeKey::train(master, env_index,
+      episode)``, the duct env ``env_index`` of ``ductbench train --seed master``'s batch flies
+      as its episode ``episode``: what to train on;
+    * ``split="eval"``: the evaluation duct ``EpisodeKey::eval(master, episode)``, the one
+      ``ductbench fly --seed master --episode episode`` flies and the evaluations score (its
+      stream has no slots). Ask for it explicitly (``gym.make(..., split="eval")``, or
+      ``reset(options={"split": "eval"})`` for one episode), and never train on it.
+
+    ``env_index`` (0..65535) is the env's batch slot: 0 from ``gym.make``; sub-env ``i`` of
+    ``gym.make_vec(..., vectorization_mode="sync")`` is slot ``i`` (numbered in creation order,
+    see :class:`SlotCounter`). Gymnasium's vector envs reset sub-env ``i`` with seed ``s + i``,
+    so ``reset(seed=x)`` sets master seed ``x - env_index`` (``x`` itself for slot 0) and
+    episode 0: sub-env ``i`` of a sync vector env reset with seed ``s`` flies
+    ``EpisodeKey::train(s, i, 0)``, the duct of env ``i`` of :class:`DuctVectorEnv` reset with
+    seed ``s``. A reset without a seed starts the next episode (as the batch's auto-reset
+    does); ``seed`` (constructor) is the master seed until a seeded reset. ``options`` of a
+    reset (that reset only): ``episode`` (0..2^40), ``split``, and ``env_index`` (another
+    slot's duct, under the same master seed).
+
+    ``info`` of a reset: ``seed`` (the master seed), ``episode``, ``split``, ``env_index`` and
+    ``waypoints`` (0). ``info`` of a step: ``reward_terms`` (the nine weighted terms, summing to
+    the reward), ``event`` (``trajectories.csv``'s spelling: ``waypoint``, ``collision``,
     ``violation:tilt``, …, ``finish``, ``timeout`` or ``""``), ``ending`` (the event when the
-    episode ended, else ``""``), ``waypoints`` (passed so far) and ``deviation_m``.
+    episode ended, else ``""``), ``waypoints`` (passed so far) and ``deviation_m``. Every
+    returned array is a fresh one.
     """
 
     metadata = {"render_modes": []}
@@ -87,10 +158,20 @@ class DuctEnv(gym.Env):
         spec: str = DEFAULT_SPEC,
         overrides: Mapping[str, Any] | Sequence[str] | None = None,
         seed: int = 0,
+        split: str = "train",
+        env_index: int | None = None,
         render_mode: str | None = None,
+        slots: SlotCounter | None = None,
     ):
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r}: allowed None (no rendering)")
+        self._split = _split("split", split)
+        if env_index is not None:
+            self._slot = _slot("env_index", env_index)
+        elif isinstance(slots, SlotCounter):
+            self._slot = _slot("env_index", slots.take())
+        else:
+            self._slot = 0
         self._env = Duct(str(spec), overrides_to_sets(overrides))
         self._master = _seed("seed", seed)
         self._next = 0
@@ -99,7 +180,6 @@ class DuctEnv(gym.Env):
         self.action_space = ACTION_SPACE
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
         opts = dict(options or {})
         unknown = set(opts) - {"episode", "split", "env_index"}
         if unknown:
@@ -107,23 +187,28 @@ class DuctEnv(gym.Env):
                 f"reset options {sorted(unknown)}: allowed 'episode', 'split', 'env_index'"
             )
         if seed is not None:
-            self._master = _seed("seed", seed)
+            x = _seed("seed", seed)
+            if x < self._slot:
+                raise ValueError(
+                    f"seed {x} for the env in slot {self._slot}: allowed {self._slot}..2^64 "
+                    "(vector envs seed slot i with s + i; the master seed is seed - env_index)"
+                )
+        super().reset(seed=seed)
+        if seed is not None:
+            self._master = int(seed) - self._slot
             self._next = 0
         episode = opts.get("episode", self._next)
         if isinstance(episode, bool) or not isinstance(episode, (int, np.integer)) or episode < 0:
             raise ValueError(f"episode {episode!r}: allowed 0..2^40 (the seed streams' episode address)")
-        split = opts.get("split", "eval")
-        if split not in ("eval", "train"):
-            raise ValueError(f"split {split!r}: allowed 'eval' or 'train'")
-        env_index = opts.get("env_index", 0)
-        if isinstance(env_index, bool) or not isinstance(env_index, (int, np.integer)) or env_index < 0:
-            raise ValueError(f"env_index {env_index!r}: allowed 0..65535 (a batch's env slots)")
-        obs = self._env.reset(self._master, int(episode), split == "eval", int(env_index))
+        split = _split("split", opts.get("split", self._split))
+        env_index = _slot("env_index", opts.get("env_index", self._slot))
+        obs = self._env.reset(self._master, int(episode), split == "eval", env_index)
         self._next = int(episode) + 1
         info = {
             "seed": self._master,
             "episode": int(episode),
             "split": split,
+            "env_index": env_index,
             "waypoints": 0,
         }
         return obs, info
@@ -158,6 +243,17 @@ class DuctEnv(gym.Env):
         }
 
     @property
+    def split(self) -> str:
+        """The split a reset without a ``split`` option flies (``"train"`` unless made with
+        ``split="eval"``)."""
+        return self._split
+
+    @property
+    def env_index(self) -> int:
+        """The env's batch slot (see the class notes)."""
+        return self._slot
+
+    @property
     def spec_hash(self) -> str:
         """The content hash of the effective spec (the CSVs' ``spec_hash``)."""
         return self._env.spec_hash
@@ -173,22 +269,50 @@ class DuctEnv(gym.Env):
         return self._env.dt
 
 
+def _masked(values: dict, mask: np.ndarray, fresh: bool) -> dict:
+    """``values`` (key -> [N] array, or a dict of them) as Gymnasium's vector envs batch infos:
+    each key paired with its mask ``_key`` (a fresh copy per key when ``fresh``)."""
+    out: dict = {}
+    for k, x in values.items():
+        out[k] = _masked(x, mask, fresh) if isinstance(x, dict) else x
+        out[f"_{k}"] = mask.copy() if fresh else mask
+    return out
+
+
 class DuctVectorEnv(VectorEnv):
     """The Rust batch: ``num_envs`` duct-flight envs stepped together, with the GIL released.
 
-    Env ``i`` flies training episodes ``0, 1, …`` of its slot under the master seed
-    (``EpisodeKey::train(seed, i, k)``: the ducts of ``ductbench train --seed seed``'s batch);
-    an env whose episode ends is reset in the same step (``AutoresetMode.SAME_STEP``): the
-    returned observation is the new episode's, ``info["final_obs"]`` (with the mask
-    ``info["_final_obs"]``) holds the ended one's. ``reset(seed=s)`` restarts every env on
-    episode 0 of master seed ``s``; a reset without a seed starts each env's next episode.
+    Env ``i`` flies training episodes ``0, 1, …`` of slot ``i`` under the master seed
+    (``EpisodeKey::train(seed, i, k)``: the ducts of ``ductbench train --seed seed``'s batch,
+    and of sub-env ``i`` of ``gym.make_vec(..., vectorization_mode="sync")`` with the same
+    seed). The batch has training ducts only: evaluate with :class:`DuctEnv` and
+    ``split="eval"``. ``reset(seed=s)`` restarts every env on episode 0 of master seed ``s``; a
+    reset without a seed starts each env's next episode; ``options={"episodes": [...]}`` puts
+    env ``i`` on episode ``episodes[i]``.
 
-    With ``copy=False`` (default) the returned arrays are read-only views of the batch's own
-    buffers, the same arrays at every step and overwritten by the next ``step``/``reset``:
-    copy what you keep (``copy=True`` returns copies). ``threads`` (1..256) changes the speed,
-    never a result. ``info`` also has ``reward_terms`` (name -> float64 [N]), ``waypoints``
-    (uint32 [N], passed so far; at the end for an env that ended), ``ending`` (uint8 [N], an
-    index into ``ductbench.ENDINGS``: 0 while running) and ``deviation_m``.
+    Autoreset is same-step (``metadata["autoreset_mode"] == AutoresetMode.SAME_STEP``): an env
+    whose episode ends is reset inside that step; the step returns the ended step's reward and
+    flags and the new episode's first observation. In a step where some env ended, ``info``
+    carries Gymnasium 1.x's same-step keys: ``final_obs`` (float32 [N, 20]; row ``i`` the
+    observation env ``i``'s episode ended with) with mask ``_final_obs``, and ``final_info``
+    (the ended step's ``reward_terms``, ``waypoints``, ``ending`` and ``deviation_m``, each key
+    with its mask as Gymnasium batches infos) with mask ``_final_info``; both masks are
+    ``terminated | truncated``, and both keys are absent from a step where no episode ended
+    (as from ``SyncVectorEnv``). Where ``SyncVectorEnv`` stores ``final_obs`` as an object
+    array of per-env arrays, here it is one float32 array: ``final_obs[i]`` and
+    ``final_obs[mask]`` read the same; rows outside the mask are 0.
+
+    ``copy=True`` (default): every returned array is a fresh one that no later call changes,
+    as Gymnasium's own vector envs return. ``copy=False``: the arrays are read-only views of
+    the batch's own buffers, the same arrays at every step and overwritten by the next
+    ``step``/``reset`` (``final_obs`` rows outside the mask hold older episodes' ends): faster
+    for a loop that reads each step's arrays before the next, wrong for one that keeps them
+    (``obs = next_obs``) unless it copies. ``threads`` (1..256) changes the speed, never a
+    result. ``info`` also has, every step and for every env (masks all true), ``reward_terms``
+    (name -> float64 [N]), ``waypoints`` (uint32 [N], passed so far; at the end for an env that
+    ended), ``ending`` (uint8 [N], an index into ``ductbench.ENDINGS``: 0 while running) and
+    ``deviation_m`` (float64 [N]). ``slots`` is the registry's internal argument
+    (:class:`SlotCounter`; unused here: env ``i`` is slot ``i``).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -200,11 +324,18 @@ class DuctVectorEnv(VectorEnv):
         overrides: Mapping[str, Any] | Sequence[str] | None = None,
         seed: int = 0,
         threads: int = 2,
-        copy: bool = False,
+        copy: bool = True,
+        split: str = "train",
         render_mode: str | None = None,
+        slots: SlotCounter | None = None,
     ):
         if render_mode is not None:
             raise ValueError(f"render_mode {render_mode!r}: allowed None (no rendering)")
+        if split != "train":
+            raise ValueError(
+                f"split {split!r}: allowed 'train' (the batch flies training ducts; evaluate "
+                "with gym.make(..., split='eval'))"
+            )
         for name, v in (("num_envs", num_envs), ("threads", threads)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
                 raise ValueError(f"{name} {v!r}: allowed an integer")
@@ -226,30 +357,58 @@ class DuctVectorEnv(VectorEnv):
         self._started = False
         v = self._b.views()
         self._views = v
-        self._info = {
-            "final_obs": v["final_obs"],
-            "_final_obs": v["ended"],
+        all_true = np.ones(self.num_envs, np.bool_)
+        all_true.setflags(write=False)
+        self._all = all_true
+        self._step_views = {
             "reward_terms": {n: v["terms"][:, k] for k, n in enumerate(TERM_NAMES)},
             "waypoints": v["waypoints"],
             "ending": v["ending"],
             "deviation_m": v["deviation_m"],
+        }
+        # The view-mode info of a step, built once (the same arrays every step).
+        self._view_info = _masked(self._step_views, all_true, False)
+        self._view_final = {
+            "final_obs": v["final_obs"],
+            "_final_obs": v["ended"],
+            "final_info": _masked(self._step_views, v["ended"], False),
+            "_final_info": v["ended"],
         }
 
     def _out(self, a: np.ndarray) -> np.ndarray:
         return a.copy() if self._copy else a
 
     def _infos(self) -> dict:
+        ended = self._views["ended"]
+        any_ended = bool(ended.any())
         if not self._copy:
-            return dict(self._info)
-        i = self._info
-        return {
-            "final_obs": i["final_obs"].copy(),
-            "_final_obs": i["_final_obs"].copy(),
-            "reward_terms": {k: x.copy() for k, x in i["reward_terms"].items()},
-            "waypoints": i["waypoints"].copy(),
-            "ending": i["ending"].copy(),
-            "deviation_m": i["deviation_m"].copy(),
+            info = dict(self._view_info)
+            if any_ended:
+                info.update(self._view_final)
+            return info
+        sv = self._step_views
+        step = {
+            "reward_terms": {k: x.copy() for k, x in sv["reward_terms"].items()},
+            "waypoints": sv["waypoints"].copy(),
+            "ending": sv["ending"].copy(),
+            "deviation_m": sv["deviation_m"].copy(),
         }
+        info = _masked(step, np.ones(self.num_envs, np.bool_), True)
+        if any_ended:
+            mask = ended.copy()
+            fobs = np.zeros((self.num_envs, OBS_DIM), np.float32)
+            fobs[mask] = self._views["final_obs"][mask]
+
+            def only_ended(x):
+                if isinstance(x, dict):
+                    return {k: only_ended(y) for k, y in x.items()}
+                return np.where(mask, x, np.zeros((), x.dtype))
+
+            info["final_obs"] = fobs
+            info["_final_obs"] = mask
+            info["final_info"] = _masked(only_ended(step), mask, True)
+            info["_final_info"] = mask.copy()
+        return info
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         if isinstance(seed, (list, tuple)):
@@ -294,6 +453,11 @@ class DuctVectorEnv(VectorEnv):
         )
 
     @property
+    def copy(self) -> bool:
+        """Whether the returned arrays are fresh copies (``True``) or the batch's views."""
+        return self._copy
+
+    @property
     def episodes(self) -> list[int]:
         """The training episode index each env is flying."""
         return self._b.episodes()
@@ -308,4 +472,12 @@ class DuctVectorEnv(VectorEnv):
         self._b.set_threads(int(threads))
 
 
-__all__ = ["DuctEnv", "DuctVectorEnv", "overrides_to_sets", "ENDINGS", "DEFAULT_SPEC"]
+__all__ = [
+    "DEFAULT_SPEC",
+    "ENDINGS",
+    "SPLITS",
+    "DuctEnv",
+    "DuctVectorEnv",
+    "SlotCounter",
+    "overrides_to_sets",
+]

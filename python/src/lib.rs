@@ -3,12 +3,16 @@
 //! Two classes, wrapped by the pure-Python package `ductbench` as a Gymnasium `Env` and
 //! `VectorEnv`:
 //!
-//! * [`Duct`]: one episode at a time, addressed like `ductbench fly` (evaluation stream) or
-//!   like one env of `ductbench train`'s batch (training stream), with the full breakdown of
-//!   each step and the scripted pilot's action;
+//! * [`Duct`]: one episode at a time, addressed like one env of `ductbench train`'s batch
+//!   (training stream, the default) or like `ductbench fly` (evaluation stream, asked for
+//!   explicitly), with the full breakdown of each step and the scripted pilot's action;
 //! * [`DuctBatch`]: the crate's [`VecEnv`] (SIMD lanes, worker threads, auto-reset), stepped
 //!   with the GIL released; its observations, rewards, flags and per-env records are numpy
-//!   views of the batch's own buffers (read-only, no copy per step).
+//!   views of the batch's own buffers (read-only, no copy per step; the Python wrapper copies
+//!   them unless asked for the views).
+//!
+//! The typed interface of this module is `ductbench/_ductbench.pyi`: a change to a signature
+//! here goes there too (`tests/test_stubs.py` compares the names).
 //!
 //! Every number is the core crate's: the same spec, seed and episode give the same bytes as
 //! the command line.
@@ -119,11 +123,11 @@ impl Duct {
         })
     }
 
-    /// Starts the episode addressed by (`master`, `episode`): with `eval` (default) the
-    /// evaluation duct `ductbench fly --seed master --episode episode` flies, else the training
-    /// duct of env `env_index` of `ductbench train --seed master`'s batch. Returns the
-    /// observation (float32, 20).
-    #[pyo3(signature = (master, episode, eval = true, env_index = 0))]
+    /// Starts the episode addressed by (`master`, `episode`): the training duct of env
+    /// `env_index` of `ductbench train --seed master`'s batch (default), or with `eval` the
+    /// evaluation duct `ductbench fly --seed master --episode episode` flies (`env_index` is
+    /// then unused: the evaluation stream has one slot). Returns the observation (float32, 20).
+    #[pyo3(signature = (master, episode, eval = false, env_index = 0))]
     fn reset<'py>(
         &mut self,
         py: Python<'py>,

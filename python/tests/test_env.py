@@ -37,7 +37,7 @@ def test_single_env_info_and_seeding():
     env = gym.make(ID, spec=spec("ci-ppo.toml"), overrides={"env.episode_steps": 40})
     obs, info = env.reset(seed=11)
     assert obs.dtype == np.float32 and obs.shape == (20,)
-    assert info == {"seed": 11, "episode": 0, "split": "eval", "waypoints": 0}
+    assert info == {"seed": 11, "episode": 0, "split": "train", "env_index": 0, "waypoints": 0}
     again, _ = env.reset(seed=11)
     assert again.tobytes() == obs.tobytes()
     other, info = env.reset()  # the next episode: another duct
@@ -71,8 +71,10 @@ def test_scripted_pilot_gives_fly_trajectories_exactly(ductbench_bin, tmp_path):
     with open(tmp_path / "trajectories.csv") as f:
         rows = list(csv.DictReader(f))
     assert len(rows) > 100
-    env = gym.make(ID, spec=spec("ci-scripted.toml")).unwrapped
-    obs, _ = env.reset(seed=seed, options={"episode": episode})
+    # `fly` flies evaluation episodes: the split is asked for explicitly (the default is train).
+    env = gym.make(ID, spec=spec("ci-scripted.toml"), split="eval").unwrapped
+    obs, info = env.reset(seed=seed, options={"episode": episode})
+    assert info["split"] == "eval"
     got = []
     while True:
         a = env.pilot_action()
@@ -94,19 +96,24 @@ def test_scripted_pilot_gives_fly_trajectories_exactly(ductbench_bin, tmp_path):
     assert rows[-1]["event"] == "finish" and got[-1][2]["ending"] == "finish"
 
 
-def test_vector_shapes_dtypes_and_no_copy():
+def test_vector_shapes_dtypes_and_views_on_request():
     n = 64
-    env = make_vec(n)
+    env = make_vec(n, copy=False)
     assert env.metadata["autoreset_mode"] == AutoresetMode.SAME_STEP
     assert env.observation_space.shape == (n, 20) and env.action_space.shape == (n, 4)
     obs, info = env.reset(seed=5)
     assert obs.shape == (n, 20) and obs.dtype == np.float32
     addr = obs.__array_interface__["data"][0]
     rng = np.random.default_rng(0)
-    for _ in range(30):
+    ended_seen = False
+    for _ in range(60):
         obs, rew, term, trunc, info = env.step(rng.uniform(-1, 1, (n, 4)).astype(np.float32))
         assert obs.__array_interface__["data"][0] == addr  # the batch's own buffer
         assert not obs.flags.writeable
+        if "final_obs" in info:
+            ended_seen = True
+            break
+    assert ended_seen
     assert rew.shape == (n,) and rew.dtype == np.float64
     assert term.dtype == np.bool_ and trunc.dtype == np.bool_ and term.shape == (n,)
     assert info["final_obs"].shape == (n, 20) and info["_final_obs"].dtype == np.bool_
@@ -114,7 +121,7 @@ def test_vector_shapes_dtypes_and_no_copy():
     terms = np.stack([info["reward_terms"][k] for k in ductbench.TERM_NAMES])
     np.testing.assert_allclose(terms.sum(axis=0), rew, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(info["_final_obs"], term | trunc)
-    copied = make_vec(n, copy=True)
+    copied = make_vec(n)  # copy=True is the default
     o, _ = copied.reset(seed=5)
     assert o.flags.writeable and o.flags.owndata
 
@@ -131,7 +138,10 @@ def run_batch(env, steps, n, seed=9):
             rew.copy(),
             term.copy(),
             trunc.copy(),
-            info["final_obs"][info["_final_obs"]].copy(),
+            # Present in a step where some env ended (Gymnasium's same-step keys).
+            info["final_obs"][info["_final_obs"]].copy()
+            if "final_obs" in info
+            else np.zeros((0, 20), np.float32),
             info["ending"].copy(),
             info["waypoints"].copy(),
             np.stack([info["reward_terms"][k] for k in ductbench.TERM_NAMES]),
@@ -192,8 +202,7 @@ def test_vector_reset_seed_is_a_fresh_batch():
         a.step(rng.uniform(-1, 1, (n, 4)).astype(np.float32))
     obs, _ = a.reset(seed=77)
     b = make_vec(n, seed=77)
-    fresh, _ = b.reset()
-    fresh = fresh.copy()  # a view of the batch's buffer: the next reset overwrites it
+    fresh, _ = b.reset()  # a fresh array (copy=True): the next reset leaves it alone
     assert obs.tobytes() == fresh.tobytes()
     assert a.unwrapped.episodes == [0] * n
     nxt, _ = b.reset()  # no seed: every env on its next episode

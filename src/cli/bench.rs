@@ -1,13 +1,10 @@
 //! `ductbench bench env|nn|ppo|sac`: speed figures measured in the same run as their baselines.
 
 use crate::base::error::Result;
-use crate::base::seed::{stream, Component};
 use crate::env::batch::VecEnv;
-use crate::env::Env;
 use crate::experiment::spec::Spec;
 use crate::flight::DuctFlight;
 use std::path::PathBuf;
-use std::time::Instant;
 
 /// Arguments of `ductbench bench`.
 #[derive(Debug, clap::Args)]
@@ -97,152 +94,9 @@ pub fn run(args: BenchArgs) -> Result<()> {
             steps,
             repeat,
             format,
-        } => bench_env(&spec, envs, steps, repeat, format == "json"),
+        } => crate::bench::env::run_bench(&spec, envs, steps, repeat, format == "json"),
         BenchWhat::Nn { quick, format } => crate::bench::nn::run_bench(format == "json", quick),
     }
-}
-
-fn bench_env(
-    spec: &std::path::Path,
-    n: usize,
-    steps: usize,
-    repeat: usize,
-    json: bool,
-) -> Result<()> {
-    if n == 0 || n >= 65536 {
-        return Err(crate::base::error::Error::Usage(format!(
-            "--envs {n}: allowed 1..=65535"
-        )));
-    }
-    if steps == 0 {
-        return Err(crate::base::error::Error::Usage(
-            "--steps 0: allowed 1 or more".into(),
-        ));
-    }
-    if !(1..=100).contains(&repeat) {
-        return Err(crate::base::error::Error::Usage(format!(
-            "--repeat {repeat}: allowed 1..=100"
-        )));
-    }
-    let spec = Spec::load(spec)?;
-    let env = DuctFlight::new(&spec.flight());
-    let mut rng = stream(1, Component::RandomAction, 0, 0);
-    let pool: Vec<f32> = (0..n * 4 * 16).map(|_| rng.range_f32(-1.0, 1.0)).collect();
-    let actions = |k: usize| &pool[(k % 16) * n * 4..(k % 16 + 1) * n * 4];
-    const THREADS: [usize; 2] = [1, 2];
-    let mut batches: Vec<VecEnv<'_, DuctFlight>> = THREADS
-        .iter()
-        .map(|&t| {
-            let mut v = VecEnv::new(&env, n, 1, t);
-            for k in 0..20 {
-                v.step(actions(k));
-            }
-            v
-        })
-        .collect();
-    let huge = batches[0].huge_pages();
-    // trials[t][r]: env steps per second of trial r with THREADS[t] threads.
-    let mut trials = vec![Vec::with_capacity(repeat); THREADS.len()];
-    let mut ends = 0u64;
-    let mut k = 20;
-    for _ in 0..repeat {
-        for (v, out) in batches.iter_mut().zip(&mut trials) {
-            let t0 = Instant::now();
-            for _ in 0..steps {
-                v.step(actions(k));
-                k += 1;
-                ends += v
-                    .steps()
-                    .iter()
-                    .filter(|s| s.terminated || s.truncated)
-                    .count() as u64;
-            }
-            out.push((n * steps) as f64 / t0.elapsed().as_secs_f64());
-        }
-    }
-    // Per thread count: (threads, median, best, worst, ns per env step per thread at the median).
-    let rows: Vec<(usize, f64, f64, f64, f64)> = THREADS
-        .iter()
-        .zip(&trials)
-        .map(|(&t, x)| {
-            let mut s = x.clone();
-            s.sort_by(f64::total_cmp);
-            let m = s.len();
-            let med = if m % 2 == 1 {
-                s[m / 2]
-            } else {
-                0.5 * (s[m / 2 - 1] + s[m / 2])
-            };
-            (t, med, s[m - 1], s[0], 1e9 / med * t as f64)
-        })
-        .collect();
-    // Episodes end (and reset, drawing a new duct) this often; one reset's cost, timed alone
-    // on fresh episode keys, says how much of a step that is.
-    let episode_steps = (THREADS.len() * repeat * n * steps) as f64 / ends.max(1) as f64;
-    let resets = 4096u32;
-    let t0 = Instant::now();
-    let mut sink = 0.0;
-    for i in 0..resets {
-        let key = crate::env::EpisodeKey::train(1, i % n as u32, 1_000_000 + (i / n as u32) as u64);
-        sink += env.reset(&key).dynamics.p.x;
-    }
-    let reset_ns = t0.elapsed().as_secs_f64() * 1e9 / resets as f64;
-    std::hint::black_box(sink);
-    if json {
-        let cases: Vec<String> = rows
-            .iter()
-            .zip(&trials)
-            .map(|((t, med, best, worst, ns), x)| {
-                let list: Vec<String> = x.iter().map(|v| format!("{v:.0}")).collect();
-                format!(
-                    "{{\"threads\":{t},\"env_steps_per_s\":{med:.0},\"best_env_steps_per_s\":{best:.0},\"worst_env_steps_per_s\":{worst:.0},\"ns_per_env_step_per_thread\":{ns:.1},\"trials\":[{}]}}",
-                    list.join(",")
-                )
-            })
-            .collect();
-        println!(
-            "{{\"envs\":{n},\"steps\":{steps},\"repeat\":{repeat},\"mean_episode_steps\":{episode_steps:.1},\"reset_ns\":{reset_ns:.0},\"huge_page_regions\":[{},{}],\"cases\":[{}]}}",
-            huge.0,
-            huge.1,
-            cases.join(",")
-        );
-    } else {
-        println!(
-            "batch env, {n} envs, random actions, {repeat} trials of {steps} batch steps per \
-             thread count (in turns), spec {}",
-            spec.name
-        );
-        println!(
-            "{:>8} {:>14} {:>14} {:>14} {:>20}",
-            "threads", "median /s", "best /s", "worst /s", "ns/env step/thread"
-        );
-        for (t, med, best, worst, ns) in &rows {
-            println!("{t:>8} {med:>14.0} {best:>14.0} {worst:>14.0} {ns:>20.1}");
-        }
-        println!("(env steps per second)");
-        println!(
-            "2-thread / 1-thread (medians): {:.2}x",
-            rows[1].1 / rows[0].1
-        );
-        println!(
-            "episodes last {episode_steps:.1} steps on average; each reset (a new duct) costs \
-             {reset_ns:.0} ns on one thread, ≈{:.0} ns per env step",
-            reset_ns / episode_steps
-        );
-        if huge.1 > 0 {
-            println!(
-                "huge pages: the kernel moved {} of the batch's {} 2 MiB regions onto them{}",
-                huge.0,
-                huge.1,
-                if huge.0 * 2 < huge.1 {
-                    " (fewer than half: steps may run ≈1.1-1.2x slower)"
-                } else {
-                    ""
-                }
-            );
-        }
-    }
-    Ok(())
 }
 
 /// FLOPs of one PPO update (MACs × 2): one actor and one critic forward per collected sample,

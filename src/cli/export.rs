@@ -52,12 +52,8 @@ pub fn provenance(path: &Path) -> Provenance {
         .and_then(|k| k.parse().ok());
     let spec_hash = path
         .parent()
-        .and_then(|d| std::fs::read_to_string(d.join("checkpoints.csv")).ok())
-        .and_then(|t| {
-            let mut lines = t.lines();
-            let col = lines.next()?.split(',').position(|c| c == "spec_hash")?;
-            lines.next()?.split(',').nth(col).map(str::to_string)
-        });
+        .and_then(|d| crate::experiment::doc::Csv::read(&d.join("checkpoints.csv")).ok())
+        .and_then(|c| c.cell(0, "spec_hash").map(str::to_string));
     Provenance {
         policy_path: path.display().to_string(),
         checkpoint,

@@ -35,15 +35,13 @@ pub fn recorded_complete(spec: &Spec, seed: u64, dir: &Path) -> crate::base::err
 /// spans every invocation that made the run (`train --resume`, a requeued task), where
 /// `wallclock_s.txt` holds only the last one's. `None` without a readable `timing.csv`.
 pub fn training_seconds(dir: &Path) -> Option<f64> {
-    let text = std::fs::read_to_string(dir.join("timing.csv")).ok()?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next()?.split(',').collect();
-    let col = header
-        .iter()
-        .position(|&h| h == "update_s" || h == "interval_s")?;
+    let csv = crate::experiment::doc::Csv::read(&dir.join("timing.csv")).ok()?;
+    let col = ["update_s", "interval_s"]
+        .into_iter()
+        .find(|c| csv.header.iter().any(|h| h == c))?;
     let mut sum = 0.0;
-    for line in lines {
-        sum += line.split(',').nth(col)?.parse::<f64>().ok()?;
+    for r in 0..csv.rows.len() {
+        sum += csv.cell(r, col)?.parse::<f64>().ok()?;
     }
     Some(sum)
 }

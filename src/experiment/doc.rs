@@ -15,21 +15,38 @@ pub struct Csv {
 }
 
 impl Csv {
-    /// Reads a CSV file.
+    /// Reads a CSV file (the `csv` crate; blank lines skipped, rows may be shorter than the
+    /// header). Errors name the file (exit 2).
     pub fn read(path: &Path) -> Result<Csv> {
         let text = crate::base::io::read_to_string(path)?;
-        let mut lines = text.lines();
-        let header = lines
-            .next()
-            .unwrap_or("")
-            .split(',')
+        Csv::parse(&text).map_err(|message| crate::base::error::Error::Parse {
+            path: path.to_path_buf(),
+            message,
+        })
+    }
+    /// Parses CSV text (see [`Csv::read`]).
+    pub fn parse(text: &str) -> std::result::Result<Csv, String> {
+        let mut r = csv::ReaderBuilder::new()
+            .has_headers(true)
+            .flexible(true)
+            .from_reader(text.as_bytes());
+        let header = r
+            .headers()
+            .map_err(|e| e.to_string())?
+            .iter()
             .map(str::to_string)
             .collect();
-        let rows = lines
-            .filter(|l| !l.is_empty())
-            .map(|l| l.split(',').map(str::to_string).collect())
-            .collect();
+        let mut rows = Vec::new();
+        for rec in r.records() {
+            let rec = rec.map_err(|e| e.to_string())?;
+            rows.push(rec.iter().map(str::to_string).collect());
+        }
         Ok(Csv { header, rows })
+    }
+    /// The cell of column `name` in row `row`, if both exist.
+    pub fn cell(&self, row: usize, name: &str) -> Option<&str> {
+        let i = self.header.iter().position(|h| h == name)?;
+        self.rows.get(row)?.get(i).map(String::as_str)
     }
     /// The numeric column `name` (NaN where unparsable); empty when absent.
     pub fn col(&self, name: &str) -> Vec<f64> {

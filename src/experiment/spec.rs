@@ -158,16 +158,16 @@ impl Spec {
             format!("{:?}", self.name),
             "a non-empty name of lowercase letters, digits and '-'",
         );
-        self.duct.validate(&mut v, "duct");
-        self.vehicle.validate(&mut v, "vehicle");
-        self.dynamics.validate(&mut v, "dynamics");
-        self.env.validate(&mut v, "env");
-        self.reward.validate(&mut v, "reward");
-        self.eval.validate(&mut v, "eval");
-        self.perturb.validate(&mut v, "perturb");
+        self.duct.validate(&mut v.section("duct"));
+        self.vehicle.validate(&mut v.section("vehicle"));
+        self.dynamics.validate(&mut v.section("dynamics"));
+        self.env.validate(&mut v.section("env"));
+        self.reward.validate(&mut v.section("reward"));
+        self.eval.validate(&mut v.section("eval"));
+        self.perturb.validate(&mut v.section("perturb"));
         // Both learners' sections, whichever runs: a spec never carries an invalid one.
-        self.ppo.validate(&mut v, "ppo");
-        self.sac.validate(&mut v, "sac");
+        self.ppo.validate(&mut v.section("ppo"));
+        self.sac.validate(&mut v.section("sac"));
         v.finish()
     }
 

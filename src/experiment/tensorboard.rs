@@ -415,7 +415,10 @@ fn rows(
     let Some(header) = lines.next() else {
         return done;
     };
-    let cols: Vec<&str> = header.trim_end().split(',').collect();
+    let Ok(head) = crate::experiment::doc::Csv::parse(header) else {
+        return done;
+    };
+    let cols = head.header;
     let Some(steps_at) = cols.iter().position(|c| *c == "env_steps") else {
         return done;
     };
@@ -429,7 +432,15 @@ fn rows(
         if n <= done {
             continue;
         }
-        let cells: Vec<&str> = line.trim_end().split(',').collect();
+        // One complete line, read as a CSV record.
+        let cells: Vec<String> = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .from_reader(line.as_bytes())
+            .records()
+            .next()
+            .and_then(|r| r.ok())
+            .map(|r| r.iter().map(str::to_string).collect())
+            .unwrap_or_default();
         let step = cells
             .get(steps_at)
             .and_then(|s| s.parse::<i64>().ok())

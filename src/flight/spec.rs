@@ -2,7 +2,7 @@
 //! `[reward]` (the reward weights), `[eval]` (the evaluation protocol), and [`FlightSpec`], the
 //! sections the task reads together with the bench spec's identity.
 
-use crate::base::validate::Validator;
+use crate::base::validate::Section;
 use crate::sim::collision::CollisionMode;
 use crate::sim::duct::DuctSpec;
 use crate::sim::dynamics::{DynamicsSpec, QuadrotorParams};
@@ -86,11 +86,11 @@ impl PerturbSpec {
         self.observation_noise_std.iter().all(|&x| x == 0.0) && self.action_latency_steps == 0
     }
 
-    /// Checks ranges; `at` is the section's dotted path.
-    pub fn validate(&self, v: &mut Validator, at: &str) {
+    /// Checks ranges (field names relative to the section).
+    pub fn validate(&self, v: &mut Section) {
         for (i, (name, _)) in OBS_BLOCKS.iter().enumerate() {
             v.range(
-                &format!("{at}.observation_noise_std[{i}]"),
+                &format!("observation_noise_std[{i}]"),
                 self.observation_noise_std[i],
                 0.0,
                 10.0,
@@ -98,7 +98,7 @@ impl PerturbSpec {
             );
         }
         v.int_range(
-            &format!("{at}.action_latency_steps"),
+            "action_latency_steps",
             self.action_latency_steps as u64,
             0,
             1,
@@ -121,9 +121,9 @@ impl Default for EvalSpec {
 }
 
 impl EvalSpec {
-    /// Checks ranges; `at` is the section's dotted path.
-    pub fn validate(&self, v: &mut Validator, at: &str) {
-        v.int_range(&format!("{at}.episodes"), self.episodes as u64, 1, 100_000);
+    /// Checks ranges (field names relative to the section).
+    pub fn validate(&self, v: &mut Section) {
+        v.int_range("episodes", self.episodes as u64, 1, 100_000);
     }
 }
 
@@ -213,69 +213,42 @@ impl Default for EnvSpec {
 }
 
 impl EnvSpec {
-    /// Checks ranges; `at` is the section's dotted path.
-    pub fn validate(&self, v: &mut Validator, at: &str) {
-        v.int_range(
-            &format!("{at}.episode_steps"),
-            self.episode_steps as u64,
-            1,
-            10_000_000,
-        );
-        v.non_negative(&format!("{at}.start_offset_m"), self.start_offset_m, "m");
-        v.non_negative(
-            &format!("{at}.target_speed_m_s"),
-            self.target_speed_m_s,
-            "m/s",
-        );
-        v.non_negative(&format!("{at}.beta_v"), self.beta_v, "s/m");
-        v.non_negative(&format!("{at}.alpha_yaw"), self.alpha_yaw, "");
-        v.non_negative(&format!("{at}.alpha_level"), self.alpha_level, "");
+    /// Checks ranges (field names relative to the section).
+    pub fn validate(&self, v: &mut Section) {
+        v.int_range("episode_steps", self.episode_steps as u64, 1, 10_000_000);
+        v.non_negative("start_offset_m", self.start_offset_m, "m");
+        v.non_negative("target_speed_m_s", self.target_speed_m_s, "m/s");
+        v.non_negative("beta_v", self.beta_v, "s/m");
+        v.non_negative("alpha_yaw", self.alpha_yaw, "");
+        v.non_negative("alpha_level", self.alpha_level, "");
         v.check(
-            &format!("{at}.alpha_yaw"),
+            "alpha_yaw",
             self.alpha_yaw + self.alpha_level > 0.0,
             self.alpha_yaw,
             "alpha_yaw + alpha_level must be > 0",
         );
         v.range_open_lo(
-            &format!("{at}.waypoint_radius_factor"),
+            "waypoint_radius_factor",
             self.waypoint_radius_factor,
             0.0,
             100.0,
             "× side_m",
         );
-        v.positive(&format!("{at}.pos_obs_scale"), self.pos_obs_scale, "1/m");
-        v.positive(&format!("{at}.vel_obs_scale"), self.vel_obs_scale, "s/m");
-        v.positive(&format!("{at}.ang_obs_scale"), self.ang_obs_scale, "s/rad");
-        v.range_open_lo(
-            &format!("{at}.max_tilt_deg"),
-            self.max_tilt_deg,
-            0.0,
-            180.0,
-            "degrees",
-        );
+        v.positive("pos_obs_scale", self.pos_obs_scale, "1/m");
+        v.positive("vel_obs_scale", self.vel_obs_scale, "s/m");
+        v.positive("ang_obs_scale", self.ang_obs_scale, "s/rad");
+        v.range_open_lo("max_tilt_deg", self.max_tilt_deg, 0.0, 180.0, "degrees");
+        v.range("start_speed_m_s", self.start_speed_m_s, 0.0, 10.0, "m/s");
         v.range(
-            &format!("{at}.start_speed_m_s"),
-            self.start_speed_m_s,
-            0.0,
-            10.0,
-            "m/s",
-        );
-        v.range(
-            &format!("{at}.no_progress_window_s"),
+            "no_progress_window_s",
             self.no_progress_window_s,
             0.0,
             60.0,
             "s (0: off)",
         );
+        v.range("no_progress_min_m", self.no_progress_min_m, 0.0, 100.0, "m");
         v.range(
-            &format!("{at}.no_progress_min_m"),
-            self.no_progress_min_m,
-            0.0,
-            100.0,
-            "m",
-        );
-        v.range(
-            &format!("{at}.no_progress_grace_s"),
+            "no_progress_grace_s",
             self.no_progress_grace_s,
             0.0,
             1.0e5,
@@ -361,15 +334,11 @@ impl RewardWeights {
             self.crash,
         ]
     }
-    /// Checks ranges; `at` is the section's dotted path.
-    pub fn validate(&self, v: &mut Validator, at: &str) {
+    /// Checks ranges (field names relative to the section).
+    pub fn validate(&self, v: &mut Section) {
         let names = TERM_NAMES;
         for (n, w) in names.iter().zip(self.as_array()) {
-            v.non_negative(
-                &format!("{at}.{n}"),
-                w,
-                "(weights are magnitudes; signs are in the terms)",
-            );
+            v.non_negative(n, w, "(weights are magnitudes; signs are in the terms)");
         }
     }
 }

@@ -51,7 +51,7 @@
 
 use crate::base::lanes::{Lane, F4, LANES, M4, Q4, V3};
 use crate::base::math::{Quat, Vec3};
-use crate::base::validate::Validator;
+use crate::base::validate::Section;
 use serde::{Deserialize, Serialize};
 
 /// `[vehicle]`: physical constants of the airframe (default [`QuadrotorParams::crazyflie2`]).
@@ -112,39 +112,31 @@ impl QuadrotorParams {
         }
     }
 
-    /// Checks ranges; `at` is the section's dotted path.
-    pub fn validate(&self, v: &mut Validator, at: &str) {
-        v.positive(&format!("{at}.mass_kg"), self.mass_kg, "kg");
+    /// Checks ranges (field names relative to the section).
+    pub fn validate(&self, v: &mut Section) {
+        v.positive("mass_kg", self.mass_kg, "kg");
         for (i, j) in self.inertia_kg_m2.iter().enumerate() {
-            v.positive(&format!("{at}.inertia_kg_m2[{i}]"), *j, "kg·m²");
+            v.positive(&format!("inertia_kg_m2[{i}]"), *j, "kg·m²");
         }
-        v.positive(&format!("{at}.kf"), self.kf, "N/rpm²");
-        v.non_negative(&format!("{at}.km"), self.km, "N·m/rpm²");
+        v.positive("kf", self.kf, "N/rpm²");
+        v.non_negative("km", self.km, "N·m/rpm²");
         for (i, s) in self.spin.iter().enumerate() {
             v.check(
-                &format!("{at}.spin[{i}]"),
+                &format!("spin[{i}]"),
                 *s == 1.0 || *s == -1.0,
                 s,
                 "allowed -1 or 1",
             );
         }
-        v.non_negative(&format!("{at}.gravity_m_s2"), self.gravity_m_s2, "m/s²");
-        v.positive(&format!("{at}.hover_rpm"), self.hover_rpm, "rpm");
+        v.non_negative("gravity_m_s2", self.gravity_m_s2, "m/s²");
+        v.positive("hover_rpm", self.hover_rpm, "rpm");
         v.non_negative(
-            &format!("{at}.angular_damping_n_m_s_rad"),
+            "angular_damping_n_m_s_rad",
             self.angular_damping_n_m_s_rad,
             "N·m·s/rad",
         );
-        v.positive(
-            &format!("{at}.collision_radius_m"),
-            self.collision_radius_m,
-            "m",
-        );
-        v.positive(
-            &format!("{at}.collision_length_m"),
-            self.collision_length_m,
-            "m",
-        );
+        v.positive("collision_radius_m", self.collision_radius_m, "m");
+        v.positive("collision_length_m", self.collision_length_m, "m");
     }
 }
 
@@ -246,26 +238,18 @@ impl DynamicsSpec {
         s
     }
 
-    /// Checks ranges; `at` is the section's dotted path.
-    pub fn validate(&self, v: &mut Validator, at: &str) {
-        v.range_open_lo(&format!("{at}.dt_s"), self.dt_s, 0.0, 1.0, "s");
-        v.int_range(&format!("{at}.substeps"), self.substeps as u64, 1, 1000);
-        v.range(&format!("{at}.action_gain"), self.action_gain, 0.0, 1.0, "");
+    /// Checks ranges (field names relative to the section).
+    pub fn validate(&self, v: &mut Section) {
+        v.range_open_lo("dt_s", self.dt_s, 0.0, 1.0, "s");
+        v.int_range("substeps", self.substeps as u64, 1, 1000);
+        v.range("action_gain", self.action_gain, 0.0, 1.0, "");
+        v.positive("motor_time_constant_s", self.motor_time_constant_s, "s");
+        v.non_negative("drag_coeff[0]", self.drag_coeff[0], "");
+        v.non_negative("drag_coeff[1]", self.drag_coeff[1], "");
+        v.non_negative("ground_effect_coeff", self.ground_effect_coeff, "");
+        v.positive("prop_radius_m", self.prop_radius_m, "m");
         v.positive(
-            &format!("{at}.motor_time_constant_s"),
-            self.motor_time_constant_s,
-            "s",
-        );
-        v.non_negative(&format!("{at}.drag_coeff[0]"), self.drag_coeff[0], "");
-        v.non_negative(&format!("{at}.drag_coeff[1]"), self.drag_coeff[1], "");
-        v.non_negative(
-            &format!("{at}.ground_effect_coeff"),
-            self.ground_effect_coeff,
-            "",
-        );
-        v.positive(&format!("{at}.prop_radius_m"), self.prop_radius_m, "m");
-        v.positive(
-            &format!("{at}.ground_effect_min_height_m"),
+            "ground_effect_min_height_m",
             self.ground_effect_min_height_m,
             "m",
         );

@@ -17,7 +17,7 @@ pub mod train;
 pub use algo::{KlAdaptiveLr, LossParts, Minibatch, ParamLayout};
 pub use learner::{PpoLearner, Rollout, UpdateStats};
 
-use crate::base::validate::Validator;
+use crate::base::validate::Section;
 use serde::{Deserialize, Serialize};
 
 /// `[ppo]`: PPO hyperparameters (paper values, skrl 1.4.3 defaults where the paper is silent).
@@ -122,27 +122,17 @@ pub const MAX_BATCH: u64 = 16 * 4096 * 256;
 
 impl PpoConfig {
     /// Checks ranges and consistency; `at` is the section's dotted path.
-    pub fn validate(&self, v: &mut Validator, at: &str) {
-        v.int_range(&format!("{at}.num_envs"), self.num_envs as u64, 1, 65535);
-        v.int_range(
-            &format!("{at}.rollout_steps"),
-            self.rollout_steps as u64,
-            1,
-            100_000,
-        );
-        v.int_range(&format!("{at}.updates"), self.updates as u64, 1, 1_000_000);
-        v.int_range(
-            &format!("{at}.learning_epochs"),
-            self.learning_epochs as u64,
-            1,
-            1000,
-        );
+    pub fn validate(&self, v: &mut Section) {
+        v.int_range("num_envs", self.num_envs as u64, 1, 65535);
+        v.int_range("rollout_steps", self.rollout_steps as u64, 1, 100_000);
+        v.int_range("updates", self.updates as u64, 1, 1_000_000);
+        v.int_range("learning_epochs", self.learning_epochs as u64, 1, 1000);
         let batch = self.num_envs as u64 * self.rollout_steps as u64;
         // The rollout and a mini-batch's activations are held in memory: 16× the paper's batch
         // (4096 × 256) is the stated limit (65535 × 100000 passes the per-field ranges and
         // would abort on allocation).
         v.check(
-            &format!("{at}.rollout_steps"),
+            "rollout_steps",
             batch <= MAX_BATCH,
             format!(
                 "{} (num_envs × rollout_steps = {batch})",
@@ -151,61 +141,40 @@ impl PpoConfig {
             format!("num_envs × rollout_steps <= {MAX_BATCH}"),
         );
         v.check(
-            &format!("{at}.mini_batches"),
+            "mini_batches",
             self.mini_batches >= 1 && batch.is_multiple_of(self.mini_batches as u64),
             self.mini_batches,
             format!("must be >= 1 and divide num_envs × rollout_steps = {batch}"),
         );
         let ck: Vec<u64> = self.checkpoints.iter().map(|&c| c as u64).collect();
-        v.increasing_in(
-            &format!("{at}.checkpoints"),
-            &ck,
-            self.updates as u64,
-            "updates",
-        );
-        v.layer_sizes(&format!("{at}.hidden"), &self.hidden);
-        v.range(&format!("{at}.gamma"), self.gamma, 0.0, 1.0, "");
-        v.range(&format!("{at}.lambda"), self.lambda, 0.0, 1.0, "");
-        v.range_open_lo(
-            &format!("{at}.learning_rate"),
-            self.learning_rate,
-            0.0,
-            1.0,
-            "",
-        );
-        v.non_negative(&format!("{at}.kl_threshold"), self.kl_threshold, "");
+        v.increasing_in("checkpoints", &ck, self.updates as u64, "updates");
+        v.layer_sizes("hidden", &self.hidden);
+        v.range("gamma", self.gamma, 0.0, 1.0, "");
+        v.range("lambda", self.lambda, 0.0, 1.0, "");
+        v.range_open_lo("learning_rate", self.learning_rate, 0.0, 1.0, "");
+        v.non_negative("kl_threshold", self.kl_threshold, "");
         let [lo, hi] = self.lr_bounds;
         v.check(
-            &format!("{at}.lr_bounds"),
+            "lr_bounds",
             lo > 0.0 && lo <= hi && hi <= 1.0,
             format!("[{lo}, {hi}]"),
             "0 < min <= max <= 1",
         );
-        v.range_open_lo(&format!("{at}.kl_factor"), self.kl_factor, 0.0, 100.0, "");
-        v.range_open_lo(&format!("{at}.lr_factor"), self.lr_factor, 1.0, 100.0, "");
-        v.range_open_lo(&format!("{at}.ratio_clip"), self.ratio_clip, 0.0, 10.0, "");
-        v.non_negative(&format!("{at}.value_clip"), self.value_clip, "");
-        v.non_negative(&format!("{at}.grad_norm_clip"), self.grad_norm_clip, "");
-        v.non_negative(&format!("{at}.value_loss_scale"), self.value_loss_scale, "");
-        v.non_negative(
-            &format!("{at}.entropy_loss_scale"),
-            self.entropy_loss_scale,
-            "",
-        );
-        v.non_negative(&format!("{at}.kl_early_stop"), self.kl_early_stop, "");
+        v.range_open_lo("kl_factor", self.kl_factor, 0.0, 100.0, "");
+        v.range_open_lo("lr_factor", self.lr_factor, 1.0, 100.0, "");
+        v.range_open_lo("ratio_clip", self.ratio_clip, 0.0, 10.0, "");
+        v.non_negative("value_clip", self.value_clip, "");
+        v.non_negative("grad_norm_clip", self.grad_norm_clip, "");
+        v.non_negative("value_loss_scale", self.value_loss_scale, "");
+        v.non_negative("entropy_loss_scale", self.entropy_loss_scale, "");
+        v.non_negative("kl_early_stop", self.kl_early_stop, "");
         let [a, b] = self.log_std_bounds;
         v.check(
-            &format!("{at}.log_std_bounds"),
+            "log_std_bounds",
             a.is_finite() && b.is_finite() && a < b,
             format!("[{a}, {b}]"),
             "finite, min < max",
         );
-        v.range(
-            &format!("{at}.initial_log_std"),
-            self.initial_log_std,
-            a,
-            b,
-            "",
-        );
+        v.range("initial_log_std", self.initial_log_std, a, b, "");
     }
 }

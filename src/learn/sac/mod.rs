@@ -22,7 +22,7 @@ pub mod train;
 pub use learner::{GradStats, SacLearner, TimestepStats};
 pub use replay::{Batch, ReplayBuffer};
 
-use crate::base::validate::Validator;
+use crate::base::validate::Section;
 use serde::{Deserialize, Serialize};
 
 /// `[sac]`: SAC hyperparameters (paper values, skrl 1.4.3 defaults where the paper is silent).
@@ -119,45 +119,24 @@ impl Default for SacConfig {
 
 impl SacConfig {
     /// Checks ranges and consistency; `at` is the section's dotted path.
-    pub fn validate(&self, v: &mut Validator, at: &str) {
-        v.int_range(&format!("{at}.num_envs"), self.num_envs as u64, 1, 65535);
-        v.int_range(&format!("{at}.timesteps"), self.timesteps, 1, 1_000_000_000);
+    pub fn validate(&self, v: &mut Section) {
+        v.int_range("num_envs", self.num_envs as u64, 1, 65535);
+        v.int_range("timesteps", self.timesteps, 1, 1_000_000_000);
         v.increasing_in(
-            &format!("{at}.checkpoints"),
+            "checkpoints",
             &self.checkpoints,
             self.timesteps,
             "timesteps",
         );
-        v.layer_sizes(&format!("{at}.hidden"), &self.hidden);
-        v.int_range(
-            &format!("{at}.buffer_size"),
-            self.buffer_size,
-            1,
-            100_000_000,
-        );
-        v.int_range(
-            &format!("{at}.batch_size"),
-            self.batch_size as u64,
-            1,
-            1 << 20,
-        );
-        v.int_range(
-            &format!("{at}.gradient_steps"),
-            self.gradient_steps as u64,
-            0,
-            1000,
-        );
-        v.range(&format!("{at}.gamma"), self.gamma, 0.0, 1.0, "");
-        v.range(&format!("{at}.polyak"), self.polyak, 0.0, 1.0, "");
-        v.range_open_lo(
-            &format!("{at}.learning_rate"),
-            self.learning_rate,
-            0.0,
-            1.0,
-            "",
-        );
+        v.layer_sizes("hidden", &self.hidden);
+        v.int_range("buffer_size", self.buffer_size, 1, 100_000_000);
+        v.int_range("batch_size", self.batch_size as u64, 1, 1 << 20);
+        v.int_range("gradient_steps", self.gradient_steps as u64, 0, 1000);
+        v.range("gamma", self.gamma, 0.0, 1.0, "");
+        v.range("polyak", self.polyak, 0.0, 1.0, "");
+        v.range_open_lo("learning_rate", self.learning_rate, 0.0, 1.0, "");
         v.check(
-            &format!("{at}.buffer_size"),
+            "buffer_size",
             self.buffer_size >= self.num_envs as u64,
             self.buffer_size,
             format!(
@@ -165,29 +144,19 @@ impl SacConfig {
                 self.num_envs
             ),
         );
-        v.non_negative(
-            &format!("{at}.entropy_learning_rate"),
-            self.entropy_learning_rate,
-            "",
-        );
-        v.int_range(&format!("{at}.log_interval"), self.log_interval, 1, 1 << 40);
-        v.positive(&format!("{at}.initial_entropy"), self.initial_entropy, "");
-        v.finite(&format!("{at}.target_entropy"), self.target_entropy);
-        v.non_negative(&format!("{at}.grad_norm_clip"), self.grad_norm_clip, "");
+        v.non_negative("entropy_learning_rate", self.entropy_learning_rate, "");
+        v.int_range("log_interval", self.log_interval, 1, 1 << 40);
+        v.positive("initial_entropy", self.initial_entropy, "");
+        v.finite("target_entropy", self.target_entropy);
+        v.non_negative("grad_norm_clip", self.grad_norm_clip, "");
         let [a, b] = self.log_std_bounds;
         v.check(
-            &format!("{at}.log_std_bounds"),
+            "log_std_bounds",
             a.is_finite() && b.is_finite() && a < b,
             format!("[{a}, {b}]"),
             "finite, min < max",
         );
-        v.range(
-            &format!("{at}.initial_log_std"),
-            self.initial_log_std,
-            a,
-            b,
-            "",
-        );
+        v.range("initial_log_std", self.initial_log_std, a, b, "");
     }
 
     /// The replay buffer's rows (`buffer_size / num_envs`, skrl's `memory_size`).

@@ -35,7 +35,7 @@
 use crate::base::lanes::{F4, LANES, M4, V3};
 use crate::base::math::Vec3;
 use crate::base::seed::Stream;
-use crate::base::validate::Validator;
+use crate::base::validate::Section;
 use serde::{Deserialize, Serialize};
 use std::sync::OnceLock;
 
@@ -100,41 +100,30 @@ impl Default for DuctSpec {
 
 impl DuctSpec {
     /// Checks ranges and consistency; `at` is the section's dotted path.
-    pub fn validate(&self, v: &mut Validator, at: &str) {
-        v.range_open_lo(&format!("{at}.side_m"), self.side_m, 0.0, 10.0, "m");
-        v.int_range(&format!("{at}.segments"), self.segments as u64, 1, 64);
+    pub fn validate(&self, v: &mut Section) {
+        v.range_open_lo("side_m", self.side_m, 0.0, 10.0, "m");
+        v.int_range("segments", self.segments as u64, 1, 64);
         let [lo, hi] = self.segment_length_m;
         v.check(
-            &format!("{at}.segment_length_m"),
+            "segment_length_m",
             lo.is_finite() && hi.is_finite() && lo > 0.0 && lo <= hi && hi <= 100.0,
             format!("[{lo}, {hi}]"),
             "allowed [min, max] with 0 < min <= max <= 100 m",
         );
-        v.range_open_lo(
-            &format!("{at}.max_turn_deg"),
-            self.max_turn_deg,
-            0.0,
-            90.0,
-            "degrees",
-        );
+        v.range_open_lo("max_turn_deg", self.max_turn_deg, 0.0, 90.0, "degrees");
         v.range(
-            &format!("{at}.separation_factor"),
+            "separation_factor",
             self.separation_factor,
             0.0,
             10.0,
             "× side_m",
         );
-        v.int_range(
-            &format!("{at}.max_redraws"),
-            self.max_redraws as u64,
-            1,
-            1_000_000,
-        );
+        v.int_range("max_redraws", self.max_redraws as u64, 1, 1_000_000);
         // The generator's frame (it refuses these too, but a run must not get that far).
         let n = Vec3::from_array(self.plane_normal);
         let usable = n.is_finite() && n.norm2() > 1e-18;
         v.check(
-            &format!("{at}.plane_normal"),
+            "plane_normal",
             usable,
             format!("{:?}", self.plane_normal),
             "allowed a finite, non-zero direction",
@@ -144,7 +133,7 @@ impl DuctSpec {
             let d0 = Vec3::from_array(self.initial_direction);
             let d0 = d0 - n * d0.dot(n);
             v.check(
-                &format!("{at}.initial_direction"),
+                "initial_direction",
                 d0.is_finite() && d0.norm2() > 1e-18,
                 format!("{:?}", self.initial_direction),
                 "allowed a finite direction not parallel to plane_normal",
