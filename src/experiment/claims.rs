@@ -3,7 +3,7 @@
 //! training budget of each learner beside the paper's.
 
 use crate::experiment::doc::Block;
-use crate::experiment::report::LearnerData;
+use crate::experiment::learner_data::LearnerData;
 use crate::experiment::spec::{Algo, Spec};
 use crate::experiment::stats::wilson;
 

@@ -7,6 +7,7 @@ pub mod doc;
 pub mod eval;
 pub mod fly;
 pub mod golden;
+pub mod learner_data;
 pub mod manifest;
 pub mod plot;
 pub mod profile;

@@ -49,9 +49,12 @@
 // Per-rotor loops index several parallel [_; 4] arrays; `for i in 0..4` is the clearest form.
 #![allow(clippy::needless_range_loop)]
 
-use crate::base::lanes::{Lane, F4, LANES, M4, Q4, V3};
+use crate::base::lanes::Lane;
+
+mod lanes;
 use crate::base::math::{Quat, Vec3};
 use crate::base::validate::Section;
+pub(crate) use lanes::State4;
 use serde::{Deserialize, Serialize};
 
 /// `[vehicle]`: physical constants of the airframe (default [`QuadrotorParams::crazyflie2`]).
@@ -798,143 +801,6 @@ pub fn exp_map(theta: Vec3) -> Quat {
     Quat::new(c, theta.x * s, theta.y * s, theta.z * s)
 }
 
-/// Four vehicle states, one per lane ([`Model::step4`]). The rotor speeds are not carried: the
-/// lane step applies only with motor lag off, where they equal the command.
-#[derive(Clone, Copy, Debug, Default)]
-pub(crate) struct State4 {
-    pub p: V3,
-    pub v: V3,
-    pub q: Q4,
-    pub w: V3,
-}
-
-impl State4 {
-    /// Per lane: p, v, q and ω all finite (the [`State::is_finite`] of those fields).
-    #[inline(always)]
-    pub fn finite(&self) -> M4 {
-        let inf = F4::splat(f64::INFINITY);
-        // |x| < ∞ is false for ±∞ and NaN.
-        let fin = |x: F4| x.abs().lt(inf);
-        let v3 = |v: &V3| fin(v.x).and(fin(v.y)).and(fin(v.z));
-        v3(&self.p)
-            .and(v3(&self.v))
-            .and(
-                fin(self.q.w)
-                    .and(fin(self.q.x))
-                    .and(fin(self.q.y))
-                    .and(fin(self.q.z)),
-            )
-            .and(v3(&self.w))
-    }
-    /// From four states.
-    #[inline(always)]
-    pub fn gather(s: [&State; LANES]) -> State4 {
-        State4 {
-            p: V3::gather(s.map(|x| x.p)),
-            v: V3::gather(s.map(|x| x.v)),
-            q: Q4::gather(s.map(|x| x.q)),
-            w: V3::gather(s.map(|x| x.w)),
-        }
-    }
-    /// Lane `k` as a state with rotor speeds `rpm`.
-    #[inline(always)]
-    pub fn lane(&self, k: usize, rpm: [f64; 4]) -> State {
-        State {
-            p: self.p.lane(k),
-            v: self.v.lane(k),
-            q: self.q.lane(k),
-            w: self.w.lane(k),
-            rpm,
-        }
-    }
-}
-
-impl Model {
-    /// Whether [`step4`](Self::step4) applies to this model: the `genesis` integrator with motor
-    /// lag and wall effect off (the defaults).
-    pub(crate) fn lanes_apply(&self) -> bool {
-        self.integrator == Integrator::Genesis && !self.motor_lag && !self.wall_effect
-    }
-
-    /// [`step`](Self::step) of four states at once (commands `cmd[k]` for lane `k`, no walls):
-    /// lane `k` of the result equals `step(lane k, cmd[k], &[])` bit for bit (the operations of
-    /// [`wrench`](Self::wrench) and `step_genesis` in the same order). Only where
-    /// [`lanes_apply`](Self::lanes_apply).
-    #[inline(always)]
-    pub(crate) fn step4(&self, s: &mut State4, cmd: &[[f64; 4]; LANES]) {
-        debug_assert!(self.lanes_apply());
-        let c = |i: usize| F4::from_fn(|k| cmd[k][i]);
-        let (c0, c1, c2, c3) = (c(0), c(1), c(2), c(3));
-        let kf = F4::splat(self.kf);
-        let f = [kf * c0 * c0, kf * c1 * c1, kf * c2 * c2, kf * c3 * c3];
-        let thrust = f[0] + f[1] + f[2] + f[3];
-        let r = &self.rotor;
-        let sp = F4::splat;
-        let mut torque = V3 {
-            x: sp(r[0].y) * f[0] + sp(r[1].y) * f[1] + sp(r[2].y) * f[2] + sp(r[3].y) * f[3],
-            y: -(sp(r[0].x) * f[0] + sp(r[1].x) * f[1] + sp(r[2].x) * f[2] + sp(r[3].x) * f[3]),
-            z: sp(self.yaw[0]) * c0 * c0
-                + sp(self.yaw[1]) * c1 * c1
-                + sp(self.yaw[2]) * c2 * c2
-                + sp(self.yaw[3]) * c3 * c3,
-        };
-        let mut force = s.q.body_z().scale(thrust);
-        force.z = force.z - sp(self.mass * self.g);
-        if self.drag {
-            let drag_sum = c0 + c1 + c2 + c3;
-            force = force - s.v.mul_elem(self.drag_k).scale(drag_sum);
-        }
-        let h = self.h;
-        let dv = force * (self.inv_mass * h);
-        for k in 0..self.substeps {
-            // genesis_update
-            let [x, y, z] =
-                self.midpoint_rate([s.w.x, s.w.y, s.w.z], [torque.x, torque.y, torque.z]);
-            let wm = V3 { x, y, z };
-            s.v = s.v + dv;
-            s.p = s.p + s.v * h;
-            let dq = exp_map4(wm * h);
-            s.q = s.q.mul(dq).normalize();
-            s.w = wm * 2.0 - s.w;
-            if k + 1 < self.substeps {
-                torque = dq.inverse_rotate(torque);
-            }
-        }
-    }
-}
-
-/// [`exp_map`] per lane: the series for every lane, `libm::sincos` for the lanes off it.
-#[inline(always)]
-fn exp_map4(theta: V3) -> Q4 {
-    let t2 = theta.norm2();
-    let x = F4::splat(0.25) * t2;
-    let sp = F4::splat;
-    let one = sp(1.0);
-    let mut c = one
-        + x * (sp(-0.5) + x * (sp(1.0 / 24.0) + x * (sp(-1.0 / 720.0) + x * sp(1.0 / 40320.0))));
-    let mut s = sp(0.5)
-        * (one
-            + x * (sp(-1.0 / 6.0)
-                + x * (sp(1.0 / 120.0) + x * (sp(-1.0 / 5040.0) + x * sp(1.0 / 362880.0)))));
-    let series = t2.lt(sp(0.01));
-    if !series.all() {
-        for k in 0..LANES {
-            if !series.get(k) {
-                let t = t2.0[k].sqrt();
-                let (sn, cs) = libm::sincos(0.5 * t);
-                c.0[k] = cs;
-                s.0[k] = sn / t;
-            }
-        }
-    }
-    Q4 {
-        w: c,
-        x: theta.x * s,
-        y: theta.y * s,
-        z: theta.z * s,
-    }
-}
-
 /// [`Model::action_to_rpm`] without a prebuilt model.
 pub fn action_to_rpm(a: [f32; 4], params: &QuadrotorParams, spec: &DynamicsSpec) -> [f64; 4] {
     let gain = spec.action_gain * params.hover_rpm;
@@ -972,54 +838,4 @@ pub fn step(
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    /// `f(ω_m)` of the midpoint equation, N·m.
-    fn residual(m: &Model, w: Vec3, tau: Vec3, wm: Vec3) -> Vec3 {
-        let a = m.mid_a;
-        let jw = m.inertia.mul_elem(wm);
-        a.mul_elem(wm - w) + wm.cross(jw) - (tau - w * m.damping)
-    }
-
-    /// The fixed Newton count reaches the root: at every rate up to 50 rad/s about any axis,
-    /// with torques up to 10× a full-scale roll command, the residual is at f64 rounding
-    /// (1e-14 of the momentum scale `(2/h)·J·|ω_m|`), one more step moves ω_m by at most a few
-    /// ulps, and with no step (the old-rate estimate) the residual is far larger on mixed axes.
-    #[test]
-    fn two_newton_steps_reach_the_midpoint_root() {
-        let m = Model::new(&QuadrotorParams::crazyflie2(), &DynamicsSpec::default());
-        let more = Model {
-            newton: NEWTON_ITERATIONS + 1,
-            ..m
-        };
-        let old = m.with_old_rate_gyroscopic_term();
-        let mut worst_old: f64 = 0.0;
-        for i in 0..2000u32 {
-            let u = |k: u32| {
-                let x = (i.wrapping_mul(2654435761).wrapping_add(k * 40503)) % 10007;
-                x as f64 / 10006.0 * 2.0 - 1.0
-            };
-            let w = Vec3::new(u(1), u(2), u(3)).normalize() * (50.0 * (i as f64 / 1999.0));
-            let tau = Vec3::new(u(4), u(5), u(6) * 0.1) * 1e-4;
-            let solve = |m: &Model| {
-                let [x, y, z] = m.midpoint_rate(w.to_array(), tau.to_array());
-                Vec3::new(x, y, z)
-            };
-            let (wm, wm3) = (solve(&m), solve(&more));
-            let scale = m.mid_a.mul_elem(wm).norm() + 1e-12;
-            let r = residual(&m, w, tau, wm).norm();
-            assert!(
-                r <= 1e-14 * scale,
-                "|ω| {}: residual {r} vs {scale}",
-                w.norm()
-            );
-            assert!(
-                (wm - wm3).norm() <= 8.0 * f64::EPSILON * wm.norm().max(1e-12),
-                "{i}"
-            );
-            worst_old = worst_old.max(residual(&m, w, tau, solve(&old)).norm() / scale);
-        }
-        assert!(worst_old > 1e-6, "{worst_old}");
-    }
-}
+mod tests;
