@@ -71,7 +71,9 @@
 #![warn(missing_docs)]
 
 pub mod base;
+#[cfg(feature = "bench")]
 pub mod bench;
+#[cfg(feature = "cli")]
 pub mod cli;
 pub mod env;
 pub mod experiment;

@@ -2,6 +2,7 @@
 //! manifests, evaluation metrics, goldens, statistics, the report (Markdown, HTML, SVG figures,
 //! the sweep's Sensitivity section) and TensorBoard output.
 
+#[cfg(feature = "report")]
 pub mod claims;
 pub mod doc;
 pub mod eval;
@@ -9,9 +10,11 @@ pub mod fly;
 pub mod golden;
 pub mod learner_data;
 pub mod manifest;
+#[cfg(feature = "report")]
 pub mod plot;
 pub mod profile;
 pub mod reevaluate;
+#[cfg(feature = "report")]
 pub mod report;
 pub mod robustness;
 pub mod sensitivity;
