@@ -117,7 +117,16 @@ fn run_one_inner(
             let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
             crate::experiment::fly::fly_to_dir(spec, seed, policy.as_ref(), &eps, dir, "scripted")?;
         }
-        _ => crate::cli::train::train_spec(spec, seed, dir, threads, true, progress, false)?,
+        _ => crate::cli::train::train_spec_with(
+            spec,
+            seed,
+            crate::learn::runfolder::TrainOptions {
+                threads,
+                resume: true,
+                progress,
+                ..crate::learn::runfolder::TrainOptions::new(dir)
+            },
+        )?,
     }
     let secs = t0.elapsed().as_secs_f64();
     crate::base::io::write_atomic(

@@ -10,6 +10,7 @@ use crate::base::error::{Error, Result};
 use crate::experiment::golden::diff_csv;
 use crate::experiment::profile::{run_dir, Profile};
 use crate::experiment::spec::{Algo, Spec};
+use crate::learn::runfolder::TrainOptions;
 use std::path::Path;
 
 /// The checkpoints of a learner spec (none for the scripted pilot).
@@ -96,7 +97,16 @@ pub fn spot_verify(
             }
             let t0 = std::time::Instant::now();
             let stop = (k < last).then_some(k as u32);
-            super::train::train_spec_until(spec, seed, &d, threads, true, false, false, stop)?;
+            super::train::train_spec_with(
+                spec,
+                seed,
+                TrainOptions {
+                    threads,
+                    resume: true,
+                    stop_after_update: stop,
+                    ..TrainOptions::new(&d)
+                },
+            )?;
             for f in ["train.csv", "checkpoints.csv"] {
                 let want = crate::base::io::read_to_string(&g.join(f))?;
                 let got = crate::base::io::read_to_string(&d.join(f))?;

@@ -59,9 +59,14 @@ pub fn run(a: TrainArgs) -> Result<()> {
     let spec = Spec::load_with(&a.spec, &a.set)?;
     let train = || {
         crate::flight::catch_duct_failure(&a.spec, || {
-            train_spec(
-                &spec, a.seed, &a.out, a.threads, a.resume, !a.quiet, a.force,
-            )
+            let opts = TrainOptions {
+                threads: a.threads,
+                resume: a.resume,
+                progress: !a.quiet,
+                force: a.force,
+                ..TrainOptions::new(&a.out)
+            };
+            train_spec_with(&spec, a.seed, opts)
         })
     };
     match &a.tensorboard {
@@ -134,40 +139,14 @@ fn with_tensorboard(out: &Path, dir: &Path, train: impl FnOnce() -> Result<()>) 
     }
 }
 
-/// Trains `spec` with `seed` into `out` (the learner the spec names); `out` must be new, empty
-/// or hold this run, or, with `force`, hold other files and no run ([`crate::learn::runfolder`]).
-pub fn train_spec(
-    spec: &Spec,
-    seed: u64,
-    out: &Path,
-    threads: usize,
-    resume: bool,
-    progress: bool,
-    force: bool,
-) -> Result<()> {
-    train_spec_until(spec, seed, out, threads, resume, progress, force, None)
-}
-
-/// [`train_spec`] that returns after update (PPO) or timestep (SAC) `stop_after` when it is
-/// before the end, leaving the folder as a stopped run (rows up to there, no `done`).
-#[allow(clippy::too_many_arguments)]
-pub fn train_spec_until(
-    spec: &Spec,
-    seed: u64,
-    out: &Path,
-    threads: usize,
-    resume: bool,
-    progress: bool,
-    force: bool,
-    stop_after: Option<u32>,
-) -> Result<()> {
+/// Trains `spec` with `seed` (the learner the spec names) into `opts.out_dir`, which must be
+/// new, empty or hold this run, or, with `opts.force`, hold other files and no run
+/// ([`crate::learn::runfolder`]); the rest of `opts`: threads, resume, progress, and
+/// [`TrainOptions::stop_after_update`] (return after that update (PPO) or timestep (SAC),
+/// leaving a stopped run: rows up to there, no `done`). The spec's hash and TOML replace
+/// `opts.spec_hash` and `opts.spec_toml`.
+pub fn train_spec_with(spec: &Spec, seed: u64, mut opts: TrainOptions) -> Result<()> {
     let env = DuctFlight::new(&spec.flight());
-    let mut opts = TrainOptions::new(out);
-    opts.stop_after_update = stop_after;
-    opts.threads = threads;
-    opts.resume = resume;
-    opts.progress = progress;
-    opts.force = force;
     opts.spec_hash = spec.hash();
     opts.spec_toml = toml::to_string(spec).ok();
     match spec.algo {

@@ -5,6 +5,7 @@
 pub mod export;
 pub mod policy;
 pub mod ppo;
+pub mod run;
 pub mod runfolder;
 pub mod sac;
 pub mod scaler;

@@ -236,8 +236,9 @@ pub struct TrainOptions {
     pub resume: bool,
     /// Show the progress bar on stderr.
     pub progress: bool,
-    /// Test hook: return after this update as a killed process would (no `done` marker,
-    /// rows after the last checkpoint already written).
+    /// Test hook: return after this unit of training — update (PPO) or timestep (SAC) — as a
+    /// killed process would (no `done` marker, rows after the last checkpoint already
+    /// written); a no-op at or past the run's last unit.
     pub stop_after_update: Option<u32>,
     /// The spec's content hash, written into the `spec_hash` column of `train.csv` and
     /// `timing.csv` beside the crate version; `none` by default (runs without a spec).

@@ -1,42 +1,35 @@
-//! The PPO training driver: a run folder with checkpoints, resume and CSVs, over any [`Env`].
+//! The PPO training driver: PPO's side of the run writer ([`crate::learn::run`]), over any
+//! [`Env`]. One unit of training is one update (PPO iteration).
 //!
-//! Files written under `out_dir` (every write atomic, via [`write_atomic`]):
+//! The run folder's files are the run writer's; PPO's content:
 //!
 //! * `train.csv` — one row per update: `update, env_steps, mean_return, episodes, policy_loss,
-//!   value_loss, entropy_loss, kl, learning_rate, std, spec_hash, crate_version` (see
-//!   [`UpdateStats`]; `mean_return` and `std` with [`f6`], losses, KL and learning rate with
-//!   [`e9`]; the last two from [`TrainOptions::spec_hash`] and [`crate::base::io::CRATE_VERSION`]).
-//! * `checkpoints.csv` — one row per checkpoint: `checkpoint, env_steps`, then the evaluator's
-//!   columns in the order it returns them. `checkpoint` is the update index k.
-//! * `ckpt-<k>.policy` — the deterministic mean-action [`MeanPolicy`] (load with
-//!   [`MeanPolicy::load`]).
-//! * `ckpt-<k>.state` — everything needed to resume byte-identically: the learner (parameters,
-//!   Adam moments and step, learning rate, both scalers, episode returns), the batch env's
-//!   states and episode counters, and the text of `train.csv` and `checkpoints.csv` up to
-//!   update k. Noise and shuffle
-//!   streams are addressed by update index, so no stream position needs storing.
-//! * `timing.csv` — per update: wall-clock seconds and env steps/s, then `spec_hash,
-//!   crate_version` (the only file that differs between identical runs).
-//! * `done` — written last; its presence marks a complete run ([`is_complete`]); it repeats
-//!   `run.id`.
-//! * `run.id`, `.lock`, `spec.toml` — the folder's identity and lock ([`crate::learn::runfolder`]),
-//!   and the effective spec when the run has one ([`TrainOptions::spec_toml`]).
+//!   value_loss, entropy_loss, kl, learning_rate, std` (see [`UpdateStats`]; `mean_return` and
+//!   `std` with [`f6`], losses, KL and learning rate with [`e9`]), then `spec_hash,
+//!   crate_version` ([`TrainOptions::spec_hash`], [`crate::base::io::CRATE_VERSION`]).
+//! * `checkpoints.csv` — `checkpoint` is the update index k.
+//! * `ckpt-<k>.policy` — the deterministic mean-action [`crate::learn::policy::MeanPolicy`]
+//!   (with the observation scaler).
+//! * `ckpt-<k>.state` — after [`STATE_MAGIC`]: k (u32), the learner (parameters, Adam moments
+//!   and step, learning rate, both scalers, episode returns), the batch env's states and
+//!   episode counters, then the CSV texts. Noise and shuffle streams are addressed by update
+//!   index, so no stream position needs storing.
+//! * `timing.csv` — per update: rollout, learn and update seconds and env steps/s.
 //!
 //! Same env + config + seed ⇒ the same bytes in every file but `timing.csv`, for any thread
 //! count, and for a run resumed from any checkpoint (`resume`).
 
-use crate::base::codec::{get_value, put_value, Reader, Writer};
-use crate::base::error::{Error, Result};
-use crate::base::io::{e9, f6, write_atomic, PROVENANCE_HEADER};
+use crate::base::codec::{Reader, Writer};
+use crate::base::error::Result;
+use crate::base::io::{e9, f6};
 use crate::env::batch::VecEnv;
 use crate::env::Env;
+use crate::learn::policy::MeanPolicy;
 use crate::learn::ppo::{PpoConfig, PpoLearner, UpdateStats};
-use crate::learn::runfolder::{
-    checkpoint_path, mark_complete, newest_intact_state, prepare_run_dir, remove_resume_points,
-    Evaluator, RunId, TrainOptions,
-};
-use std::path::Path;
+use crate::learn::run::{self, get_envs, put_envs, RunFormat, Step};
+use crate::learn::runfolder::{Evaluator, TrainOptions};
 use std::time::Instant;
+
 /// Magic of `ckpt-<k>.state`.
 pub const STATE_MAGIC: &[u8; 8] = b"DBPPOST1";
 
@@ -59,10 +52,11 @@ pub struct TrainSummary {
     pub complete: bool,
 }
 
-struct Texts {
-    train: String,
-    checkpoints: String,
-    timing: String,
+/// PPO as the run writer drives it: the learner, its batch env, the last update's statistics.
+struct Ppo<'e, E: Env> {
+    learner: PpoLearner,
+    venv: VecEnv<'e, E>,
+    last: Option<UpdateStats>,
 }
 
 fn train_row(s: &UpdateStats, prov: &str) -> String {
@@ -81,99 +75,85 @@ fn train_row(s: &UpdateStats, prov: &str) -> String {
     )
 }
 
-fn save_state<E: Env>(
-    path: &Path,
-    k: u32,
-    learner: &PpoLearner,
-    venv: &VecEnv<'_, E>,
-    t: &Texts,
-) -> Result<()> {
-    let mut w = Writer::default();
-    w.magic(STATE_MAGIC);
-    w.u32(k);
-    learner.put(&mut w);
-    w.u64(venv.len() as u64);
-    for s in venv.states() {
-        put_value(&mut w, s)?;
+impl<E: Env> run::Learner for Ppo<'_, E> {
+    const FORMAT: RunFormat = RunFormat {
+        algo: "ppo",
+        unit: "update",
+        magic: STATE_MAGIC,
+        train_header: TRAIN_HEADER,
+        timing_header: TIMING_HEADER,
+    };
+
+    fn units(&self) -> u64 {
+        self.learner.cfg.updates.into()
     }
-    w.u64s(venv.episodes());
-    w.str(&t.train);
-    w.str(&t.checkpoints);
-    crate::base::io::write_durable(path, &w.finish())
+
+    fn units_done(&self) -> u64 {
+        self.learner.updates_done.into()
+    }
+
+    fn is_checkpoint(&self, k: u64) -> bool {
+        self.learner
+            .cfg
+            .checkpoints
+            .iter()
+            .any(|&c| u64::from(c) == k)
+    }
+
+    fn step(&mut self, k: u64, prov: &str) -> Step {
+        let t0 = Instant::now();
+        let s = self.learner.update(&mut self.venv);
+        let secs = t0.elapsed().as_secs_f64();
+        let cfg = &self.learner.cfg;
+        let batch = cfg.rollout_steps as f64 * cfg.num_envs as f64;
+        let timing = format!(
+            "{},{},{},{},{},{},{prov}\n",
+            k,
+            s.env_steps,
+            f6(s.rollout_s),
+            f6(s.learn_s),
+            f6(secs),
+            f6(batch / secs.max(1e-9))
+        );
+        let step = Step {
+            rows: Some((train_row(&s, prov), timing)),
+            env_steps: s.env_steps,
+            message: Some(format!(
+                "env steps {} return {:.2} kl {:.4}",
+                s.env_steps, s.mean_return, s.kl
+            )),
+        };
+        self.last = Some(s);
+        step
+    }
+
+    fn mean_policy(&self) -> MeanPolicy {
+        self.learner.mean_policy()
+    }
+
+    fn put(&self, w: &mut Writer, k: u64) -> Result<()> {
+        w.u32(run::index(k)?);
+        self.learner.put(w);
+        put_envs(w, self.venv.states(), self.venv.episodes())
+    }
+
+    fn get(&mut self, r: &mut Reader<'_>, k: u64) -> Result<()> {
+        if u64::from(r.u32()?) != k {
+            return Err(r.err("checkpoint index does not match the file name"));
+        }
+        self.learner.get(r)?;
+        if u64::from(self.learner.updates_done) != k {
+            return Err(r.err("learner update count does not match the checkpoint"));
+        }
+        let (states, episodes) = get_envs(r, &self.venv)?;
+        self.venv.restore(states, episodes);
+        Ok(())
+    }
 }
 
-fn load_state<E: Env>(
-    path: &Path,
-    k: u32,
-    learner: &mut PpoLearner,
-    venv: &mut VecEnv<'_, E>,
-) -> Result<Texts> {
-    let bytes = std::fs::read(path).map_err(|source| Error::Read {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    let mut r = Reader::new(&bytes, path, STATE_MAGIC)?;
-    if r.u32()? != k {
-        return Err(r.err("checkpoint index does not match the file name"));
-    }
-    learner.get(&mut r)?;
-    if learner.updates_done != k {
-        return Err(r.err("learner update count does not match the checkpoint"));
-    }
-    let n = r.u64()? as usize;
-    if n != venv.len() {
-        return Err(r.err("env count differs"));
-    }
-    let mut states = Vec::with_capacity(n);
-    for _ in 0..n {
-        let s = get_value::<E::State>(&mut r)?;
-        if let Err(m) = venv.env().check_state(&s) {
-            return Err(r.err(&format!("env {} of the batch: {m}", states.len())));
-        }
-        states.push(s);
-    }
-    let episodes = r.u64s()?;
-    if episodes.len() != n {
-        return Err(r.err("episode counter count differs"));
-    }
-    if episodes
-        .iter()
-        .any(|&e| e >= crate::base::seed::MAX_EPISODES)
-    {
-        return Err(r.err("an episode counter is past the seed streams' 2^40 episodes"));
-    }
-    venv.restore(states, episodes);
-    let (train, checkpoints) = (r.string()?, r.string()?);
-    if train.lines().next() != Some(format!("{TRAIN_HEADER},{PROVENANCE_HEADER}").as_str()) {
-        return Err(r.err(
-            "its train.csv has other columns than this version writes (an older ductbench \
-             wrote it): start the run again in a new folder",
-        ));
-    }
-    r.end()?;
-    // timing.csv is not part of the state (it differs between runs): keep what is on disk up
-    // to update k.
-    let old = std::fs::read_to_string(path.with_file_name("timing.csv")).unwrap_or_default();
-    let mut timing = format!("{TIMING_HEADER},{PROVENANCE_HEADER}\n");
-    for line in old.lines().skip(1) {
-        match line.split(',').next().and_then(|u| u.parse::<u32>().ok()) {
-            Some(u) if u <= k => {
-                timing.push_str(line);
-                timing.push('\n');
-            }
-            _ => {}
-        }
-    }
-    Ok(Texts {
-        train,
-        checkpoints,
-        timing,
-    })
-}
-
-/// Trains PPO on `env` with `cfg` under master seed `seed`, writing the run directory described
-/// in the module docs and calling `evaluator` at each of `cfg.checkpoints`. `cfg` must be
-/// valid (`PpoConfig::validate`).
+/// Trains PPO on `env` with `cfg` under master seed `seed`, writing the run folder described
+/// in [`crate::learn::run`] and the module docs and calling `evaluator` at each of
+/// `cfg.checkpoints`. `cfg` must be valid (`PpoConfig::validate`).
 pub fn train_ppo<E: Env>(
     env: &E,
     cfg: &PpoConfig,
@@ -181,153 +161,21 @@ pub fn train_ppo<E: Env>(
     opts: &TrainOptions,
     evaluator: &mut Evaluator<'_>,
 ) -> Result<TrainSummary> {
-    let dir = &opts.out_dir;
-    let id = RunId::new(&opts.spec_hash, seed, "ppo");
-    let (existing, _lock) = prepare_run_dir(opts, &id)?;
-    let Some(existing) = existing else {
-        return Ok(TrainSummary {
-            resumed_from: None,
-            updates_run: 0,
+    let new = || {
+        let mut learner = PpoLearner::new(cfg, env.obs_dim(), env.act_dim(), seed);
+        learner.set_threads(opts.threads);
+        let venv = VecEnv::new(env, cfg.num_envs as usize, seed, opts.threads);
+        Ppo {
+            learner,
+            venv,
             last: None,
-            complete: true,
-        });
+        }
     };
-
-    let mut learner = PpoLearner::new(cfg, env.obs_dim(), env.act_dim(), seed);
-    learner.set_threads(opts.threads);
-    let mut venv = VecEnv::new(env, cfg.num_envs as usize, seed, opts.threads);
-    let prov = crate::base::io::provenance(&opts.spec_hash);
-    let mut texts = Texts {
-        train: format!("{TRAIN_HEADER},{PROVENANCE_HEADER}\n"),
-        checkpoints: String::new(),
-        timing: format!("{TIMING_HEADER},{PROVENANCE_HEADER}\n"),
-    };
-    let mut resumed_from = None;
-    if let Some(k) = newest_intact_state(dir, &existing, STATE_MAGIC) {
-        texts = load_state(
-            &checkpoint_path(dir, k, "state"),
-            k,
-            &mut learner,
-            &mut venv,
-        )?;
-        resumed_from = Some(k);
-        write_atomic(&dir.join("train.csv"), texts.train.as_bytes())?;
-        write_atomic(&dir.join("checkpoints.csv"), texts.checkpoints.as_bytes())?;
-        write_atomic(&dir.join("timing.csv"), texts.timing.as_bytes())?;
-    }
-
-    let start = learner.updates_done;
-    let bar = if opts.progress {
-        indicatif::ProgressBar::new(cfg.updates as u64)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{bar:30} update {pos}/{len} {msg} elapsed {elapsed} ETA {eta}",
-        )
-        .expect("valid template"),
-    );
-    bar.set_position(start as u64);
-    bar.reset_eta();
-    let mut last = None;
-    let mut header: Option<Vec<String>> = None;
-    for u in start + 1..=cfg.updates {
-        let t0 = Instant::now();
-        let stats = learner.update(&mut venv);
-        let secs = t0.elapsed().as_secs_f64();
-        texts.train.push_str(&train_row(&stats, &prov));
-        let batch = cfg.rollout_steps as f64 * cfg.num_envs as f64;
-        texts.timing.push_str(&format!(
-            "{},{},{},{},{},{},{prov}\n",
-            u,
-            stats.env_steps,
-            f6(stats.rollout_s),
-            f6(stats.learn_s),
-            f6(secs),
-            f6(batch / secs.max(1e-9))
-        ));
-        let is_checkpoint = cfg.checkpoints.contains(&u);
-        // A signal asks for a resume point here: the state after update u.
-        let stop = crate::base::stop::requested().filter(|_| u < cfg.updates);
-        if is_checkpoint {
-            let policy = learner.mean_policy();
-            let cols = evaluator(&policy, u);
-            let names: Vec<String> = cols.iter().map(|(n, _)| n.clone()).collect();
-            if texts.checkpoints.is_empty() {
-                texts.checkpoints = format!(
-                    "checkpoint,env_steps{}\n",
-                    names.iter().map(|n| format!(",{n}")).collect::<String>()
-                );
-            }
-            let stored = header.get_or_insert_with(|| {
-                texts
-                    .checkpoints
-                    .lines()
-                    .next()
-                    .unwrap_or("")
-                    .split(',')
-                    .skip(2)
-                    .map(str::to_string)
-                    .collect()
-            });
-            if *stored != names {
-                return Err(Error::CheckFailed(format!(
-                    "evaluator columns {names:?} differ from checkpoints.csv's {stored:?}"
-                )));
-            }
-            texts.checkpoints.push_str(&format!(
-                "{},{}{}\n",
-                u,
-                stats.env_steps,
-                cols.iter()
-                    .map(|(_, v)| format!(",{v}"))
-                    .collect::<String>()
-            ));
-            policy.save(&checkpoint_path(dir, u, "policy"))?;
-        }
-        if is_checkpoint || stop.is_some() {
-            save_state(
-                &checkpoint_path(dir, u, "state"),
-                u,
-                &learner,
-                &venv,
-                &texts,
-            )?;
-        }
-        if is_checkpoint {
-            write_atomic(&dir.join("checkpoints.csv"), texts.checkpoints.as_bytes())?;
-            remove_resume_points(dir, |k| cfg.checkpoints.contains(&k), u);
-        }
-        write_atomic(&dir.join("train.csv"), texts.train.as_bytes())?;
-        write_atomic(&dir.join("timing.csv"), texts.timing.as_bytes())?;
-        bar.set_position(u as u64);
-        bar.set_message(format!(
-            "env steps {} return {:.2} kl {:.4}",
-            stats.env_steps, stats.mean_return, stats.kl
-        ));
-        last = Some(stats);
-        if let Some(sig) = stop {
-            bar.abandon();
-            return Err(crate::base::stop::stopped(sig, "update", u as u64, dir));
-        }
-        if opts.stop_after_update == Some(u) && u < cfg.updates {
-            bar.abandon();
-            return Ok(TrainSummary {
-                resumed_from,
-                updates_run: u - start,
-                last,
-                complete: false,
-            });
-        }
-    }
-    remove_resume_points(dir, |k| cfg.checkpoints.contains(&k), cfg.updates);
-    mark_complete(dir, &format!("{} updates", cfg.updates), &id)?;
-    bar.finish();
+    let end = run::train(opts, seed, new, evaluator)?;
     Ok(TrainSummary {
-        resumed_from,
-        updates_run: cfg.updates - start,
-        last,
-        complete: true,
+        resumed_from: end.resumed_from,
+        updates_run: run::index(end.units_run)?,
+        last: end.learner.and_then(|p| p.last),
+        complete: end.complete,
     })
 }
