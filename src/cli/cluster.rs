@@ -196,8 +196,12 @@ pub fn run_task(path: &Path, index: usize, threads: usize) -> Result<(Task, bool
         )));
     }
     let dir = path.parent().unwrap_or(Path::new(".")).join(&t.run);
-    crate::learn::runfolder::admit(&dir, &super::runs::run_identity(&spec, t.seed), false)?;
-    if super::runs::run_complete(&spec, &dir) {
+    crate::learn::runfolder::admit(
+        &dir,
+        &crate::experiment::runs::run_identity(&spec, t.seed),
+        false,
+    )?;
+    if crate::experiment::runs::run_complete(&spec, &dir) {
         return Ok((t, false));
     }
     if let Some(k) = crate::learn::runfolder::checkpoints_in(&dir).last() {
@@ -206,7 +210,7 @@ pub fn run_task(path: &Path, index: usize, threads: usize) -> Result<(Task, bool
             dir.display()
         );
     }
-    super::reproduce::run_one(&spec, t.seed, &dir, threads, false)?;
+    crate::experiment::runs::run_one(&spec, t.seed, &dir, threads, false)?;
     Ok((t, true))
 }
 
@@ -470,11 +474,14 @@ pub fn run_report(a: ReportArgs) -> Result<()> {
         let mut all = true;
         for (_, spec) in &p.specs {
             let dir = crate::experiment::profile::run_dir(&a.out, spec, seed);
-            let done = matches!(super::runs::recorded_complete(spec, seed, &dir), Ok(true));
+            let done = matches!(
+                crate::experiment::runs::recorded_complete(spec, seed, &dir),
+                Ok(true)
+            );
             if done {
                 prov.push((
                     format!("run {} seed {seed}", spec.name),
-                    super::runs::run_seconds_cell(&dir),
+                    crate::experiment::runs::run_seconds_cell(&dir),
                 ));
             } else {
                 all = false;

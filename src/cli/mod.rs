@@ -8,7 +8,6 @@ pub mod evaluate;
 pub mod export;
 pub mod fly;
 pub mod reproduce;
-pub mod runs;
 pub mod spot;
 pub mod train;
 

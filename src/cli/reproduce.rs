@@ -1,13 +1,9 @@
 //! `ductbench reproduce`, `verify`, `bless`: whole profiles, goldens and the report.
 
-use super::runs::{run_complete, run_identity};
 use crate::base::error::{Error, Result};
 use crate::experiment::profile::{golden_files, load, run_dir, Profile};
-use crate::experiment::spec::{Algo, Spec};
-use crate::learn::runfolder;
+use crate::experiment::runs::run_profile;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
 /// Arguments of `ductbench reproduce`.
@@ -92,129 +88,6 @@ pub struct BlessArgs {
     pub seeds: Option<PathBuf>,
 }
 
-/// Runs (or resumes) one spec × seed into `dir`; returns wall-clock seconds. A duct that cannot
-/// be drawn is an error naming the spec, seed and episode ([`crate::flight::DuctFailure`]).
-pub fn run_one(spec: &Spec, seed: u64, dir: &Path, threads: usize, progress: bool) -> Result<f64> {
-    let name = PathBuf::from(format!("spec {}", spec.name));
-    crate::flight::catch_duct_failure(&name, || run_one_inner(spec, seed, dir, threads, progress))
-}
-
-fn run_one_inner(
-    spec: &Spec,
-    seed: u64,
-    dir: &Path,
-    threads: usize,
-    progress: bool,
-) -> Result<f64> {
-    let t0 = Instant::now();
-    match spec.algo {
-        Algo::Scripted => {
-            let id = run_identity(spec, seed);
-            runfolder::admit(dir, &id, false)?;
-            let _lock = runfolder::lock(dir)?;
-            runfolder::record(dir, &id)?;
-            let policy = crate::experiment::fly::load_policy("scripted", spec)?;
-            let eps: Vec<u64> = (0..spec.eval.episodes as u64).collect();
-            crate::experiment::fly::fly_to_dir(spec, seed, policy.as_ref(), &eps, dir, "scripted")?;
-        }
-        _ => crate::cli::train::train_spec_with(
-            spec,
-            seed,
-            crate::learn::runfolder::TrainOptions {
-                threads,
-                resume: true,
-                progress,
-                ..crate::learn::runfolder::TrainOptions::new(dir)
-            },
-        )?,
-    }
-    let secs = t0.elapsed().as_secs_f64();
-    crate::base::io::write_atomic(
-        &dir.join("wallclock_s.txt"),
-        format!("{secs:.3}\n").as_bytes(),
-    )?;
-    Ok(secs)
-}
-
-/// Runs every incomplete spec × seed of `profile` under `out`, `jobs` at a time.
-/// Returns (spec, seed, seconds, skipped) per run in profile order.
-pub fn run_profile(
-    profile: &Profile,
-    out: &Path,
-    jobs: usize,
-    threads: usize,
-) -> Result<Vec<(String, u64, f64, bool)>> {
-    crate::base::io::remove_dead_temps(out);
-    let mut work = Vec::new();
-    for (_, spec) in &profile.specs {
-        for &seed in &profile.seeds {
-            work.push((spec.clone(), seed));
-        }
-    }
-    let jobs = jobs.clamp(1, work.len().max(1));
-    let per_job = (threads / jobs).max(1);
-    let next = AtomicUsize::new(0);
-    let results: Mutex<Vec<Option<(f64, bool)>>> = Mutex::new(vec![None; work.len()]);
-    let first_err: Mutex<Option<Error>> = Mutex::new(None);
-    let total = work.len();
-    std::thread::scope(|s| {
-        for _ in 0..jobs {
-            s.spawn(|| loop {
-                let i = next.fetch_add(1, Ordering::SeqCst);
-                if i >= total || first_err.lock().unwrap().is_some() {
-                    break;
-                }
-                let (spec, seed) = &work[i];
-                let dir = run_dir(out, spec, *seed);
-                // A folder of another spec, seed or version is never skipped nor continued.
-                if let Err(e) = runfolder::admit(&dir, &run_identity(spec, *seed), false) {
-                    first_err.lock().unwrap().get_or_insert(e);
-                    break;
-                }
-                if run_complete(spec, &dir) {
-                    let secs = crate::base::io::read_to_string(&dir.join("wallclock_s.txt"))
-                        .ok()
-                        .and_then(|t| t.trim().parse().ok())
-                        .unwrap_or(f64::NAN);
-                    results.lock().unwrap()[i] = Some((secs, true));
-                    eprintln!(
-                        "[{}/{total}] {} seed {seed}: complete, skipped",
-                        i + 1,
-                        spec.name
-                    );
-                    continue;
-                }
-                eprintln!("[{}/{total}] {} seed {seed}: running", i + 1, spec.name);
-                match run_one(spec, *seed, &dir, per_job, jobs == 1) {
-                    Ok(secs) => {
-                        eprintln!(
-                            "[{}/{total}] {} seed {seed}: done in {secs:.1} s",
-                            i + 1,
-                            spec.name
-                        );
-                        results.lock().unwrap()[i] = Some((secs, false));
-                    }
-                    Err(e) => {
-                        first_err.lock().unwrap().get_or_insert(e);
-                    }
-                }
-            });
-        }
-    });
-    if let Some(e) = first_err.into_inner().unwrap() {
-        return Err(e);
-    }
-    let r = results.into_inner().unwrap();
-    Ok(work
-        .iter()
-        .zip(r)
-        .map(|((s, seed), r)| {
-            let (secs, skipped) = r.unwrap_or((f64::NAN, false));
-            (s.name.clone(), *seed, secs, skipped)
-        })
-        .collect())
-}
-
 fn git_commit() -> String {
     std::process::Command::new("git")
         .args(["rev-parse", "--short=12", "HEAD"])
@@ -290,7 +163,7 @@ pub fn run_reproduce(a: ReproduceArgs) -> Result<()> {
             format!("run {name} seed {seed}"),
             format!(
                 "{}{}",
-                super::runs::run_seconds_cell(&dir),
+                crate::experiment::runs::run_seconds_cell(&dir),
                 if *skipped {
                     " (an earlier invocation)"
                 } else {
@@ -492,7 +365,7 @@ pub fn run_bless(a: BlessArgs) -> Result<()> {
             for (_, spec) in &profile.specs {
                 for &seed in &profile.seeds {
                     let dir = run_dir(from, spec, seed);
-                    if !super::runs::recorded_complete(spec, seed, &dir)? {
+                    if !crate::experiment::runs::recorded_complete(spec, seed, &dir)? {
                         return Err(Error::Usage(format!(
                             "bless --from {}: the run {} is not complete (run `ductbench \
                              reproduce --profile {} --out {}` to finish it)",

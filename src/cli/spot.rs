@@ -90,14 +90,14 @@ pub fn spot_verify(
                     path: d.clone(),
                     source,
                 })?;
-                let id = super::runs::run_identity(spec, seed);
+                let id = crate::experiment::runs::run_identity(spec, seed);
                 crate::learn::runfolder::record(&d, &id)?;
                 let to = d.join(format!("ckpt-{prev}.state"));
                 std::fs::copy(&state, &to).map_err(|source| Error::Write { path: to, source })?;
             }
             let t0 = std::time::Instant::now();
             let stop = (k < last).then_some(k as u32);
-            super::train::train_spec_with(
+            crate::experiment::train::train_spec(
                 spec,
                 seed,
                 TrainOptions {

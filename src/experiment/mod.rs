@@ -17,8 +17,10 @@ pub mod reevaluate;
 #[cfg(feature = "report")]
 pub mod report;
 pub mod robustness;
+pub mod runs;
 pub mod sensitivity;
 pub mod spec;
 pub mod stats;
 pub mod svg;
 pub mod tensorboard;
+pub mod train;

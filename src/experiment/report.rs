@@ -7,7 +7,7 @@
 use crate::base::error::{Error, Result};
 use crate::experiment::eval::RATE_COLUMNS;
 use crate::experiment::profile::{run_dir, Profile, Role};
-use crate::experiment::spec::{Algo, Spec};
+use crate::experiment::spec::Spec;
 use crate::experiment::stats::{mean, std, summarize, wilson};
 use serde::Deserialize;
 use std::fmt::Write;
@@ -518,13 +518,9 @@ fn best_run(d: &LearnerData, seeds: &[u64]) -> Option<(u64, u64)> {
     best.map(|b| (b.1, b.2))
 }
 
-/// The algorithm label of a spec.
+/// The algorithm label of a spec ([`crate::experiment::spec::Algo::name`]).
 pub fn algo_label(s: &Spec) -> &'static str {
-    match s.algo {
-        Algo::Ppo => "ppo",
-        Algo::Sac => "sac",
-        Algo::Scripted => "scripted",
-    }
+    s.algo.name()
 }
 
 /// SVG of the best evaluation episode of checkpoint `ck` of the run in `dir` (its saved

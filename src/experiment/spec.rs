@@ -30,6 +30,17 @@ pub enum Algo {
     Sac,
 }
 
+impl Algo {
+    /// The learner's name as specs, `run.id` and folders write it: `ppo`, `sac`, `scripted`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Ppo => "ppo",
+            Algo::Sac => "sac",
+            Algo::Scripted => "scripted",
+        }
+    }
+}
+
 /// A whole experiment.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -246,21 +246,59 @@ pub(crate) fn train<L: Learner>(
 }
 
 /// The progress bar on stderr (hidden unless `show`), at `start` of `units`.
-fn progress_bar(show: bool, unit: &str, units: u64, start: u64) -> indicatif::ProgressBar {
-    let bar = if show {
-        indicatif::ProgressBar::new(units)
-    } else {
-        indicatif::ProgressBar::hidden()
-    };
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(&format!(
-            "{{bar:30}} {unit} {{pos}}/{{len}} {{msg}} elapsed {{elapsed}} ETA {{eta}}"
-        ))
-        .expect("valid template"),
-    );
-    bar.set_position(start);
-    bar.reset_eta();
-    bar
+fn progress_bar(show: bool, unit: &str, units: u64, start: u64) -> Bar {
+    Bar::new(show, unit, units, start)
+}
+
+/// The training progress bar: indicatif's with the `progress` feature (part of the default
+/// `cli`), nothing without it (the Python module).
+#[cfg(feature = "progress")]
+struct Bar(indicatif::ProgressBar);
+
+#[cfg(feature = "progress")]
+impl Bar {
+    fn new(show: bool, unit: &str, units: u64, start: u64) -> Bar {
+        let bar = if show {
+            indicatif::ProgressBar::new(units)
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(&format!(
+                "{{bar:30}} {unit} {{pos}}/{{len}} {{msg}} elapsed {{elapsed}} ETA {{eta}}"
+            ))
+            .expect("valid template"),
+        );
+        bar.set_position(start);
+        bar.reset_eta();
+        Bar(bar)
+    }
+    fn set_message(&self, m: String) {
+        self.0.set_message(m);
+    }
+    fn set_position(&self, k: u64) {
+        self.0.set_position(k);
+    }
+    fn abandon(&self) {
+        self.0.abandon();
+    }
+    fn finish(&self) {
+        self.0.finish();
+    }
+}
+
+#[cfg(not(feature = "progress"))]
+struct Bar;
+
+#[cfg(not(feature = "progress"))]
+impl Bar {
+    fn new(_show: bool, _unit: &str, _units: u64, _start: u64) -> Bar {
+        Bar
+    }
+    fn set_message(&self, _m: String) {}
+    fn set_position(&self, _k: u64) {}
+    fn abandon(&self) {}
+    fn finish(&self) {}
 }
 
 /// The text of `train.csv`, `checkpoints.csv` and `timing.csv`, kept whole and written whole.
