@@ -1,6 +1,6 @@
 //! Leaf utilities every layer may use: errors, hashing, seed streams, math, the four-lane f64
 //! arithmetic, huge pages, file output, the signal stop, the checkpoint codec and field
-//! validation. Imports nothing else of the crate.
+//! validation, independent jobs on a few threads. Imports nothing else of the crate.
 
 pub mod codec;
 pub mod error;
@@ -12,3 +12,4 @@ pub mod math;
 pub mod seed;
 pub mod stop;
 pub mod validate;
+pub mod work;

@@ -45,8 +45,9 @@ pub struct EvaluateArgs {
 pub fn run_evaluate(a: EvaluateArgs) -> Result<()> {
     let run = open_run(&a.run, a.episodes, &a.set)?;
     let spec_path = a.run.join("spec.toml");
-    let text =
-        crate::flight::catch_duct_failure(&spec_path, || evaluate_run(&run, a.threads as usize))?;
+    let text = crate::flight::catch_duct_failure(&spec_path, || {
+        Ok(evaluate_run(&run, a.threads as usize))
+    })?;
     let spec_toml = toml::to_string(&run.spec).expect("a spec serialises to TOML");
     write_atomic(&a.out.join("spec.toml"), spec_toml.as_bytes())?;
     write_atomic(&a.out.join("eval.csv"), text.as_bytes())?;

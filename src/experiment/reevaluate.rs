@@ -8,16 +8,15 @@
 //! time, and the rows are written in checkpoint order: the bytes do not depend on `threads`.
 
 use crate::base::error::{Error, Result};
-use crate::experiment::eval::{evaluate, Metrics, Policy};
-use crate::experiment::fly::load_policy_file;
+use crate::experiment::eval::{evaluate, Metrics};
 use crate::experiment::spec::{Algo, Spec};
 use crate::flight::DuctFlight;
 use crate::learn::policy::MeanPolicy;
 use crate::learn::runfolder::RunId;
 use std::path::{Path, PathBuf};
 
-/// One saved checkpoint of a run folder: its index, its env steps (from `checkpoints.csv`) and
-/// its policy file.
+/// One saved checkpoint of a run folder: its index, its env steps (from `checkpoints.csv`), its
+/// policy file and the policy read from it.
 #[derive(Clone, Debug, PartialEq)]
 pub struct SavedCheckpoint {
     /// The checkpoint (PPO update or SAC timestep).
@@ -25,7 +24,9 @@ pub struct SavedCheckpoint {
     /// Env steps at the checkpoint.
     pub env_steps: u64,
     /// `ckpt-<k>.policy`.
-    pub policy: PathBuf,
+    pub path: PathBuf,
+    /// Its policy (checked against the spec's network).
+    pub policy: MeanPolicy,
 }
 
 /// A run folder opened for re-evaluation: its identity, its spec (as recorded, and for the
@@ -155,7 +156,8 @@ pub fn open_run(dir: &Path, episodes: Option<u32>, sets: &[String]) -> Result<Ru
         checkpoints.push(SavedCheckpoint {
             checkpoint: k,
             env_steps,
-            policy: path,
+            path,
+            policy: p,
         });
     }
     Ok(RunToEvaluate {
@@ -205,33 +207,13 @@ pub fn eval_header() -> String {
 
 /// Flies every checkpoint of `run` on `threads` threads (≥ 1) and returns `eval.csv`'s text:
 /// one row per checkpoint, in checkpoint order, the same bytes for any `threads`.
-pub fn evaluate_run(run: &RunToEvaluate, threads: usize) -> Result<String> {
+pub fn evaluate_run(run: &RunToEvaluate, threads: usize) -> String {
     let env = DuctFlight::new(&run.spec.flight());
     let hash = run.spec.hash();
-    let n = run.checkpoints.len();
-    let mut rows: Vec<Option<Result<String>>> = (0..n).map(|_| None).collect();
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let slots = std::sync::Mutex::new(&mut rows);
-    std::thread::scope(|sc| {
-        for _ in 0..threads.clamp(1, n.max(1)) {
-            sc.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                if i >= n {
-                    break;
-                }
-                let c = &run.checkpoints[i];
-                let row = load_policy_file(&c.policy).map(|p| {
-                    let policy: &dyn Policy = p.as_ref();
-                    let (m, _) = evaluate(&env, policy, run.id.seed);
-                    format!("{},{},{}\n", c.checkpoint, c.env_steps, m.csv(&hash))
-                });
-                slots.lock().expect("no panic while held")[i] = Some(row);
-            });
-        }
+    let rows = crate::base::work::map_in_order(run.checkpoints.len(), threads, |i| {
+        let c = &run.checkpoints[i];
+        let (m, _) = evaluate(&env, &c.policy, run.id.seed);
+        format!("{},{},{}\n", c.checkpoint, c.env_steps, m.csv(&hash))
     });
-    let mut text = eval_header();
-    for r in rows {
-        text.push_str(&r.expect("every checkpoint flown")?);
-    }
-    Ok(text)
+    eval_header() + &rows.concat()
 }

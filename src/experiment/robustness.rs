@@ -142,33 +142,16 @@ pub fn fly_suite(
         )))?;
         specs.push(s);
     }
-    let n = specs.len();
-    let slots: Vec<std::sync::Mutex<Option<Metrics>>> =
-        (0..n).map(|_| Default::default()).collect();
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    std::thread::scope(|sc| {
-        for _ in 0..threads.clamp(1, n) {
-            sc.spawn(|| loop {
-                let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                if i >= n {
-                    break;
-                }
-                let env = DuctFlight::new(&specs[i].flight());
-                let (m, _) = evaluate(&env, policy, seed);
-                *slots[i].lock().expect("not poisoned") = Some(m);
-            });
-        }
+    let metrics = crate::base::work::map_in_order(specs.len(), threads, |i| {
+        evaluate(&DuctFlight::new(&specs[i].flight()), policy, seed).0
     });
     Ok(suite
         .iter()
-        .zip(slots)
+        .zip(metrics)
         .zip(&specs)
-        .map(|((p, m), s)| SuiteRow {
+        .map(|((p, metrics), s)| SuiteRow {
             name: p.name,
-            metrics: m
-                .into_inner()
-                .expect("not poisoned")
-                .expect("every perturbation flown"),
+            metrics,
             spec_hash: s.hash(),
         })
         .collect())
