@@ -8,6 +8,7 @@ pub mod evaluate;
 pub mod export;
 pub mod fly;
 pub mod reproduce;
+pub mod skrl;
 pub mod spot;
 pub mod train;
 
@@ -55,6 +56,8 @@ pub enum Command {
     Slurm(cluster::SlurmArgs),
     /// (Re)build the report of a run folder from the runs that are complete.
     Report(cluster::ReportArgs),
+    /// Write the inputs of the skrl reference fixtures (for maintainers).
+    SkrlInputs(skrl::SkrlInputsArgs),
 }
 
 /// Runs the parsed command.
@@ -75,5 +78,6 @@ pub fn run(cli: Cli) -> crate::base::error::Result<()> {
         Command::Run(a) => cluster::run_run(a),
         Command::Slurm(a) => cluster::run_slurm(a),
         Command::Report(a) => cluster::run_report(a),
+        Command::SkrlInputs(a) => skrl::run(a),
     }
 }

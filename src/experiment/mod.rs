@@ -1,6 +1,6 @@
 //! Experiments: the bench-spec `Spec` that assembles every section, profiles and task
 //! manifests, evaluation metrics, goldens, statistics, the report (Markdown, HTML, SVG figures,
-//! the sweep's Sensitivity section) and TensorBoard output.
+//! the sweep's Sensitivity section), TensorBoard output and the skrl reference cases.
 
 #[cfg(feature = "report")]
 pub mod claims;
@@ -19,6 +19,7 @@ pub mod report;
 pub mod robustness;
 pub mod runs;
 pub mod sensitivity;
+pub mod skrl_fixture;
 pub mod spec;
 pub mod stats;
 pub mod svg;

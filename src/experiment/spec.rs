@@ -186,7 +186,8 @@ impl Spec {
     /// `description` cleared, fields in declaration order, floats in shortest round-trip form.
     /// Of the learner sections only the spec's own learner's is in it (`[ppo]` for PPO, `[sac]`
     /// for SAC, neither for the scripted pilot): a change to the learner that does not run
-    /// moves no hash. `[perturb]` is in it only when one of its perturbations is on.
+    /// moves no hash. `[perturb]` is in it only when one of its perturbations is on, and the SAC
+    /// options `mean_tanh` and `clip_actions` only when true.
     pub fn canonical_json(&self) -> String {
         #[derive(Serialize)]
         struct Canonical<'a> {
@@ -220,7 +221,12 @@ impl Spec {
             ppo: (self.algo == Algo::Ppo).then_some(&self.ppo),
             sac: (self.algo == Algo::Sac).then_some(&self.sac),
         };
-        serde_json::to_string(&c).expect("spec serialises")
+        let json = serde_json::to_string(&c).expect("spec serialises");
+        if self.algo == Algo::Sac {
+            crate::learn::sac::strip_off_options(&json)
+        } else {
+            json
+        }
     }
 
     /// FNV-1a 64 of [`Spec::canonical_json`], as 16 hex digits.

@@ -108,8 +108,8 @@ pub struct MeanPolicy {
     pub scaler: Option<RunningStandardScaler>,
     /// The clamped log-std at save time (not used by `act`).
     pub log_std: Vec<f64>,
-    /// Apply `tanh` to the network output (a SAC actor trained with `tanh_squash`: the mean
-    /// action is `tanh(μ)`); false for PPO and skrl-style SAC.
+    /// Apply `tanh` to the network output (a SAC actor trained with `tanh_squash` or
+    /// `mean_tanh`: the mean action is `tanh(net(s))`); false for PPO and the paper's SAC.
     pub tanh: bool,
 }
 

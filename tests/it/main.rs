@@ -21,6 +21,7 @@ mod ppo;
 mod runfolder;
 mod sac;
 mod seed;
+mod skrl_fixture;
 mod spec;
 mod spot_verify;
 mod tensorboard_cli;

@@ -74,6 +74,24 @@ pub struct Rollout {
     pub seconds: f64,
 }
 
+/// The intermediate quantities of one [`PpoLearner::learn`], recorded when
+/// [`PpoLearner::trace`] is `Some` (the skrl reference fixtures compare them).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct LearnTrace {
+    /// Normalised advantages, one per rollout row.
+    pub advantages: Vec<f32>,
+    /// Returns in value-scaler space.
+    pub returns: Vec<f32>,
+    /// Collected values in value-scaler space.
+    pub values: Vec<f32>,
+    /// Each minibatch's loss terms, in step order (epoch-major).
+    pub minibatch: Vec<LossParts>,
+    /// Each epoch's mean minibatch KL (the scheduler's input).
+    pub epoch_kl: Vec<f64>,
+    /// The learning rate after each epoch's scheduler step.
+    pub epoch_lr: Vec<f64>,
+}
+
 /// Magic of the learner section inside `ckpt-<k>.state`.
 const LEARNER_MAGIC: &[u8; 8] = b"DBPPOLR1";
 
@@ -106,6 +124,9 @@ pub struct PpoLearner {
     pub ep_returns: Vec<f64>,
     /// The last defined `mean_return` (NaN until an episode ends).
     pub last_mean_return: f64,
+    /// Set to `Some` to record the next [`learn`](Self::learn)'s intermediate quantities
+    /// (never saved; `None` in training).
+    pub trace: Option<LearnTrace>,
     ws_a: ShapeWorkspace,
     ws_c: ShapeWorkspace,
 }
@@ -144,6 +165,7 @@ impl PpoLearner {
             updates_done: 0,
             ep_returns: vec![0.0; cfg.num_envs as usize],
             last_mean_return: f64::NAN,
+            trace: None,
             ws_a: ShapeWorkspace::default(),
             ws_c: ShapeWorkspace::default(),
         }
@@ -348,6 +370,12 @@ impl PpoLearner {
             None => (m_val.clone(), ret32),
         };
 
+        if let Some(t) = &mut self.trace {
+            t.advantages.clone_from(&adv_n);
+            t.returns.clone_from(&ret_n);
+            t.values.clone_from(&val_n);
+        }
+
         // U-4/U-5: epochs over contiguous (or shuffled) minibatches.
         let mb_count = cfg.mini_batches as usize;
         let bsz = rows / mb_count;
@@ -410,6 +438,9 @@ impl PpoLearner {
                     &mut lw,
                 );
                 kls.push(parts.kl);
+                if let Some(t) = &mut self.trace {
+                    t.minibatch.push(parts);
+                }
                 // skrl checks the KL before the step and leaves this epoch's loop.
                 if cfg.kl_early_stop > 0.0 && parts.kl > cfg.kl_early_stop {
                     break;
@@ -419,6 +450,10 @@ impl PpoLearner {
             if cfg.kl_threshold > 0.0 {
                 let kl = kls.iter().sum::<f64>() / kls.len() as f64;
                 self.lr = sched.step(self.lr, kl);
+                if let Some(t) = &mut self.trace {
+                    t.epoch_kl.push(kl);
+                    t.epoch_lr.push(self.lr);
+                }
             }
         }
         self.updates_done += 1;

@@ -15,7 +15,7 @@ pub mod learner;
 pub mod train;
 
 pub use algo::{KlAdaptiveLr, LossParts, Minibatch, ParamLayout};
-pub use learner::{PpoLearner, Rollout, UpdateStats};
+pub use learner::{LearnTrace, PpoLearner, Rollout, UpdateStats};
 
 use crate::base::validate::Section;
 use serde::{Deserialize, Serialize};

@@ -39,14 +39,29 @@ pub struct GradStats {
     pub entropy_loss: f64,
     /// α after the entropy step.
     pub alpha: f64,
-    /// Mean Q1(s, a) on the batch before the critic step.
+    /// Mean Q1(s, a) of the batch's stored actions before the critic step (what `train.csv`
+    /// logs as `q_mean`).
     pub q_mean: f64,
+    /// Mean Q1(s, a_π) of the actor step's actions after the critic step: what skrl 1.4.3
+    /// logs as "Q-network / Q1 (mean)" (its `critic_1_values` are reassigned by then).
+    pub q1_pi_mean: f64,
     /// The actor/critic learning rate used by this step.
     pub lr: f64,
     /// The critic targets `y`.
     pub targets: Vec<f32>,
     /// `logπ(a_π|s)` of the actor step's actions.
     pub logp: Vec<f64>,
+}
+
+/// The random draws of one gradient step ([`SacLearner::draws`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Draws {
+    /// Replay indices (`batch_size`).
+    pub indices: Vec<u64>,
+    /// Noise of the target actions (G-3), `B × A`.
+    pub eps_next: Vec<f32>,
+    /// Noise of the actor's actions (G-5), `B × A`.
+    pub eps_pi: Vec<f32>,
 }
 
 /// What one timestep (vector env step plus its gradient steps) did.
@@ -160,8 +175,10 @@ pub fn squashed_log_prob(mean: &[f32], log_std: &[f64], u: &[f32], a: &[f32], ou
     }
 }
 
-/// A policy sample: pre-squash `u`, action `a`, `logπ(a)`.
+/// A policy sample: the Gaussian's mean `mu` (after the optional tanh on the mean), the
+/// sample `u = μ + σ·ε`, the action `a` (after the optional squash or clip) and `logπ(a)`.
 struct PolicySample {
+    mu: Vec<f32>,
     u: Vec<f32>,
     a: Vec<f32>,
     logp: Vec<f64>,
@@ -235,35 +252,47 @@ impl SacLearner {
         self.cfg.lr_at(self.grad_steps)
     }
 
-    /// The deterministic mean-action policy (no scaler; `tanh` set with `tanh_squash`).
+    /// The deterministic mean-action policy (no scaler; `tanh` set with `tanh_squash` or
+    /// `mean_tanh`).
     pub fn mean_policy(&self) -> MeanPolicy {
         MeanPolicy {
             actor: crate::nn::shape::MlpShape::new(self.actor.sizes()),
             params: self.actor.params().to_vec(),
             scaler: None,
             log_std: self.clamped_log_std(),
-            tanh: self.cfg.tanh_squash,
+            tanh: self.cfg.tanh_squash || self.cfg.mean_tanh,
         }
     }
 
-    fn policy_sample(&self, mean: &[f32], eps: &[f32]) -> PolicySample {
+    /// A sample for the actor's raw outputs `net` (`rows × A`) and noise `eps`: `μ = net`, or
+    /// `tanh(net)` with `mean_tanh`; `u = μ + σ·ε`; `a = tanh(u)` with `tanh_squash`,
+    /// `clamp(u, −1, 1)` with `clip_actions`, else `u`; `logπ` of `a` (the squash-corrected
+    /// density of `u` with `tanh_squash`).
+    fn policy_sample(&self, net: &[f32], eps: &[f32]) -> PolicySample {
         let ls = self.clamped_log_std();
-        let mut u = vec![0.0f32; mean.len()];
-        sample(mean, &ls, eps, &mut u);
-        let rows = mean.len() / ls.len();
-        let mut logp = vec![0.0f64; rows];
-        if self.cfg.tanh_squash {
-            let a: Vec<f32> = u.iter().map(|&x| libm::tanh(x as f64) as f32).collect();
-            squashed_log_prob(mean, &ls, &u, &a, &mut logp);
-            PolicySample { u, a, logp }
+        let mu: Vec<f32> = if self.cfg.mean_tanh {
+            net.iter().map(|&z| libm::tanhf(z)).collect()
         } else {
-            log_prob(mean, &ls, &u, &mut logp);
-            PolicySample {
-                a: u.clone(),
-                u,
-                logp,
-            }
-        }
+            net.to_vec()
+        };
+        let mut u = vec![0.0f32; mu.len()];
+        sample(&mu, &ls, eps, &mut u);
+        let rows = mu.len() / ls.len();
+        let mut logp = vec![0.0f64; rows];
+        let a = if self.cfg.tanh_squash {
+            let a: Vec<f32> = u.iter().map(|&x| libm::tanh(x as f64) as f32).collect();
+            squashed_log_prob(&mu, &ls, &u, &a, &mut logp);
+            a
+        } else {
+            let a = if self.cfg.clip_actions {
+                u.iter().map(|&x| x.clamp(-1.0, 1.0)).collect()
+            } else {
+                u.clone()
+            };
+            log_prob(&mu, &ls, &a, &mut logp);
+            a
+        };
+        PolicySample { mu, u, a, logp }
     }
 
     /// Actions for the batch env at timestep `t` (S-4): uniform in [−1, 1) while
@@ -319,19 +348,30 @@ impl SacLearner {
         stats
     }
 
-    /// One gradient step on a batch sampled from `replay` (G-1), with the addressed noise.
-    pub fn gradient_step(&mut self, replay: &ReplayBuffer) -> GradStats {
+    /// The draws of the next gradient step (G-1, see the module docs): `batch_size` replay
+    /// indices below `replay.len()`, then the target-action and actor-action noise.
+    pub fn draws(&self, replay: &ReplayBuffer) -> Draws {
         let b = self.cfg.batch_size as usize;
         let ad = self.act_dim();
         let g = self.grad_steps;
         let len = replay.len() as u64;
         let mut s = stream(self.seed, Component::ReplaySample, 0, g);
-        let idx: Vec<u64> = (0..b).map(|_| s.below(len)).collect();
-        let batch = replay.gather(&idx);
+        let indices: Vec<u64> = (0..b).map(|_| s.below(len)).collect();
         let mut eps = vec![0.0f32; 2 * b * ad];
         stream(self.seed, Component::ActionSample, GRAD_NOISE_SLOT, g).fill_normal_f32(&mut eps);
-        let (e1, e2) = eps.split_at(b * ad);
-        self.gradient_step_on(&batch, e1, e2)
+        let eps_pi = eps.split_off(b * ad);
+        Draws {
+            indices,
+            eps_next: eps,
+            eps_pi,
+        }
+    }
+
+    /// One gradient step on a batch sampled from `replay` (G-1), with the addressed noise.
+    pub fn gradient_step(&mut self, replay: &ReplayBuffer) -> GradStats {
+        let d = self.draws(replay);
+        let batch = replay.gather(&d.indices);
+        self.gradient_step_on(&batch, &d.eps_next, &d.eps_pi)
     }
 
     /// The critic targets (G-3) for `batch` with target-action noise `eps_next` (`B × A`):
@@ -462,22 +502,35 @@ impl SacLearner {
         // log-density, −1 per row and dimension, times α/B, summed over rows), plus the
         // action path.
         let mut dls = vec![-alpha; ad];
+        let inv_var: Vec<f64> = ls.iter().map(|&l| libm::exp(-2.0 * l)).collect();
         for i in 0..b {
             for j in 0..ad {
                 let k = i * ad + j;
                 let da = (dx1[i * (od + ad) + od + j] + dx2[i * (od + ad) + od + j]) as f64;
-                let du = if self.cfg.tanh_squash {
+                let u = ps.u[k];
+                let mut dm = if self.cfg.tanh_squash {
                     let a = ps.a[k] as f64;
                     let s = 1.0 - a * a;
-                    da * s + alpha * inv_b * 2.0 * a * s / (s + 1e-6)
+                    let du = da * s + alpha * inv_b * 2.0 * a * s / (s + 1e-6);
+                    dls[j] += du * sd[j] * eps_pi[k] as f64;
+                    du
+                } else if self.cfg.clip_actions && !(-1.0..=1.0).contains(&u) {
+                    // Outside the bounds the clamp cuts the sample's path: only the density of
+                    // the clipped action depends on μ and σ.
+                    let d = ps.a[k] as f64 - ps.mu[k] as f64;
+                    dls[j] += alpha * inv_b * d * d * inv_var[j];
+                    alpha * inv_b * d * inv_var[j]
                 } else {
+                    dls[j] += da * sd[j] * eps_pi[k] as f64;
                     da
                 };
-                dmean[k] = du as f32;
-                dls[j] += du * sd[j] * eps_pi[k] as f64;
+                if self.cfg.mean_tanh {
+                    let m = ps.mu[k] as f64;
+                    dm *= 1.0 - m * m;
+                }
+                dmean[k] = dm as f32;
             }
         }
-        let _ = &ps.u;
         let [lo, hi] = self.cfg.log_std_bounds;
         let na = self.actor.num_params();
         let mut gp = vec![0.0f32; na + ad];
@@ -524,6 +577,7 @@ impl SacLearner {
             entropy_loss,
             alpha: self.alpha as f64,
             q_mean: q_sum * inv_b,
+            q1_pi_mean: qa1.iter().map(|&q| q as f64).sum::<f64>() * inv_b,
             lr,
             targets: y,
             logp: ps.logp,
@@ -532,7 +586,7 @@ impl SacLearner {
 
     pub(crate) fn put(&self, w: &mut Writer) {
         w.magic(LEARNER_MAGIC);
-        w.str(&serde_json::to_string(&self.cfg).expect("config serialises"));
+        w.str(&self.cfg.canonical_json());
         w.u64(self.seed);
         w.u64s(
             &self
@@ -573,7 +627,7 @@ impl SacLearner {
         if &magic != LEARNER_MAGIC {
             return Err(r.err("bad SAC learner section"));
         }
-        if r.string()? != serde_json::to_string(&self.cfg).expect("config serialises") {
+        if r.string()? != self.cfg.canonical_json() {
             return Err(r.err("checkpoint was written with a different [sac] config"));
         }
         if r.u64()? != self.seed {

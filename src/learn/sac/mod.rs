@@ -19,7 +19,7 @@ pub mod learner;
 pub mod replay;
 pub mod train;
 
-pub use learner::{GradStats, SacLearner, TimestepStats};
+pub use learner::{Draws, GradStats, SacLearner, TimestepStats};
 pub use replay::{Batch, ReplayBuffer};
 
 use crate::base::validate::Section;
@@ -71,6 +71,17 @@ pub struct SacConfig {
     pub learning_starts: u64,
     /// Squash actions with tanh and correct the log-prob (CleanRL; skrl false).
     pub tanh_squash: bool,
+    /// A tanh on the actor's output: the Gaussian's mean is `tanh(net(s))`, samples are not
+    /// squashed and the log-density is the plain Gaussian's (skrl's SAC examples, e.g.
+    /// `torch_gymnasium_pendulum_sac.py`; false = the paper's linear mean). Left out of the
+    /// spec hash and the checkpoint config while false ([`SacConfig::canonical_json`]).
+    pub mean_tanh: bool,
+    /// skrl's `clip_actions=True`: every policy sample is clamped to the action bounds [−1, 1]
+    /// before it is stored, fed to the critics and scored by the log-density, with
+    /// `torch.clamp`'s gradient (1 inside the bounds, bounds included; 0 outside). false = skrl's
+    /// default, where only the env clips. Left out of the spec hash and the checkpoint config
+    /// while false ([`SacConfig::canonical_json`]).
+    pub clip_actions: bool,
     /// Log-std clamp [min, max] ([−20, 2]).
     pub log_std_bounds: [f64; 2],
     /// Initial value of the state-independent log-std (skrl instantiators: 0).
@@ -108,6 +119,8 @@ impl Default for SacConfig {
             random_timesteps: 0,
             learning_starts: 0,
             tanh_squash: false,
+            mean_tanh: false,
+            clip_actions: false,
             log_std_bounds: [-20.0, 2.0],
             initial_log_std: 0.0,
             truncation_bootstrap: false,
@@ -157,6 +170,25 @@ impl SacConfig {
             "finite, min < max",
         );
         v.range("initial_log_std", self.initial_log_std, a, b, "");
+        v.check(
+            "mean_tanh",
+            !(self.mean_tanh && self.tanh_squash),
+            self.mean_tanh,
+            "true only with tanh_squash = false (a tanh on the mean or on the sample, not both)",
+        );
+        v.check(
+            "clip_actions",
+            !(self.clip_actions && self.tanh_squash),
+            self.clip_actions,
+            "true only with tanh_squash = false (squashed samples are already inside the bounds)",
+        );
+    }
+
+    /// The section as the spec hash and the checkpoint's config check see it: its JSON with
+    /// `mean_tanh` and `clip_actions` left out while false, so the specs without them keep
+    /// the hashes and checkpoints they had before those options existed.
+    pub fn canonical_json(&self) -> String {
+        strip_off_options(&serde_json::to_string(self).expect("config serialises"))
     }
 
     /// The replay buffer's rows (`buffer_size / num_envs`, skrl's `memory_size`).
@@ -172,4 +204,11 @@ impl SacConfig {
             self.learning_rate * (1.0 - g as f64 / self.lr_decay_timesteps as f64).max(0.0)
         }
     }
+}
+
+/// Removes the `"mean_tanh":false` and `"clip_actions":false` members from JSON that holds a
+/// serialised [`SacConfig`] (both keys are unique to it).
+pub fn strip_off_options(json: &str) -> String {
+    json.replace(",\"mean_tanh\":false", "")
+        .replace(",\"clip_actions\":false", "")
 }

@@ -14,7 +14,7 @@
 //! * `checkpoints.csv` — `checkpoint` is the timestep k (vector env steps, skrl's
 //!   `agent_<k>.pt` numbering).
 //! * `ckpt-<k>.policy` — the mean-action [`crate::learn::policy::MeanPolicy`] (no scaler;
-//!   `tanh` with `tanh_squash`).
+//!   `tanh` with `tanh_squash` or `mean_tanh`).
 //! * `ckpt-<k>.state` — after [`STATE_MAGIC`]: k (u64), the learner (all five networks,
 //!   log-std, the five Adam states, log α, counters, episode returns), the replay buffer, the
 //!   batch env's states and episode counters, the partial `train.csv` interval, then the CSV
