@@ -18,6 +18,8 @@ pub mod reevaluate;
 pub mod report;
 pub mod robustness;
 pub mod runs;
+#[cfg(feature = "report")]
+pub mod sac_variants;
 pub mod sensitivity;
 pub mod skrl_fixture;
 pub mod spec;

@@ -14,7 +14,8 @@ pub struct ProfileEntry {
     pub seeds: PathBuf,
     /// PPO spec name (Table II), or a list of candidate specs (a sweep, in the decision
     /// rule's order of preference: the report's Sensitivity section picks the first that
-    /// passes).
+    /// passes). May be left out only by a profile of `sac_variants`.
+    #[serde(default = "Names::none")]
     pub ppo: Names,
     /// PPO specs run and reported beside the candidates but never picked (negative
     /// controls). Default none.
@@ -31,6 +32,10 @@ pub struct ProfileEntry {
     pub sac_ablation: Option<String>,
     /// Scripted-pilot spec name (reference row).
     pub scripted: Option<String>,
+    /// SAC variant specs, in the pre-registered rule's order (the report's SAC variants
+    /// section). Default none.
+    #[serde(default)]
+    pub sac_variants: Vec<String>,
 }
 
 /// One spec name or a list of them.
@@ -44,6 +49,9 @@ pub enum Names {
 }
 
 impl Names {
+    fn none() -> Names {
+        Names::Many(vec![])
+    }
     fn list(&self) -> Vec<String> {
         match self {
             Names::One(s) => vec![s.clone()],
@@ -65,6 +73,8 @@ pub enum Role {
     SacAblation,
     /// The scripted pilot's reference row.
     Scripted,
+    /// A SAC variant (the report's SAC variants section).
+    SacVariant,
 }
 
 impl Role {
@@ -76,6 +86,7 @@ impl Role {
             Role::Sac => "SAC (paper settings, lr 3e-2)",
             Role::SacAblation => "SAC ablation (lr 3e-4)",
             Role::Scripted => "Scripted pilot",
+            Role::SacVariant => "SAC variant",
         }
     }
 }
@@ -179,12 +190,13 @@ pub fn load(root: &Path, name: &str, seeds: Option<&Path>, sets: &[String]) -> R
         });
     }
     let ppo = e.ppo.list();
-    if ppo.is_empty() {
+    if ppo.is_empty() && e.sac_variants.is_empty() {
         return Err(Error::Invalid {
             path: path.clone(),
             field: format!("{name}.ppo"),
             value: "[]".into(),
-            allowed: "a spec name or a non-empty list of them".into(),
+            allowed: "a spec name or a non-empty list of them (optional only with sac_variants)"
+                .into(),
         });
     }
     let mut named: Vec<(Role, String)> = ppo.into_iter().map(|s| (Role::Ppo, s)).collect();
@@ -199,6 +211,7 @@ pub fn load(root: &Path, name: &str, seeds: Option<&Path>, sets: &[String]) -> R
             named.push((role, s.clone()));
         }
     }
+    named.extend(e.sac_variants.iter().map(|s| (Role::SacVariant, s.clone())));
     let mut specs = Vec::new();
     for (role, s) in named {
         let spec = Spec::load_with(&root.join("bench-spec").join(format!("{s}.toml")), sets)?;
@@ -213,6 +226,14 @@ pub fn load(root: &Path, name: &str, seeds: Option<&Path>, sets: &[String]) -> R
                 ),
                 value: s,
                 allowed: "specs with algo = \"ppo\"".into(),
+            });
+        }
+        if role == Role::SacVariant && spec.algo != crate::experiment::spec::Algo::Sac {
+            return Err(Error::Invalid {
+                path: path.clone(),
+                field: format!("{name}.sac_variants"),
+                value: s,
+                allowed: "specs with algo = \"sac\"".into(),
             });
         }
         specs.push((role, spec));

@@ -224,15 +224,20 @@ pub fn write_report(inputs: &ReportInputs) -> Result<Vec<PathBuf>> {
         1,
         format!("ductbench reproduction report — profile `{}`", prof.name),
     ));
-    let mut ppo_spec = spec_of(prof, Role::Ppo);
     if prof.is_sweep() {
         let (blocks, pick) = crate::experiment::sensitivity::section(out, prof)?;
         b.extend(blocks);
-        ppo_spec = pick;
+        if prof.has_tables() {
+            tables(inputs, pick, &mut b, &mut written)?;
+        }
+    } else if prof.has_tables() {
+        tables(inputs, spec_of(prof, Role::Ppo), &mut b, &mut written)?;
     }
-    if prof.has_tables() {
-        tables(inputs, ppo_spec, &mut b, &mut written)?;
-    }
+    b.extend(crate::experiment::sac_variants::blocks(
+        inputs.root,
+        out,
+        prof,
+    )?);
     b.push(Block::Heading(2, "Provenance".into()));
     let mut prov = inputs.provenance.clone();
     for (r, s) in &prof.specs {
