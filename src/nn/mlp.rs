@@ -313,28 +313,8 @@ impl Mlp {
         dinput: Option<&mut [f32]>,
         threads: usize,
     ) {
-        assert!(
-            ws.has_forward && ws.sizes == self.sizes,
-            "backward needs a forward pass of this network in the workspace"
-        );
+        self.check_backward_args(ws, dout, grads, dinput.as_deref());
         let batch = ws.batch;
-        assert_eq!(
-            dout.len(),
-            batch * self.output_dim(),
-            "dout must be [batch × out]"
-        );
-        assert_eq!(
-            grads.len(),
-            self.num_params(),
-            "grads must have num_params() entries"
-        );
-        if let Some(d) = &dinput {
-            assert_eq!(
-                d.len(),
-                batch * self.input_dim(),
-                "dinput must be [batch × in]"
-            );
-        }
         let threads = threads.max(1);
         ws.prepare_backward(self, threads);
         let want_dx = dinput.is_some();
@@ -365,128 +345,29 @@ impl Mlp {
                         gb[l % 2].get()
                     };
                     let a_in = acts[l].get().wrapping_add(c0 * k_in);
+                    let layer = LayerChunk {
+                        rows,
+                        k_in,
+                        n_out,
+                        dz,
+                        a_in,
+                        threads,
+                        tid,
+                    };
                     // SAFETY: phase B writes only this thread's output features of dW/db;
                     // phase C only this thread's rows of the next dZ (or dinput). All reads
                     // of a dZ buffer finish before the barrier that precedes its next write.
                     unsafe {
                         // Phase B: dW += dZᵀ·A, db += colsum(dZ), split over output features.
-                        let dw = gp.get().add(wo);
-                        // Padded tile work of the two orientations; the second stores dWᵀ
-                        // with a stride (element by element), so it must win by > 10%.
-                        let cost1 = n_out.div_ceil(MR) * MR * k_in.div_ceil(NR) * NR * 9;
-                        let cost2 = k_in.div_ceil(MR) * MR * n_out.div_ceil(NR) * NR * 10;
-                        let (j0, j1) = if cost1 <= cost2 {
-                            split(n_out, threads, tid, MR)
-                        } else {
-                            split(n_out, threads, tid, NR)
-                        };
-                        if j1 > j0 {
-                            let nj = j1 - j0;
-                            if cost1 <= cost2 {
-                                // M = out features, N = in features.
-                                gemm(
-                                    nj,
-                                    k_in,
-                                    rows,
-                                    View {
-                                        ptr: dz.add(j0),
-                                        rs: 1,
-                                        cs: n_out,
-                                    },
-                                    View {
-                                        ptr: a_in,
-                                        rs: k_in,
-                                        cs: 1,
-                                    },
-                                    ViewMut {
-                                        ptr: dw.add(j0 * k_in),
-                                        rs: k_in,
-                                        cs: 1,
-                                    },
-                                    Init::Accumulate,
-                                    &mut s,
-                                );
-                            } else {
-                                // M = in features, N = out features (dWᵀ).
-                                gemm(
-                                    k_in,
-                                    nj,
-                                    rows,
-                                    View {
-                                        ptr: a_in,
-                                        rs: 1,
-                                        cs: k_in,
-                                    },
-                                    View {
-                                        ptr: dz.add(j0),
-                                        rs: n_out,
-                                        cs: 1,
-                                    },
-                                    ViewMut {
-                                        ptr: dw.add(j0 * k_in),
-                                        rs: 1,
-                                        cs: k_in,
-                                    },
-                                    Init::Accumulate,
-                                    &mut s,
-                                );
-                            }
-                            kernels::colsum_acc(
-                                rows,
-                                nj,
-                                View {
-                                    ptr: dz.add(j0),
-                                    rs: n_out,
-                                    cs: 1,
-                                },
-                                gp.get().add(bo + j0),
-                            );
-                        }
+                        layer.weight_grad(gp.get().add(wo), gp.get().add(bo), &mut s);
                         // Phase C: dA = dZ·W over this thread's rows, then ELU'.
                         if l > 0 || want_dx {
-                            let (i0, i1) = split(rows, threads, tid, MR);
-                            if i1 > i0 {
-                                let dst = if l > 0 {
-                                    gb[(l - 1) % 2].get()
-                                } else {
-                                    dx.get().add(c0 * k_in)
-                                };
-                                s.b_is_constant = true;
-                                gemm(
-                                    i1 - i0,
-                                    k_in,
-                                    n_out,
-                                    View {
-                                        ptr: dz.add(i0 * n_out),
-                                        rs: n_out,
-                                        cs: 1,
-                                    },
-                                    View {
-                                        ptr: wp.get().add(wo),
-                                        rs: k_in,
-                                        cs: 1,
-                                    },
-                                    ViewMut {
-                                        ptr: dst.add(i0 * k_in),
-                                        rs: k_in,
-                                        cs: 1,
-                                    },
-                                    Init::Zero,
-                                    &mut s,
-                                );
-                                s.b_is_constant = false;
-                                if l > 0 {
-                                    let g = std::slice::from_raw_parts_mut(
-                                        dst.add(i0 * k_in),
-                                        (i1 - i0) * k_in,
-                                    );
-                                    let a = std::slice::from_raw_parts(
-                                        a_in.add(i0 * k_in),
-                                        (i1 - i0) * k_in,
-                                    );
-                                    kernels::elu_backward_inplace(g, a);
-                                }
-                            }
+                            let dst = if l > 0 {
+                                gb[(l - 1) % 2].get()
+                            } else {
+                                dx.get().add(c0 * k_in)
+                            };
+                            layer.input_grad(wp.get().add(wo), dst, l > 0, &mut s);
                         }
                     }
                     bar.wait();
@@ -494,6 +375,197 @@ impl Mlp {
                 c0 += rows;
             }
         });
+    }
+
+    /// The checks of [`Mlp::backward`]'s arguments (see its panics).
+    fn check_backward_args(
+        &self,
+        ws: &Workspace,
+        dout: &[f32],
+        grads: &[f32],
+        dinput: Option<&[f32]>,
+    ) {
+        assert!(
+            ws.has_forward && ws.sizes == self.sizes,
+            "backward needs a forward pass of this network in the workspace"
+        );
+        let batch = ws.batch;
+        assert_eq!(
+            dout.len(),
+            batch * self.output_dim(),
+            "dout must be [batch × out]"
+        );
+        assert_eq!(
+            grads.len(),
+            self.num_params(),
+            "grads must have num_params() entries"
+        );
+        if let Some(d) = dinput {
+            assert_eq!(
+                d.len(),
+                batch * self.input_dim(),
+                "dinput must be [batch × in]"
+            );
+        }
+    }
+}
+
+/// One layer's backward step on one chunk of rows, as thread `tid` of a team of `threads`
+/// sees it ([`Mlp::backward`]).
+#[derive(Clone, Copy)]
+struct LayerChunk {
+    /// Rows in the chunk.
+    rows: usize,
+    /// Input features of the layer.
+    k_in: usize,
+    /// Output features of the layer.
+    n_out: usize,
+    /// dZ of the layer for the chunk, `rows × n_out` row-major.
+    dz: *const f32,
+    /// The layer's input activations for the chunk, `rows × k_in` row-major.
+    a_in: *const f32,
+    threads: usize,
+    tid: usize,
+}
+
+impl LayerChunk {
+    /// Phase B: `dW += dZᵀ·A` into `dw` (`[n_out × k_in]`), `db += colsum(dZ)` into `db`,
+    /// over this thread's output features.
+    ///
+    /// Safety: the pointers are valid for the layer's shapes; no other thread writes this
+    /// thread's output features.
+    #[inline]
+    unsafe fn weight_grad(self, dw: *mut f32, db: *mut f32, s: &mut Scratch) {
+        let LayerChunk {
+            rows,
+            k_in,
+            n_out,
+            dz,
+            a_in,
+            threads,
+            tid,
+        } = self;
+        // Padded tile work of the two orientations; the second stores dWᵀ
+        // with a stride (element by element), so it must win by > 10%.
+        let cost1 = n_out.div_ceil(MR) * MR * k_in.div_ceil(NR) * NR * 9;
+        let cost2 = k_in.div_ceil(MR) * MR * n_out.div_ceil(NR) * NR * 10;
+        let (j0, j1) = if cost1 <= cost2 {
+            split(n_out, threads, tid, MR)
+        } else {
+            split(n_out, threads, tid, NR)
+        };
+        if j1 > j0 {
+            let nj = j1 - j0;
+            if cost1 <= cost2 {
+                // M = out features, N = in features.
+                gemm(
+                    nj,
+                    k_in,
+                    rows,
+                    View {
+                        ptr: dz.add(j0),
+                        rs: 1,
+                        cs: n_out,
+                    },
+                    View {
+                        ptr: a_in,
+                        rs: k_in,
+                        cs: 1,
+                    },
+                    ViewMut {
+                        ptr: dw.add(j0 * k_in),
+                        rs: k_in,
+                        cs: 1,
+                    },
+                    Init::Accumulate,
+                    s,
+                );
+            } else {
+                // M = in features, N = out features (dWᵀ).
+                gemm(
+                    k_in,
+                    nj,
+                    rows,
+                    View {
+                        ptr: a_in,
+                        rs: 1,
+                        cs: k_in,
+                    },
+                    View {
+                        ptr: dz.add(j0),
+                        rs: n_out,
+                        cs: 1,
+                    },
+                    ViewMut {
+                        ptr: dw.add(j0 * k_in),
+                        rs: 1,
+                        cs: k_in,
+                    },
+                    Init::Accumulate,
+                    s,
+                );
+            }
+            kernels::colsum_acc(
+                rows,
+                nj,
+                View {
+                    ptr: dz.add(j0),
+                    rs: n_out,
+                    cs: 1,
+                },
+                db.add(j0),
+            );
+        }
+    }
+
+    /// Phase C: `dA = dZ·W` (`w`: `[n_out × k_in]`) into `dst` (`rows × k_in`) over this
+    /// thread's rows, then ELU' in place where `elu`.
+    ///
+    /// Safety: the pointers are valid for the layer's shapes; no other thread writes this
+    /// thread's rows of `dst`.
+    #[inline]
+    unsafe fn input_grad(self, w: *const f32, dst: *mut f32, elu: bool, s: &mut Scratch) {
+        let LayerChunk {
+            rows,
+            k_in,
+            n_out,
+            dz,
+            a_in,
+            threads,
+            tid,
+        } = self;
+        let (i0, i1) = split(rows, threads, tid, MR);
+        if i1 > i0 {
+            s.b_is_constant = true;
+            gemm(
+                i1 - i0,
+                k_in,
+                n_out,
+                View {
+                    ptr: dz.add(i0 * n_out),
+                    rs: n_out,
+                    cs: 1,
+                },
+                View {
+                    ptr: w,
+                    rs: k_in,
+                    cs: 1,
+                },
+                ViewMut {
+                    ptr: dst.add(i0 * k_in),
+                    rs: k_in,
+                    cs: 1,
+                },
+                Init::Zero,
+                s,
+            );
+            s.b_is_constant = false;
+            if elu {
+                let g = std::slice::from_raw_parts_mut(dst.add(i0 * k_in), (i1 - i0) * k_in);
+                let a = std::slice::from_raw_parts(a_in.add(i0 * k_in), (i1 - i0) * k_in);
+                kernels::elu_backward_inplace(g, a);
+            }
+        }
     }
 }
 
