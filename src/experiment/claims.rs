@@ -216,13 +216,31 @@ pub fn claims(
     ppo_budget: &str,
     sac_budget: &str,
 ) -> Vec<Claim> {
-    let mut out = Vec::new();
+    vec![
+        ppo_clean_course(ppo, ppo_budget),
+        ppo_all_waypoints(ppo, ppo_budget),
+        ppo_deviation(ppo, ppo_budget),
+        sac_never_finishes(sac, sac_budget),
+        sac_few_waypoints(sac, sac_budget),
+    ]
+}
+
+/// The index of the 6th of 8 checkpoints (paper: 300 updates) among `n`, scaled.
+fn sixth_of_eight(n: usize) -> usize {
+    (n * 6).div_ceil(8).saturating_sub(1)
+}
+
+/// `v[k]`, NaN past the end.
+fn at(v: &[f64], k: usize) -> f64 {
+    v.get(k).copied().unwrap_or(f64::NAN)
+}
+
+/// Claim 1: PPO finishes without collisions from the 6th of 8 checkpoints on.
+fn ppo_clean_course(ppo: &LearnerData, budget: &str) -> Claim {
     let n = ppo.checkpoints.len();
     let fin = ppo.means("finish_rate");
     let col = ppo.means("avg_collisions");
-    // Claim 1: from the 6th of 8 checkpoints (paper: 300 updates) on.
-    let pos = (n * 6).div_ceil(8).saturating_sub(1);
-    let at = |v: &[f64], k: usize| v.get(k).copied().unwrap_or(f64::NAN);
+    let pos = sixth_of_eight(n);
     let clean: Vec<bool> = (0..n)
         .map(|k| at(&fin, k) >= 1.0 && at(&col, k) <= 0.0)
         .collect();
@@ -252,8 +270,8 @@ pub fn claims(
         ],
         point,
     );
-    out.push(Claim {
-        budget: ppo_budget.to_string(),
+    Claim {
+        budget: budget.to_string(),
         claim: "PPO completes the course with no collisions by checkpoint 300 (6th of 8) and from then on".into(),
         verdict,
         rule: format!(
@@ -264,9 +282,13 @@ pub fn claims(
             c = pct(C1_COLLISION_MAX)
         ),
         evidence,
-    });
+    }
+}
 
-    // Claim 2: passing every waypoint is finishing.
+/// Claim 2: PPO passes every waypoint at the last two checkpoints (passing every waypoint is
+/// finishing).
+fn ppo_all_waypoints(ppo: &LearnerData, budget: &str) -> Claim {
+    let n = ppo.checkpoints.len();
     let wp = ppo.means("avg_waypoints_passed");
     let last2 = n.saturating_sub(2)..n;
     let (verdict, evidence) = judge_parts(
@@ -285,8 +307,8 @@ pub fn claims(
                 .join(", ")
         ),
     );
-    out.push(Claim {
-        budget: ppo_budget.to_string(),
+    Claim {
+        budget: budget.to_string(),
         claim: "PPO passes all 7/7 waypoints at the final checkpoints".into(),
         verdict,
         rule: format!(
@@ -295,17 +317,22 @@ pub fn claims(
             f = pct(C2_FINISH_MIN)
         ),
         evidence,
-    });
+    }
+}
 
-    // Claim 3: the deviation of a policy that flies the course: only checkpoints where PPO
-    // finishes at least 90% of the evaluation ducts count.
+/// Claim 3: the deviation of a policy that flies the course: only checkpoints from the 6th
+/// on where PPO finishes at least 90% of the evaluation ducts count.
+fn ppo_deviation(ppo: &LearnerData, budget: &str) -> Claim {
+    let n = ppo.checkpoints.len();
+    let fin = ppo.means("finish_rate");
+    let pos = sixth_of_eight(n);
     let dev = ppo.means("avg_deviation_m");
     let late_min = (pos.min(n.saturating_sub(1))..n)
         .filter(|&k| at(&fin, k) >= C3_FINISH_MIN)
         .map(|k| at(&dev, k))
         .fold(f64::INFINITY, f64::min);
-    out.push(Claim {
-        budget: ppo_budget.to_string(),
+    Claim {
+        budget: budget.to_string(),
         claim: format!(
             "PPO's average deviation falls to about 0.06 m on completed courses (paper 0.063–0.064 m; we accept {:.3}–{:.3} m)",
             C3_DEVIATION_M - C3_DEVIATION_TOL_M,
@@ -329,9 +356,11 @@ pub fn claims(
         } else {
             "no checkpoint from the 6th on where PPO finishes ≥ 90% of the ducts".to_string()
         },
-    });
+    }
+}
 
-    // Claim 4: over every SAC checkpoint.
+/// Claim 4: SAC never finishes and collides every episode, over every SAC checkpoint.
+fn sac_never_finishes(sac: &LearnerData, budget: &str) -> Claim {
     let ns = sac.checkpoints.len();
     let sfin = sac.means("finish_rate");
     let scol = sac.means("avg_collisions");
@@ -360,8 +389,8 @@ pub fn claims(
         ],
         point,
     );
-    out.push(Claim {
-        budget: sac_budget.to_string(),
+    Claim {
+        budget: budget.to_string(),
         claim: "SAC (paper settings) never finishes and collides every episode".into(),
         verdict,
         rule: format!(
@@ -372,12 +401,15 @@ pub fn claims(
             c = pct(C4_COLLISION_MIN)
         ),
         evidence,
-    });
+    }
+}
 
+/// Claim 5: SAC passes at most 3 of 7 waypoints at any checkpoint.
+fn sac_few_waypoints(sac: &LearnerData, budget: &str) -> Claim {
     let swp = sac.means("avg_waypoints_passed");
     let max_wp = swp.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    out.push(Claim {
-        budget: sac_budget.to_string(),
+    Claim {
+        budget: budget.to_string(),
         claim: "SAC passes at most 3 of 7 waypoints".into(),
         verdict: if !max_wp.is_finite() {
             Verdict::Inconclusive
@@ -391,8 +423,7 @@ pub fn claims(
              passed over the checkpoints ≤ {C5_WAYPOINTS_MAX}, else not supported."
         ),
         evidence: format!("max mean waypoints passed: {max_wp:.2}"),
-    });
-    out
+    }
 }
 
 /// The report's claims section: heading, [`RULE_PARAGRAPH`] and the table (claim, verdict in

@@ -276,6 +276,46 @@ fn tables(
     let sac = learner_data(out, sac_spec, &prof.seeds)?;
     let abl = learner_data(out, abl_spec, &prof.seeds)?;
     let total = ppo_spec.duct.segments;
+    paper_tables(
+        prof,
+        &paper,
+        [(ppo_spec, &ppo), (sac_spec, &sac), (abl_spec, &abl)],
+        total,
+        b,
+    );
+    scripted_table(out, prof, scr_spec, total, b)?;
+    final_checkpoint_stats([("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)], b);
+    reward_audit_section(ppo_spec, &ppo, b);
+    b.extend(crate::experiment::claims::section(
+        &ppo,
+        &sac,
+        &budget(ppo_spec),
+        &budget(sac_spec),
+    ));
+
+    // Figures.
+    let fig = out.join("figures");
+    learning_curves(
+        &fig,
+        [("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)],
+        b,
+        written,
+    )?;
+    let learners = [(ppo_spec, &ppo, "PPO"), (sac_spec, &sac, "SAC")];
+    best_trajectories(out, prof, &fig, learners, b, written)?;
+    robustness_section(out, prof, learners, b)
+}
+
+/// The introduction of the tables, Tables II (PPO) and III (SAC) beside the paper's and the
+/// SAC ablation's table; `learners`: PPO, SAC and the ablation, `total` waypoints per duct.
+fn paper_tables(
+    prof: &Profile,
+    paper: &PaperTables,
+    learners: [(&Spec, &LearnerData); 3],
+    total: u32,
+    b: &mut Vec<Block>,
+) {
+    let [(ppo_spec, ppo), (sac_spec, sac), (abl_spec, abl)] = learners;
     let one = prof.seeds.len() == 1;
     // "1 seed" once per table, instead of a "± 0" in every cell.
     let seeds = if one { ", 1 seed" } else { "" };
@@ -295,7 +335,7 @@ fn tables(
         2,
         format!("Table II — PPO (`{}`{seeds})", ppo_spec.name),
     ));
-    b.push(learner_table(&ppo, Some(&paper.ppo), total, "updates"));
+    b.push(learner_table(ppo, Some(&paper.ppo), total, "updates"));
     b.push(Block::Heading(
         2,
         format!(
@@ -303,7 +343,7 @@ fn tables(
             sac_spec.name
         ),
     ));
-    b.push(learner_table(&sac, Some(&paper.sac), total, "timesteps"));
+    b.push(learner_table(sac, Some(&paper.sac), total, "timesteps"));
     b.push(Block::Heading(
         2,
         format!(
@@ -314,8 +354,17 @@ fn tables(
     b.push(Block::Para(
         "The paper's §III-D leaves this run out; its 3e-2 is probably a typo for 3e-4.".into(),
     ));
-    b.push(learner_table(&abl, None, total, "timesteps"));
+    b.push(learner_table(abl, None, total, "timesteps"));
+}
 
+/// The scripted pilot's reference table: the evaluations of every seed as one "checkpoint".
+fn scripted_table(
+    out: &Path,
+    prof: &Profile,
+    scr_spec: &Spec,
+    total: u32,
+    b: &mut Vec<Block>,
+) -> Result<()> {
     b.push(Block::Heading(
         2,
         format!("Reference: scripted pilot (`{}`)", scr_spec.name),
@@ -323,7 +372,7 @@ fn tables(
     let mut h = vec!["Metric".to_string()];
     // The evaluations of every seed as one "checkpoint".
     let scr = read_seeds(out, scr_spec, &prof.seeds, "eval.csv")?;
-    h.push(if one {
+    h.push(if prof.seeds.len() == 1 {
         "Scripted pilot (1 seed)".into()
     } else {
         "Scripted pilot (mean ± std over seeds)".into()
@@ -333,13 +382,18 @@ fn tables(
         .map(|(m, l)| vec![l.to_string(), cell(&scr, m, 0, total)])
         .collect();
     b.push(Block::Table(h, rows));
+    Ok(())
+}
 
+/// The final checkpoint's statistics over seeds (mean, std, IQM and its bootstrap 95% CI) of
+/// each labelled learner.
+fn final_checkpoint_stats(learners: [(&str, &LearnerData); 3], b: &mut Vec<Block>) {
     b.push(Block::Heading(
         2,
         "Final checkpoint over seeds: mean, std, IQM and its bootstrap 95% CI".into(),
     ));
     let mut rows = Vec::new();
-    for (label, d) in [("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)] {
+    for (label, d) in learners {
         for (m, ml) in [
             TABLE_METRICS[0],
             TABLE_METRICS[1],
@@ -371,13 +425,16 @@ fn tables(
             .collect(),
         rows,
     ));
+}
 
+/// The reward audit section ([`reward_audit`] of the PPO spec) with what our PPO did.
+fn reward_audit_section(ppo_spec: &Spec, ppo: &LearnerData, b: &mut Vec<Block>) {
     b.push(Block::Heading(
         2,
         "Reward audit: what the reward pays for hovering vs flying".into(),
     ));
     let (rows, mut para) = reward_audit(ppo_spec);
-    para.push_str(&ppo_vs_audit(&ppo, ppo_spec));
+    para.push_str(&ppo_vs_audit(ppo, ppo_spec));
     b.push(Block::Para(para));
     b.push(Block::Table(
         [
@@ -392,30 +449,30 @@ fn tables(
         .collect(),
         rows,
     ));
-    b.extend(crate::experiment::claims::section(
-        &ppo,
-        &sac,
-        &budget(ppo_spec),
-        &budget(sac_spec),
-    ));
+}
 
-    // Figures.
-    let fig = out.join("figures");
+/// The learning curves of the labelled learners, written as SVGs into `fig`, and their
+/// section.
+fn learning_curves(
+    fig: &Path,
+    learners: [(&str, &LearnerData); 3],
+    b: &mut Vec<Block>,
+    written: &mut Vec<PathBuf>,
+) -> Result<()> {
     let mut curves = Vec::new();
     for (m, label) in [
         ("avg_reward", "average return"),
         ("avg_waypoints_passed", "waypoints passed"),
         ("avg_collisions", "collisions / episode"),
     ] {
-        let series: Vec<crate::experiment::plot::Series> =
-            [("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)]
-                .iter()
-                .map(|(l, d)| crate::experiment::plot::Series {
-                    label: l.to_string(),
-                    x: d.env_steps.clone(),
-                    ys: d.metrics[m].clone(),
-                })
-                .collect();
+        let series: Vec<crate::experiment::plot::Series> = learners
+            .iter()
+            .map(|(l, d)| crate::experiment::plot::Series {
+                label: l.to_string(),
+                x: d.env_steps.clone(),
+                ys: d.metrics[m].clone(),
+            })
+            .collect();
         let svg = crate::experiment::plot::curves_svg(
             &format!("{label} vs env steps (mean, min–max band over seeds)"),
             "env steps",
@@ -434,11 +491,24 @@ fn tables(
             format!("Evaluation {label} at the checkpoints vs env steps"),
         ));
     }
+    Ok(())
+}
+
+/// The *Best trajectories* section: the best evaluation episode of each learner's best
+/// checkpoint, written as an SVG into `fig`.
+fn best_trajectories(
+    out: &Path,
+    prof: &Profile,
+    fig: &Path,
+    learners: [(&Spec, &LearnerData, &str); 2],
+    b: &mut Vec<Block>,
+    written: &mut Vec<PathBuf>,
+) -> Result<()> {
     b.push(Block::Heading(
         2,
         "Best trajectories (paper Figs. 4 and 5)".into(),
     ));
-    for (spec, d, label) in [(ppo_spec, &ppo, "PPO"), (sac_spec, &sac, "SAC")] {
+    for (spec, d, label) in learners {
         if let Some((seed, ck)) = best_run(d, &prof.seeds) {
             let file = format!("best-{}.svg", label.to_lowercase());
             match best_trajectory_svg(
@@ -460,12 +530,7 @@ fn tables(
             }
         }
     }
-    robustness_section(
-        out,
-        prof,
-        [(ppo_spec, &ppo, "PPO"), (sac_spec, &sac, "SAC")],
-        b,
-    )
+    Ok(())
 }
 
 /// The *Robustness* section: the best PPO and SAC checkpoint (highest evaluation return) flown

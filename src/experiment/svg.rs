@@ -142,21 +142,7 @@ pub fn duct_svg(duct: &Duct, opts: &SvgOptions, overlays: &[Overlay]) -> String 
     for o in overlays {
         pts.extend(o.points.iter().copied().filter(|p| p.is_finite()));
     }
-    let range = opts.value_range.unwrap_or_else(|| {
-        let mut lo = f64::INFINITY;
-        let mut hi = f64::NEG_INFINITY;
-        for o in overlays {
-            for &v in o.values.iter().filter(|v| v.is_finite()) {
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
-        }
-        if lo <= hi {
-            [lo, hi]
-        } else {
-            [0.0, 1.0]
-        }
-    });
+    let range = opts.value_range.unwrap_or_else(|| overlay_range(overlays));
     let views = [
         ("top view (x →, y ↑)", View::new(|p| (p.x, p.y), &pts, 0.0)),
         (
@@ -164,9 +150,46 @@ pub fn duct_svg(duct: &Duct, opts: &SvgOptions, overlays: &[Overlay]) -> String 
             View::new(|p| (p.x, p.z), &pts, PANEL_W),
         ),
     ];
+    let mut s = String::new();
+    write_preamble(&mut s, &opts.title);
+    for (name, v) in &views {
+        let _ = writeln!(s, "<g>");
+        write_panel_frame(&mut s, name, v);
+        write_walls(&mut s, v, &prisms);
+        write_centerline(&mut s, v, duct);
+        write_overlays(&mut s, v, overlays, range);
+        write_waypoints(&mut s, v, duct);
+        write_scale_bar(&mut s, v);
+        let _ = writeln!(s, "</g>");
+    }
+    if !overlays.is_empty() {
+        write_legend(&mut s, &opts.value_label, range);
+    }
+    s.push_str("</svg>\n");
+    s
+}
+
+/// The overlays' finite values' `[min, max]`, or `[0, 1]` where they have none.
+fn overlay_range(overlays: &[Overlay]) -> [f64; 2] {
+    let mut lo = f64::INFINITY;
+    let mut hi = f64::NEG_INFINITY;
+    for o in overlays {
+        for &v in o.values.iter().filter(|v| v.is_finite()) {
+            lo = lo.min(v);
+            hi = hi.max(v);
+        }
+    }
+    if lo <= hi {
+        [lo, hi]
+    } else {
+        [0.0, 1.0]
+    }
+}
+
+/// The `<svg>` opening tag, the white background and the title line.
+fn write_preamble(s: &mut String, title: &str) {
     let width = 2.0 * PANEL_W;
     let height = TOP + PANEL_H + 30.0;
-    let mut s = String::new();
     let _ = writeln!(
         s,
         r#"<svg xmlns="http://www.w3.org/2000/svg" width="{}" height="{}" viewBox="0 0 {} {}" font-family="sans-serif" font-size="12">"#,
@@ -184,161 +207,177 @@ pub fn duct_svg(duct: &Duct, opts: &SvgOptions, overlays: &[Overlay]) -> String 
     let _ = writeln!(
         s,
         r#"<text x="10" y="20" font-size="14">{}</text>"#,
-        xml_escape(&opts.title)
+        xml_escape(title)
     );
-    for (name, v) in &views {
-        let _ = writeln!(s, "<g>");
-        let _ = writeln!(
-            s,
-            r##"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="#cccccc"/>"##,
-            n(v.left + 4.0),
-            n(TOP),
-            n(PANEL_W - 8.0),
-            n(PANEL_H)
-        );
-        let _ = writeln!(
-            s,
-            r#"<text x="{}" y="{}">{}</text>"#,
-            n(v.left + 10.0),
-            n(TOP + 16.0),
-            xml_escape(name)
-        );
-        // Walls: the four lateral edges of each prism, its mitre outlines, the open ends.
-        let _ = writeln!(
-            s,
-            r##"<g stroke="#333333" stroke-width="1.2" fill="none">"##
-        );
-        for (i, pr) in prisms.iter().enumerate() {
-            for k in 0..4 {
-                let (a, b) = (v.pt(pr[k]), v.pt(pr[k + 4]));
-                let _ = writeln!(
-                    s,
-                    r#"<line x1="{}" y1="{}" x2="{}" y2="{}"/>"#,
-                    n(a.0),
-                    n(a.1),
-                    n(b.0),
-                    n(b.1)
-                );
-            }
-            let mut ring = |base: usize, dash: bool| {
-                let d: Vec<String> = (0..4)
-                    .map(|k| v.pt(pr[base + k]))
-                    .map(|(x, y)| format!("{},{}", n(x), n(y)))
-                    .collect();
-                let style = if dash {
-                    r##" stroke-dasharray="2,2" stroke="#999999""##
-                } else {
-                    ""
-                };
-                let _ = writeln!(s, r#"<polygon points="{}"{style}/>"#, d.join(" "));
+}
+
+/// A panel's frame and its name.
+fn write_panel_frame(s: &mut String, name: &str, v: &View) {
+    let _ = writeln!(
+        s,
+        r##"<rect x="{}" y="{}" width="{}" height="{}" fill="none" stroke="#cccccc"/>"##,
+        n(v.left + 4.0),
+        n(TOP),
+        n(PANEL_W - 8.0),
+        n(PANEL_H)
+    );
+    let _ = writeln!(
+        s,
+        r#"<text x="{}" y="{}">{}</text>"#,
+        n(v.left + 10.0),
+        n(TOP + 16.0),
+        xml_escape(name)
+    );
+}
+
+/// Walls: the four lateral edges of each prism, its mitre outlines, the open ends.
+fn write_walls(s: &mut String, v: &View, prisms: &[[Vec3; 8]]) {
+    let nseg = prisms.len();
+    let _ = writeln!(
+        s,
+        r##"<g stroke="#333333" stroke-width="1.2" fill="none">"##
+    );
+    for (i, pr) in prisms.iter().enumerate() {
+        for k in 0..4 {
+            let (a, b) = (v.pt(pr[k]), v.pt(pr[k + 4]));
+            let _ = writeln!(
+                s,
+                r#"<line x1="{}" y1="{}" x2="{}" y2="{}"/>"#,
+                n(a.0),
+                n(a.1),
+                n(b.0),
+                n(b.1)
+            );
+        }
+        let mut ring = |base: usize, dash: bool| {
+            let d: Vec<String> = (0..4)
+                .map(|k| v.pt(pr[base + k]))
+                .map(|(x, y)| format!("{},{}", n(x), n(y)))
+                .collect();
+            let style = if dash {
+                r##" stroke-dasharray="2,2" stroke="#999999""##
+            } else {
+                ""
             };
-            ring(0, i != 0);
-            if i + 1 == nseg {
-                ring(4, false);
-            }
+            let _ = writeln!(s, r#"<polygon points="{}"{style}/>"#, d.join(" "));
+        };
+        ring(0, i != 0);
+        if i + 1 == nseg {
+            ring(4, false);
         }
-        let _ = writeln!(s, "</g>");
-        // Centerline.
-        let c: Vec<String> = std::iter::once(duct.segments()[0].start)
-            .chain(duct.waypoints().iter().copied())
-            .map(|p| v.pt(p))
-            .map(|(x, y)| format!("{},{}", n(x), n(y)))
-            .collect();
-        let _ = writeln!(
-            s,
-            r##"<polyline points="{}" fill="none" stroke="#1f5fbf" stroke-width="1" stroke-dasharray="6,3"/>"##,
-            c.join(" ")
-        );
-        // Overlays, one line per step coloured by the mean of its two values.
-        for o in overlays {
-            let _ = writeln!(s, r#"<g stroke-width="2" stroke-linecap="round">"#);
-            let m = o.points.len().min(o.values.len());
-            for k in 1..m {
-                let (p0, p1) = (o.points[k - 1], o.points[k]);
-                if !(p0.is_finite() && p1.is_finite()) {
-                    continue;
-                }
-                let val = 0.5 * (o.values[k - 1] + o.values[k]);
-                let t = if range[1] > range[0] {
-                    (val - range[0]) / (range[1] - range[0])
-                } else {
-                    0.5
-                };
-                let (a, b) = (v.pt(p0), v.pt(p1));
-                let _ = writeln!(
-                    s,
-                    r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="{}"/>"#,
-                    n(a.0),
-                    n(a.1),
-                    n(b.0),
-                    n(b.1),
-                    ramp(t)
-                );
-            }
-            let _ = writeln!(s, "</g>");
-        }
-        // Start and numbered waypoints.
-        let st = v.pt(duct.segments()[0].start);
-        let _ = writeln!(
-            s,
-            r##"<circle cx="{}" cy="{}" r="4" fill="#2a9d2a"/>"##,
-            n(st.0),
-            n(st.1)
-        );
-        for (k, &w) in duct.waypoints().iter().enumerate() {
-            let p = v.pt(w);
-            let _ = writeln!(
-                s,
-                r##"<circle cx="{}" cy="{}" r="3.5" fill="#d62728"/>"##,
-                n(p.0),
-                n(p.1)
-            );
-            let _ = writeln!(
-                s,
-                r##"<text x="{}" y="{}" fill="#d62728">{}</text>"##,
-                n(p.0 + 5.0),
-                n(p.1 - 5.0),
-                k + 1
-            );
-        }
-        // Scale bar: 1 m.
-        let (bx, by) = (v.left + 14.0, TOP + PANEL_H - 12.0);
-        let _ = writeln!(
-            s,
-            r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="black" stroke-width="2"/><text x="{}" y="{}">1 m</text>"#,
-            n(bx),
-            n(by),
-            n(bx + v.scale),
-            n(by),
-            n(bx),
-            n(by - 4.0)
-        );
-        let _ = writeln!(s, "</g>");
     }
-    if !overlays.is_empty() {
-        let y = TOP + PANEL_H + 18.0;
-        let _ = writeln!(s, "<g>");
-        for k in 0..20 {
-            let t = k as f64 / 19.0;
+    let _ = writeln!(s, "</g>");
+}
+
+/// The centerline, dashed, from the start through every waypoint.
+fn write_centerline(s: &mut String, v: &View, duct: &Duct) {
+    let c: Vec<String> = std::iter::once(duct.segments()[0].start)
+        .chain(duct.waypoints().iter().copied())
+        .map(|p| v.pt(p))
+        .map(|(x, y)| format!("{},{}", n(x), n(y)))
+        .collect();
+    let _ = writeln!(
+        s,
+        r##"<polyline points="{}" fill="none" stroke="#1f5fbf" stroke-width="1" stroke-dasharray="6,3"/>"##,
+        c.join(" ")
+    );
+}
+
+/// Overlays, one line per step coloured by the mean of its two values on `range`.
+fn write_overlays(s: &mut String, v: &View, overlays: &[Overlay], range: [f64; 2]) {
+    for o in overlays {
+        let _ = writeln!(s, r#"<g stroke-width="2" stroke-linecap="round">"#);
+        let m = o.points.len().min(o.values.len());
+        for k in 1..m {
+            let (p0, p1) = (o.points[k - 1], o.points[k]);
+            if !(p0.is_finite() && p1.is_finite()) {
+                continue;
+            }
+            let val = 0.5 * (o.values[k - 1] + o.values[k]);
+            let t = if range[1] > range[0] {
+                (val - range[0]) / (range[1] - range[0])
+            } else {
+                0.5
+            };
+            let (a, b) = (v.pt(p0), v.pt(p1));
             let _ = writeln!(
                 s,
-                r#"<rect x="{}" y="{}" width="10" height="10" fill="{}"/>"#,
-                n(200.0 + 10.0 * k as f64),
-                n(y - 9.0),
+                r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="{}"/>"#,
+                n(a.0),
+                n(a.1),
+                n(b.0),
+                n(b.1),
                 ramp(t)
             );
         }
-        let _ = writeln!(
-            s,
-            r#"<text x="10" y="{}">{}: {}</text><text x="410" y="{}">{}</text>"#,
-            n(y),
-            xml_escape(&opts.value_label),
-            crate::base::io::fixed(range[0], 3),
-            n(y),
-            crate::base::io::fixed(range[1], 3)
-        );
         let _ = writeln!(s, "</g>");
     }
-    s.push_str("</svg>\n");
-    s
+}
+
+/// The start and the numbered waypoints.
+fn write_waypoints(s: &mut String, v: &View, duct: &Duct) {
+    let st = v.pt(duct.segments()[0].start);
+    let _ = writeln!(
+        s,
+        r##"<circle cx="{}" cy="{}" r="4" fill="#2a9d2a"/>"##,
+        n(st.0),
+        n(st.1)
+    );
+    for (k, &w) in duct.waypoints().iter().enumerate() {
+        let p = v.pt(w);
+        let _ = writeln!(
+            s,
+            r##"<circle cx="{}" cy="{}" r="3.5" fill="#d62728"/>"##,
+            n(p.0),
+            n(p.1)
+        );
+        let _ = writeln!(
+            s,
+            r##"<text x="{}" y="{}" fill="#d62728">{}</text>"##,
+            n(p.0 + 5.0),
+            n(p.1 - 5.0),
+            k + 1
+        );
+    }
+}
+
+/// Scale bar: 1 m.
+fn write_scale_bar(s: &mut String, v: &View) {
+    let (bx, by) = (v.left + 14.0, TOP + PANEL_H - 12.0);
+    let _ = writeln!(
+        s,
+        r#"<line x1="{}" y1="{}" x2="{}" y2="{}" stroke="black" stroke-width="2"/><text x="{}" y="{}">1 m</text>"#,
+        n(bx),
+        n(by),
+        n(bx + v.scale),
+        n(by),
+        n(bx),
+        n(by - 4.0)
+    );
+}
+
+/// The colour legend below the panels: the ramp, `label` and the ends of `range`.
+fn write_legend(s: &mut String, label: &str, range: [f64; 2]) {
+    let y = TOP + PANEL_H + 18.0;
+    let _ = writeln!(s, "<g>");
+    for k in 0..20 {
+        let t = k as f64 / 19.0;
+        let _ = writeln!(
+            s,
+            r#"<rect x="{}" y="{}" width="10" height="10" fill="{}"/>"#,
+            n(200.0 + 10.0 * k as f64),
+            n(y - 9.0),
+            ramp(t)
+        );
+    }
+    let _ = writeln!(
+        s,
+        r#"<text x="10" y="{}">{}: {}</text><text x="410" y="{}">{}</text>"#,
+        n(y),
+        xml_escape(label),
+        crate::base::io::fixed(range[0], 3),
+        n(y),
+        crate::base::io::fixed(range[1], 3)
+    );
+    let _ = writeln!(s, "</g>");
 }
