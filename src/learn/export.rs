@@ -75,16 +75,35 @@ fn array(out: &mut String, name: &str, values: &[f32]) {
 /// The C files for `policy`. Fails on a non-finite parameter or scaler statistic (a C
 /// literal could not hold it, and such a policy acts as NaN).
 pub fn to_c(policy: &MeanPolicy, prov: &Provenance) -> Result<CExport> {
-    let sizes = policy.actor.sizes().to_vec();
-    let (obs, act) = (sizes[0], *sizes.last().unwrap());
+    let scaler = policy.scaler.as_ref().map(|s| s.f32_stats());
+    check_finite(policy, scaler.as_ref(), prov)?;
+    let comment = header_comment(policy, prov);
+    let header = header_file(&comment, policy.actor.sizes());
+    let mut c = comment;
+    let _ = write!(
+        c,
+        "#include \"{C_NAME}.h\"\n\n#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n"
+    );
+    write_constants(&mut c, policy, scaler.as_ref());
+    c.push_str(&kernels_source());
+    write_eval(&mut c, policy, scaler.is_some());
+    Ok(CExport { header, source: c })
+}
+
+/// `Err` where a parameter of `policy` or a statistic of its `scaler` (f32 mean and sd) is
+/// not finite.
+fn check_finite(
+    policy: &MeanPolicy,
+    scaler: Option<&(Vec<f32>, Vec<f32>)>,
+    prov: &Provenance,
+) -> Result<()> {
     if let Some(i) = policy.params.iter().position(|p| !p.is_finite()) {
         return Err(Error::Usage(format!(
             "{}: parameter {i} is {}: cannot export a non-finite policy",
             prov.policy_path, policy.params[i]
         )));
     }
-    let scaler = policy.scaler.as_ref().map(|s| s.f32_stats());
-    if let Some((m, sd)) = &scaler {
+    if let Some((m, sd)) = scaler {
         if m.iter().chain(sd.iter()).any(|v| !v.is_finite()) {
             return Err(Error::Usage(format!(
                 "{}: the observation scaler has non-finite statistics",
@@ -92,6 +111,12 @@ pub fn to_c(policy: &MeanPolicy, prov: &Provenance) -> Result<CExport> {
             )));
         }
     }
+    Ok(())
+}
+
+/// The comment that opens both files: provenance, network, observation and action layout.
+fn header_comment(policy: &MeanPolicy, prov: &Provenance) -> String {
+    let sizes = policy.actor.sizes();
     let flops: usize = sizes.windows(2).map(|w| 2 * w[0] * w[1]).sum();
     let layers = sizes
         .iter()
@@ -125,9 +150,15 @@ pub fn to_c(policy: &MeanPolicy, prov: &Provenance) -> Result<CExport> {
     );
     comment.push_str(OBS_DOC);
     comment.push_str(" */\n");
+    comment
+}
 
+/// `ductbench_policy.h`: `comment`, then the dimensions and the prototype of the network of
+/// layer `sizes`.
+fn header_file(comment: &str, sizes: &[usize]) -> String {
+    let (obs, act) = (sizes[0], *sizes.last().unwrap());
     let up = C_NAME.to_uppercase();
-    let mut h = comment.clone();
+    let mut h = comment.to_string();
     let _ = write!(
         h,
         "#ifndef {up}_H\n#define {up}_H\n\n\
@@ -139,60 +170,67 @@ pub fn to_c(policy: &MeanPolicy, prov: &Provenance) -> Result<CExport> {
          #ifdef __cplusplus\n}}\n#endif\n\n#endif\n",
         4 * 2 * sizes.iter().max().unwrap()
     );
+    h
+}
 
-    let mut c = comment;
-    let _ = write!(
-        c,
-        "#include \"{C_NAME}.h\"\n\n#include <math.h>\n#include <stdint.h>\n#include <string.h>\n\n"
-    );
-    if let Some((m, sd)) = &scaler {
+/// The constant arrays: the scaler's statistics (f32 mean and sd, where it has a scaler),
+/// then each layer's weights and bias.
+fn write_constants(c: &mut String, policy: &MeanPolicy, scaler: Option<&(Vec<f32>, Vec<f32>)>) {
+    if let Some((m, sd)) = scaler {
         c.push_str(
             "/* Observation scaler: f32 mean and sqrt(var) (skrl RunningStandardScaler). */\n",
         );
-        array(&mut c, "SCALER_MEAN", m);
-        array(&mut c, "SCALER_SD", sd);
+        array(c, "SCALER_MEAN", m);
+        array(c, "SCALER_SD", sd);
         c.push('\n');
     }
     let mut at = 0;
-    for (l, w) in sizes.windows(2).enumerate() {
+    for (l, w) in policy.actor.sizes().windows(2).enumerate() {
         let n_w = w[0] * w[1];
         let _ = writeln!(
             c,
             "/* Layer {l}: {} -> {}, weights [out][in] row-major. */",
             w[0], w[1]
         );
-        array(&mut c, &format!("W{l}"), &policy.params[at..at + n_w]);
+        array(c, &format!("W{l}"), &policy.params[at..at + n_w]);
         array(
-            &mut c,
+            c,
             &format!("B{l}"),
             &policy.params[at + n_w..at + n_w + w[1]],
         );
         c.push('\n');
         at += n_w + w[1];
     }
-    let _ = write!(
-        c,
-        "{}",
-        KERNELS
-            .replace("@KC@", &KC.to_string())
-            .replace("@LOG2E@", &c_float(LOG2E))
-            .replace("@ROUND_MAGIC@", &c_float(ROUND_MAGIC))
-            .replace("@LN2_HI@", &c_float(LN2_HI))
-            .replace("@LN2_LO@", &c_float(LN2_LO))
-            .replace("@C8@", &c_float(1.0 / 40320.0))
-            .replace("@C7@", &c_float(1.0 / 5040.0))
-            .replace("@C6@", &c_float(1.0 / 720.0))
-            .replace("@C5@", &c_float(1.0 / 120.0))
-            .replace("@C4@", &c_float(1.0 / 24.0))
-            .replace("@C3@", &c_float(1.0 / 6.0))
-    );
+}
+
+/// [`KERNELS`] with the kernels' constants filled in as C float literals.
+fn kernels_source() -> String {
+    KERNELS
+        .replace("@KC@", &KC.to_string())
+        .replace("@LOG2E@", &c_float(LOG2E))
+        .replace("@ROUND_MAGIC@", &c_float(ROUND_MAGIC))
+        .replace("@LN2_HI@", &c_float(LN2_HI))
+        .replace("@LN2_LO@", &c_float(LN2_LO))
+        .replace("@C8@", &c_float(1.0 / 40320.0))
+        .replace("@C7@", &c_float(1.0 / 5040.0))
+        .replace("@C6@", &c_float(1.0 / 720.0))
+        .replace("@C5@", &c_float(1.0 / 120.0))
+        .replace("@C4@", &c_float(1.0 / 24.0))
+        .replace("@C3@", &c_float(1.0 / 6.0))
+}
+
+/// `ductbench_policy_eval`: the scaler (where `scaled`), the layers, the squash and the
+/// env's clipping.
+fn write_eval(c: &mut String, policy: &MeanPolicy, scaled: bool) {
+    let sizes = policy.actor.sizes();
+    let (obs, act) = (sizes[0], *sizes.last().unwrap());
     let width = *sizes.iter().max().unwrap();
     let _ = writeln!(
         c,
         "void {C_NAME}_eval(const float obs[{obs}], float action[{act}])\n{{"
     );
     let _ = writeln!(c, "    float a[{width}], b[{width}];");
-    if scaler.is_some() {
+    if scaled {
         let _ = writeln!(
             c,
             "    for (int j = 0; j < {obs}; j++) {{\n        \
@@ -225,10 +263,6 @@ pub fn to_c(policy: &MeanPolicy, prov: &Provenance) -> Result<CExport> {
         c,
         "    for (int j = 0; j < {act}; j++) action[j] = clip_action({squash});\n}}"
     );
-    Ok(CExport {
-        header: h,
-        source: c,
-    })
 }
 
 const OBS_DOC: &str = " *
