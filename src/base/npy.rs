@@ -226,10 +226,11 @@ mod tests {
     fn round_trip_and_numpy_header() {
         let a = Array::f32(&[2, 3], vec![1.0, -2.5, 3.0, 0.0, f32::MIN_POSITIVE, 7.0]);
         let b = a.to_bytes();
-        assert_eq!(b.len(), 64 + 24); // one 64-byte header block, then 6 × 4 data bytes
+        assert_eq!(b.len(), 128 + 24); // the header padded to 128 bytes, then 6 × 4 data bytes
         assert!(std::str::from_utf8(&b[10..74])
             .unwrap()
             .starts_with("{'descr': '<f4', 'fortran_order': False, 'shape': (2, 3), }"));
+        assert_eq!(b[127], b'\n');
         assert_eq!(Array::from_bytes(&b, Path::new("x")).unwrap(), a);
         for a in [
             Array::f64(&[3], vec![1.0, 2.0, 3.0]),

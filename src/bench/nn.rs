@@ -42,6 +42,8 @@ pub struct Report {
     pub peak_gflops: f64,
     /// The single-thread FMA peak at the kernels' width, GFLOP/s ([`measure_peak`]).
     pub build_peak_gflops: f64,
+    /// The two-thread FMA peak at the kernels' width, GFLOP/s ([`measure_peak_threads`]).
+    pub build_peak2_gflops: f64,
     /// Lanes of the kernels' vectors in this build (8 = AVX2, 16 = AVX-512).
     pub peak_lanes: usize,
 }
@@ -154,6 +156,44 @@ pub fn measure_machine_peak(quick: bool) -> f64 {
     } else {
         measure_peak(quick)
     }
+}
+
+/// The FMA peak of `threads` threads running the peak loop at once (each its own chain, started
+/// together), GFLOP/s summed: the real multi-thread peak (two vCPUs that share a core's FMA
+/// units give about the one-thread figure, two whole cores twice it). Best of three.
+pub fn measure_peak_threads(quick: bool, threads: usize) -> f64 {
+    let threads = threads.max(1);
+    if threads == 1 {
+        return measure_peak(quick);
+    }
+    let (lanes, f): (u64, unsafe fn(u64) -> f32) = if PEAK_LANES == 16 {
+        (16, peak512)
+    } else {
+        (8, peak256)
+    };
+    let iters: u64 = if quick { 5_000_000 } else { 50_000_000 };
+    (0..3)
+        .map(|_| {
+            let start = std::sync::Barrier::new(threads);
+            let t = std::thread::scope(|s| {
+                let hs: Vec<_> = (0..threads)
+                    .map(|_| {
+                        s.spawn(|| {
+                            start.wait();
+                            let t = Instant::now();
+                            // SAFETY: the build's kernels need the same target features.
+                            std::hint::black_box(unsafe { f(iters) });
+                            t.elapsed().as_secs_f64()
+                        })
+                    })
+                    .collect();
+                hs.into_iter()
+                    .map(|h| h.join().expect("peak thread"))
+                    .fold(0.0, f64::max)
+            });
+            (threads as u64 * iters * 12 * lanes * 2) as f64 / t / 1e9
+        })
+        .fold(0.0, f64::max)
 }
 
 fn min(v: Vec<f64>) -> f64 {
@@ -316,6 +356,7 @@ fn par_rows(
 pub fn measure(quick: bool) -> Report {
     let peak = measure_machine_peak(quick);
     let build_peak = measure_peak(quick);
+    let build_peak2 = measure_peak_threads(quick, 2);
     let batches: &[usize] = if quick {
         &[512, 4096]
     } else {
@@ -371,6 +412,7 @@ pub fn measure(quick: bool) -> Report {
         cases,
         peak_gflops: peak,
         build_peak_gflops: build_peak,
+        build_peak2_gflops: build_peak2,
         peak_lanes: PEAK_LANES,
     }
 }
@@ -391,7 +433,7 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
     );
     println!(
         "{:<7} {:>6} {:>7} {:>9} {:>9} {:>7} {:>9} {:>9}",
-        "net", "batch", "threads", "ductbench", "faer", "ratio", "faer-mm", "%peak/thr"
+        "net", "batch", "threads", "ductbench", "faer", "ratio", "faer-mm", "%peak"
     );
     for c in &r.cases {
         println!(
@@ -403,7 +445,12 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
             c.reference_gflops,
             c.gflops / c.reference_gflops,
             c.reference_products_gflops,
-            100.0 * c.gflops / (r.peak_gflops * c.threads as f64)
+            100.0 * c.gflops
+                / if c.threads == 1 {
+                    r.build_peak_gflops
+                } else {
+                    r.build_peak2_gflops
+                }
         );
     }
     let width = if r.peak_lanes == 16 {
@@ -412,8 +459,8 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
         "AVX2, the x86-64-v3 build"
     };
     println!(
-        "single-thread FMA peak: machine {:.1} GFLOP/s (widest vectors); the kernels' width ({} lanes, {width}) {:.1} GFLOP/s",
-        r.peak_gflops, r.peak_lanes, r.build_peak_gflops
+        "FMA peak: machine {:.1} GFLOP/s on one thread (widest vectors); at the kernels' width ({} lanes, {width}) {:.1} on one thread, {:.1} on two (%peak: of the peak at the case's thread count)",
+        r.peak_gflops, r.peak_lanes, r.build_peak_gflops, r.build_peak2_gflops
     );
     Ok(())
 }

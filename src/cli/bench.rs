@@ -141,8 +141,9 @@ fn bench_ppo(
         crate::learn::ppo::PpoLearner::new(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM, 1);
     learner.set_threads(threads);
     let mut venv = VecEnv::new(&env, cfg.num_envs as usize, 1, threads);
-    eprintln!("measuring the FMA peak...");
-    let peak = crate::bench::nn::measure_machine_peak(true);
+    eprintln!("measuring the FMA peaks...");
+    let peak = crate::bench::nn::measure_peak(true);
+    let peak_t = crate::bench::nn::measure_peak_threads(true, threads);
     let flops = ppo_update_flops(cfg, crate::flight::OBS_DIM, crate::flight::ACT_DIM);
     println!(
         "PPO update: {} envs × {} steps, {} epochs × {} mini-batches, hidden {:?}, {threads} threads",
@@ -168,13 +169,15 @@ fn bench_ppo(
     }
     let best = totals.iter().copied().fold(f64::INFINITY, f64::min);
     println!("network work per update: {:.1} GFLOP", flops / 1e9);
+    let (floor1, floor_t) = (flops / (peak * 1e9), flops / (peak_t * 1e9));
     println!(
-        "measured single-thread FMA peak of this machine: {peak:.1} GFLOP/s → physical floor {:.1} s per update on one core (the second vCPU adds ≈1.2–1.3×)",
-        flops / (peak * 1e9)
+        "measured FMA peak at the kernels' width: {peak:.1} GFLOP/s on one thread, {peak_t:.1} on {threads} (floor {floor1:.1} s and {floor_t:.1} s per update)"
     );
     println!(
-        "best update: {best:.2} s = {:.2}× the one-thread floor",
-        best / (flops / (peak * 1e9))
+        "best update: {best:.2} s = {:.2}× the floor at the {threads}-thread peak ({:.2}× the one-thread floor); the team governor went solo {} times",
+        best / floor_t,
+        best / floor1,
+        crate::nn::par::governor::solo_periods()
     );
     Ok(())
 }

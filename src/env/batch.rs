@@ -359,7 +359,8 @@ impl<'a, E: Env> VecEnv<'a, E> {
             base += c;
         }
         let next = std::sync::atomic::AtomicUsize::new(0);
-        crate::nn::par::team(self.threads.min(chunks.len()), |_, _| loop {
+        let threads = crate::nn::par::governor::effective(self.threads.min(chunks.len()));
+        crate::nn::par::team(threads, |_, _| loop {
             let c = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
             let Some(m) = chunks.get(c) else { break };
             let mut guard = m.lock().expect("a chunk is taken by one thread only");

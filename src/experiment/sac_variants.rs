@@ -14,7 +14,10 @@ use std::path::Path;
 /// The variants in the rule's order of preference (fewest departures from the paper first),
 /// with the setting each changes.
 pub const VARIANTS: [(&str, &str); 4] = [
-    ("sacv-paper", "as the paper states it (lr 3e-2, linear mean, only the env clips)"),
+    (
+        "sacv-paper",
+        "as the paper states it (lr 3e-2, linear mean, only the env clips)",
+    ),
     ("sacv-lr3e-4", "learning_rate = 3e-4"),
     ("sacv-clip", "clip_actions = true"),
     ("sacv-tanh", "mean_tanh = true"),
@@ -70,8 +73,9 @@ pub fn judge(name: &str, d: &LearnerData, train: &Csv) -> Judged {
         window_mean(train, 90_000.0, 100_000.0),
         window_mean(train, 40_000.0, 50_000.0),
     ];
-    let eligible =
-        reward[0] > reward[1] && waypoints.iter().all(|&w| w <= 3.0) && finish.iter().all(|&f| f == 0.0);
+    let eligible = reward[0] > reward[1]
+        && waypoints.iter().all(|&w| w <= 3.0)
+        && finish.iter().all(|&f| f == 0.0);
     let distance = (waypoints[0] - PAPER_WAYPOINTS[0]).abs() / TOTAL
         + (waypoints[1] - PAPER_WAYPOINTS[1]).abs() / TOTAL;
     Judged {
@@ -103,7 +107,12 @@ pub fn blocks(root: &Path, out: &Path, prof: &Profile) -> Result<Vec<Block>> {
     let own = prof.of(Role::SacVariant);
     let (dir, specs, seeds, source) = if !own.is_empty() {
         let specs: Vec<Spec> = own.into_iter().cloned().collect();
-        (out.to_path_buf(), specs, prof.seeds.clone(), "this profile's runs")
+        (
+            out.to_path_buf(),
+            specs,
+            prof.seeds.clone(),
+            "this profile's runs",
+        )
     } else {
         let golden = root.join("golden");
         if !prof.has_tables() || !golden.join(VARIANTS[0].0).is_dir() {
@@ -111,13 +120,20 @@ pub fn blocks(root: &Path, out: &Path, prof: &Profile) -> Result<Vec<Block>> {
         }
         let mut specs = vec![];
         for (n, _) in VARIANTS {
-            specs.push(Spec::load(&root.join("bench-spec").join(format!("{n}.toml")))?);
+            specs.push(Spec::load(
+                &root.join("bench-spec").join(format!("{n}.toml")),
+            )?);
         }
         let seeds = seeds_in(&golden.join(VARIANTS[0].0));
         if seeds.is_empty() {
             return Ok(vec![]);
         }
-        (golden, specs, seeds, "the committed goldens of `reproduce --profile sac-variants`")
+        (
+            golden,
+            specs,
+            seeds,
+            "the committed goldens of `reproduce --profile sac-variants`",
+        )
     };
     let mut rows = vec![vec![
         "Table III (paper)".to_string(),
@@ -157,7 +173,11 @@ pub fn blocks(root: &Path, out: &Path, prof: &Profile) -> Result<Vec<Block>> {
             format!("{:.1} → {:.1}", j.reward[1], j.reward[0]),
             format!("{:.2}/7 → {:.2}/7", j.waypoints[0], j.waypoints[1]),
             finish.join(" → "),
-            if j.eligible { "yes".into() } else { "no".into() },
+            if j.eligible {
+                "yes".into()
+            } else {
+                "no".into()
+            },
             format!("{:.3}", j.distance),
         ]);
         judged.push(j);
@@ -197,7 +217,15 @@ fn seeds_in(dir: &Path) -> Vec<u64> {
     let mut v: Vec<u64> = std::fs::read_dir(dir)
         .into_iter()
         .flatten()
-        .filter_map(|e| e.ok()?.file_name().into_string().ok()?.strip_prefix("seed-")?.parse().ok())
+        .filter_map(|e| {
+            e.ok()?
+                .file_name()
+                .into_string()
+                .ok()?
+                .strip_prefix("seed-")?
+                .parse()
+                .ok()
+        })
         .collect();
     v.sort_unstable();
     v
@@ -220,34 +248,41 @@ mod tests {
 
     #[test]
     fn pick_takes_the_closest_eligible_and_the_earlier_on_ties() {
-        let v = [j("a", false, 0.0), j("b", true, 0.3), j("c", true, 0.2), j("d", true, 0.2)];
+        let v = [
+            j("a", false, 0.0),
+            j("b", true, 0.3),
+            j("c", true, 0.2),
+            j("d", true, 0.2),
+        ];
         assert_eq!(pick(&v).unwrap().name, "c");
         assert!(pick(&[j("a", false, 0.0)]).is_none());
     }
 
     #[test]
     fn judge_applies_the_three_conditions() {
-        let train = Csv::parse(
-            "timestep,mean_return\n45000,10\n50000,12\n95000,20\n100000,22\n",
-            Path::new("t"),
-        )
-        .unwrap();
+        let train =
+            Csv::parse("timestep,mean_return\n45000,10\n50000,12\n95000,20\n100000,22\n").unwrap();
         let mut d = LearnerData {
             checkpoints: vec![50_000.0, 100_000.0],
             env_steps: vec![0.0, 0.0],
             metrics: Default::default(),
             eval_episodes: vec![vec![100.0], vec![100.0]],
         };
-        d.metrics.insert("avg_waypoints_passed".into(), vec![vec![0.5], vec![1.5]]);
-        d.metrics.insert("finish_rate".into(), vec![vec![0.0], vec![0.0]]);
+        d.metrics
+            .insert("avg_waypoints_passed".into(), vec![vec![0.5], vec![1.5]]);
+        d.metrics
+            .insert("finish_rate".into(), vec![vec![0.0], vec![0.0]]);
         let r = judge("x", &d, &train);
         assert_eq!(r.reward, [21.0, 11.0]);
         assert!(r.eligible);
         assert!((r.distance - 1.0 / 7.0).abs() < 1e-12);
-        d.metrics.insert("finish_rate".into(), vec![vec![0.0], vec![0.01]]);
+        d.metrics
+            .insert("finish_rate".into(), vec![vec![0.0], vec![0.01]]);
         assert!(!judge("x", &d, &train).eligible);
-        d.metrics.insert("finish_rate".into(), vec![vec![0.0], vec![0.0]]);
-        d.metrics.insert("avg_waypoints_passed".into(), vec![vec![0.5], vec![3.5]]);
+        d.metrics
+            .insert("finish_rate".into(), vec![vec![0.0], vec![0.0]]);
+        d.metrics
+            .insert("avg_waypoints_passed".into(), vec![vec![0.5], vec![3.5]]);
         assert!(!judge("x", &d, &train).eligible);
     }
 }

@@ -2,7 +2,7 @@
 //! flat vector.
 
 use super::kernels::{self, gemm, gemm_elu, Init, Scratch, View, ViewMut, KC, MR, NR};
-use super::par::{split, team};
+use super::par::{governor, split, team};
 use crate::base::seed::Stream;
 use std::sync::Mutex;
 
@@ -222,7 +222,7 @@ impl Mlp {
             batch * self.input_dim(),
             "input must be [batch × in]"
         );
-        let threads = threads.max(1);
+        let threads = governor::effective(threads.max(1));
         ws.prepare(self, batch, threads);
         ws.acts[0].copy_from_slice(x);
         let ptrs: Vec<Ptr> = ws.acts.iter_mut().map(|a| Ptr(a.as_mut_ptr())).collect();
@@ -261,7 +261,7 @@ impl Mlp {
             batch * self.output_dim(),
             "output must be [batch × out]"
         );
-        let threads = threads.max(1);
+        let threads = governor::effective(threads.max(1));
         let chunk = DEFAULT_CHUNK_ROWS.min(batch.max(1));
         let hidden = self.max_hidden();
         let xp = Ptr(x.as_ptr() as *mut f32);
@@ -315,7 +315,7 @@ impl Mlp {
     ) {
         self.check_backward_args(ws, dout, grads, dinput.as_deref());
         let batch = ws.batch;
-        let threads = threads.max(1);
+        let threads = governor::effective(threads.max(1));
         ws.prepare_backward(self, threads);
         let want_dx = dinput.is_some();
         let dx = Ptr(dinput.map_or(std::ptr::null_mut(), |d| d.as_mut_ptr()));

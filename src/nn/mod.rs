@@ -22,7 +22,7 @@ pub mod adam;
 pub mod io;
 pub mod kernels;
 pub mod mlp;
-pub(crate) mod par;
+pub mod par;
 pub mod shape;
 
 pub use adam::{clip_grad_norm, polyak_update, Adam};

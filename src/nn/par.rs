@@ -1,10 +1,18 @@
 //! A tiny fork-join team (a persistent worker pool, scoped threads as the fallback) with a
-//! spinning barrier.
+//! spinning barrier, and the [`governor`] that shrinks teams to one thread while they lose
+//! time on a busy machine.
 //!
 //! Threads only ever split *independent* outputs (rows of a product, or output features of a
 //! weight gradient), so the team size never changes a number.
 
+use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::time::Instant;
+
+thread_local! {
+    /// Nanoseconds this thread has waited at team barriers (read by [`team`] for its caller).
+    static BARRIER_WAIT_NS: Cell<u64> = const { Cell::new(0) };
+}
 
 /// A reusable barrier for a fixed number of threads: spins briefly, then yields. Poisoned when
 /// a team thread panics, so the others panic out of `wait` instead of waiting forever.
@@ -38,6 +46,7 @@ impl SpinBarrier {
             self.count.store(0, Ordering::Relaxed);
             self.generation.fetch_add(1, Ordering::Release);
         } else {
+            let t0 = Instant::now();
             let mut spins = 0u32;
             while self.generation.load(Ordering::Acquire) == gen {
                 if self.poisoned.load(Ordering::Acquire) {
@@ -50,6 +59,8 @@ impl SpinBarrier {
                     std::thread::yield_now();
                 }
             }
+            let waited = t0.elapsed().as_nanos() as u64;
+            BARRIER_WAIT_NS.with(|w| w.set(w.get().wrapping_add(waited)));
         }
     }
 }
@@ -82,7 +93,13 @@ where
         let _guard = PoisonOnPanic(&barrier);
         f(tid, &barrier)
     };
-    if pool::run(threads, &job) {
+    let start = Instant::now();
+    let waited0 = BARRIER_WAIT_NS.with(Cell::get);
+    let mut own_ns = 0u64;
+    if pool::run(threads, &job, &mut own_ns) {
+        let pass_ns = start.elapsed().as_nanos() as u64;
+        let waited = BARRIER_WAIT_NS.with(Cell::get).wrapping_sub(waited0);
+        governor::record(threads, pass_ns, own_ns.saturating_sub(waited));
         return;
     }
     // Every thread is joined here, so the first panic's own payload (not scope's generic one)
@@ -159,7 +176,11 @@ mod pool {
 
     /// Runs `job(1..threads)` on pool workers and `job(0)` here; false (nothing run) if the
     /// pool is in use by another thread.
-    pub(super) fn run<'a>(threads: usize, job: &'a (dyn Fn(usize) + Sync + 'a)) -> bool {
+    pub(super) fn run<'a>(
+        threads: usize,
+        job: &'a (dyn Fn(usize) + Sync + 'a),
+        own_ns: &mut u64,
+    ) -> bool {
         let sh = shared();
         let Ok(_guard) = sh.busy.try_lock() else {
             return false;
@@ -196,7 +217,9 @@ mod pool {
             sh.wake.notify_all();
         }
         // The workers use `job` until `remaining` is 0: wait for that even if ours panics.
+        let t0 = Instant::now();
         let mine = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(0)));
+        *own_ns = t0.elapsed().as_nanos() as u64;
         let mut spins = 0u32;
         while sh.remaining.load(Ordering::Acquire) > 0 {
             if spins < 2000 {
@@ -249,6 +272,105 @@ mod pool {
                 }
                 sh.remaining.fetch_sub(1, Ordering::AcqRel);
             }
+        }
+    }
+}
+
+/// Shrinks teams to one thread while they lose time, and tries them again later.
+///
+/// After every pooled pass [`team`] reports the pass's wall-clock time and the time its caller
+/// (thread 0) spent computing, barrier waits excluded. With `t` threads sharing the work
+/// evenly, one thread alone would take up to `t` times the caller's share, less where the
+/// threads slow each other (shared caches and memory: on this project's 2-core machine two
+/// threads run a PPO update 1.46× as fast as one, not 2×); the team is judged against
+/// `(t + 1) / 2` times that share (1.5× for two threads). When, over a window of passes, the
+/// team took longer, a thread of it has been kept off its core (another process took it) and
+/// every barrier waits for that thread. Then
+/// [`effective`] answers 1 for a while, so passes run on the caller alone, at the speed of one
+/// core; the next window probes the team again. Each failed probe doubles the solo period
+/// (from [`SOLO_MIN_MS`] to [`SOLO_MAX_MS`]), so probing costs a few percent at most; one
+/// good window resets it. On an idle machine the team is never slower than its estimate and
+/// nothing changes. The team size never changes a number, so neither does this.
+pub mod governor {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    use std::sync::OnceLock;
+    use std::time::Instant;
+
+    /// A window closes after this many passes and [`WINDOW_NS`] of pass time, so microsecond
+    /// passes are judged together ...
+    const WINDOW_PASSES: u64 = 8;
+    /// ... (ns) ...
+    const WINDOW_NS: u64 = 2_000_000;
+    /// ... or at once after this much pass time (ns): a probe of a slow team costs one long
+    /// pass, not eight.
+    const WINDOW_LONG_NS: u64 = 20_000_000;
+    /// The first solo period (ms).
+    pub const SOLO_MIN_MS: u64 = 100;
+    /// The longest solo period (ms).
+    pub const SOLO_MAX_MS: u64 = 3200;
+
+    static PASSES: AtomicU64 = AtomicU64::new(0);
+    static PASS_NS: AtomicU64 = AtomicU64::new(0);
+    static SOLO_EST_NS: AtomicU64 = AtomicU64::new(0);
+    /// Solo until this time (ns since [`epoch`]); 0 = never was.
+    static SOLO_UNTIL: AtomicU64 = AtomicU64::new(0);
+    static SOLO_MS: AtomicU64 = AtomicU64::new(SOLO_MIN_MS);
+    /// Solo periods entered (for tests and benchmarks).
+    static SOLO_PERIODS: AtomicU64 = AtomicU64::new(0);
+    /// Off (always the requested size) when `DUCTBENCH_TEAM_GOVERNOR=off`.
+    static OFF: OnceLock<bool> = OnceLock::new();
+
+    fn now_ns() -> u64 {
+        static EPOCH: OnceLock<Instant> = OnceLock::new();
+        EPOCH.get_or_init(Instant::now).elapsed().as_nanos() as u64 + 1
+    }
+
+    fn off() -> bool {
+        *OFF.get_or_init(|| std::env::var("DUCTBENCH_TEAM_GOVERNOR").is_ok_and(|v| v == "off"))
+    }
+
+    /// The team size to use now for a pass that asks for `requested` threads: 1 during a solo
+    /// period, else `requested`.
+    pub fn effective(requested: usize) -> usize {
+        if requested <= 1 || off() {
+            return requested.max(1);
+        }
+        if now_ns() < SOLO_UNTIL.load(Ordering::Relaxed) {
+            1
+        } else {
+            requested
+        }
+    }
+
+    /// Solo periods entered since the process started.
+    pub fn solo_periods() -> u64 {
+        SOLO_PERIODS.load(Ordering::Relaxed)
+    }
+
+    /// One pooled pass of `threads` threads took `pass_ns`, its caller computed `busy_ns`.
+    pub(crate) fn record(threads: usize, pass_ns: u64, busy_ns: u64) {
+        if off() {
+            return;
+        }
+        let est = busy_ns.saturating_mul(threads as u64 + 1) / 2;
+        let n = PASSES.fetch_add(1, Ordering::Relaxed) + 1;
+        let t = PASS_NS.fetch_add(pass_ns, Ordering::Relaxed) + pass_ns;
+        let e = SOLO_EST_NS.fetch_add(est, Ordering::Relaxed) + est;
+        if (n < WINDOW_PASSES || t < WINDOW_NS) && t < WINDOW_LONG_NS {
+            return;
+        }
+        // Close the window (a concurrent pass may land in either window: the decision is a
+        // speed heuristic, never a number of the results).
+        PASSES.store(0, Ordering::Relaxed);
+        PASS_NS.store(0, Ordering::Relaxed);
+        SOLO_EST_NS.store(0, Ordering::Relaxed);
+        if t > e {
+            let ms = SOLO_MS.load(Ordering::Relaxed);
+            SOLO_UNTIL.store(now_ns() + ms * 1_000_000, Ordering::Relaxed);
+            SOLO_MS.store((ms * 2).min(SOLO_MAX_MS), Ordering::Relaxed);
+            SOLO_PERIODS.fetch_add(1, Ordering::Relaxed);
+        } else {
+            SOLO_MS.store(SOLO_MIN_MS, Ordering::Relaxed);
         }
     }
 }
@@ -330,6 +452,23 @@ mod tests {
             n.fetch_add(1, Ordering::SeqCst);
         });
         assert_eq!(n.load(Ordering::SeqCst), 2);
+    }
+
+    /// A team slower than its one-thread estimate over a window starts a solo period:
+    /// `effective` answers 1 until it ends.
+    #[test]
+    fn a_slow_team_goes_solo_for_a_while() {
+        if std::env::var("DUCTBENCH_TEAM_GOVERNOR").is_ok_and(|v| v == "off") {
+            return;
+        }
+        let before = governor::solo_periods();
+        for _ in 0..16 {
+            // 10 ms passes whose caller computed 1 ms: one thread alone would take 2 ms at most.
+            governor::record(2, 10_000_000, 1_000_000);
+        }
+        assert!(governor::solo_periods() > before);
+        assert_eq!(governor::effective(2), 1);
+        assert_eq!(governor::effective(1), 1);
     }
 
     /// A thread that panics before a barrier the others wait at fails the team (the caller
