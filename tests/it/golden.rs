@@ -314,7 +314,8 @@ fn reproduce_writes_a_report_matching_its_csvs_and_resumes_to_the_same_bytes() {
 }
 
 /// `reports/quick/report.md` is the report of the committed goldens: Tables II and III, the
-/// ablation and the claims, rebuilt from `golden/quick-*` alone, appear in it verbatim.
+/// ablation and the claims, rebuilt from `golden/quick-*` alone, and the SAC variants section
+/// from `golden/sacv-*`, appear in it verbatim.
 #[test]
 fn the_committed_quick_report_is_the_report_of_the_committed_goldens() {
     use ductbench::experiment::profile::{load, Role};
@@ -341,6 +342,10 @@ fn the_committed_quick_report_is_the_report_of_the_committed_goldens() {
         &budget(spec(Role::Ppo)),
         &budget(spec(Role::Sac)),
     ));
+    // The SAC variants section, from the committed `golden/sacv-*` (paper-size runs).
+    let variants = ductbench::experiment::sac_variants::blocks(root, &golden, &prof).unwrap();
+    assert_eq!(variants.len(), 4, "golden/sacv-* goldens are missing");
+    blocks.extend(variants);
     for b in &blocks {
         let md = to_markdown(std::slice::from_ref(b));
         assert!(

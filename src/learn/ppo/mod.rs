@@ -6,9 +6,14 @@
 //! whole run with checkpoints and resume.
 //!
 //! Divergences from skrl 1.4.3, all deliberate and documented where they are made:
-//! reductions (losses, GAE, advantage statistics, KL means, log-probabilities) are f64 sums in
-//! index order where skrl uses f32 tensors; `time_limit_bootstrap` adds `γ·V(final_obs)` (the
-//! value of the state the time limit cut) where skrl adds `γ·V(s_t)`.
+//! reductions (losses, GAE, advantage statistics, KL means, log-probabilities, the scaler's
+//! batch mean and variance) are f64 sums in index order where skrl uses f32 tensors;
+//! `time_limit_bootstrap` adds `γ·V(final_obs)` (the value of the state the time limit cut)
+//! where skrl adds `γ·V(s_t)`; the logged `std` is the policy's after the update, where skrl
+//! logs the last minibatch's distribution's, before that minibatch's step (0.9943 vs 0.9946
+//! after the fixture's first update). Measured against skrl itself on the same inputs
+//! (`tests/fixtures/skrl/ppo`, two updates): every compared quantity within 1e-5 relative,
+//! every weight within 0.012·lr.
 
 pub mod algo;
 pub mod learner;

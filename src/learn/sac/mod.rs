@@ -13,7 +13,11 @@
 //! dimension and row) instead of autograd's two rounding-affected terms; the stored next
 //! observation of a finished episode is the final observation (skrl stores the reset one; it
 //! is masked out either way unless `truncation_bootstrap`); `torch.min` ties route the
-//! gradient to Q1.
+//! gradient to Q1; the logged `q_mean` is Q1 of the replayed actions before the critic step,
+//! where skrl's "Q1 (mean)" is Q1 of the actor's actions after it ([`GradStats::q1_pi_mean`]
+//! is skrl's). Measured against skrl itself on the same inputs (`tests/fixtures/skrl/sac`,
+//! ten gradient steps at lr 3e-2): losses, targets, log-probabilities, α and log-std within
+//! 2e-6 relative, every weight within 0.002·lr.
 
 pub mod learner;
 pub mod replay;
