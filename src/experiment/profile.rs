@@ -28,7 +28,8 @@ pub struct ProfileEntry {
     /// SAC spec name with the paper's settings (Table III). The three of `sac`,
     /// `sac_ablation`, `scripted` come together or not at all (a sweep-only profile).
     pub sac: Option<String>,
-    /// SAC ablation spec name (learning rate 3e-4).
+    /// SAC ablation spec name (the other learning rate: 3e-4 beside the paper's 3e-2, or 3e-2
+    /// beside a Table III spec at 3e-4).
     pub sac_ablation: Option<String>,
     /// Scripted-pilot spec name (reference row).
     pub scripted: Option<String>,
@@ -83,8 +84,8 @@ impl Role {
         match self {
             Role::Ppo => "PPO",
             Role::Control => "PPO control",
-            Role::Sac => "SAC (paper settings, lr 3e-2)",
-            Role::SacAblation => "SAC ablation (lr 3e-4)",
+            Role::Sac => "SAC (Table III)",
+            Role::SacAblation => "SAC ablation (the other learning rate)",
             Role::Scripted => "Scripted pilot",
             Role::SacVariant => "SAC variant",
         }

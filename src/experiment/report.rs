@@ -289,7 +289,8 @@ fn tables(
         b,
     );
     scripted_table(out, prof, scr_spec, total, b)?;
-    final_checkpoint_stats([("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)], b);
+    let abl_label = format!("SAC {:e}", abl_spec.sac.learning_rate);
+    final_checkpoint_stats([("PPO", &ppo), ("SAC", &sac), (&abl_label, &abl)], b);
     reward_audit_section(ppo_spec, &ppo, b);
     b.extend(crate::experiment::claims::section(
         &ppo,
@@ -302,7 +303,7 @@ fn tables(
     let fig = out.join("figures");
     learning_curves(
         &fig,
-        [("PPO", &ppo), ("SAC", &sac), ("SAC 3e-4", &abl)],
+        [("PPO", &ppo), ("SAC", &sac), (&abl_label, &abl)],
         b,
         written,
     )?;
@@ -352,8 +353,8 @@ fn paper_tables(
     b.push(Block::Heading(
         2,
         format!(
-            "SAC ablation: learning rate 3e-4 (`{}`{seeds})",
-            abl_spec.name
+            "SAC ablation: learning rate {:e} (`{}`{seeds})",
+            abl_spec.sac.learning_rate, abl_spec.name
         ),
     ));
     b.push(Block::Para(

@@ -9,7 +9,7 @@
 //! | case | spec and overrides | what runs |
 //! |---|---|---|
 //! | `ppo` | `quick-ppo`, 64 envs × 32 steps, seed 20250822 | two updates (the second on our own rollout after the first) |
-//! | `sac` | `paper-sac` (lr 3e-2, linear decay), 64 envs, seed 20250822 | 10 gradient steps on a 16-row replay |
+//! | `sac` | `paper-sac` with the paper's lr 3e-2 (linear decay), 64 envs, seed 20250822 | 10 gradient steps on a 16-row replay |
 //! | `sac-variant` | `paper-sac` with `mean_tanh`, `clip_actions`, lr 3e-4, hidden [64, 64] | as `sac` |
 
 use crate::base::error::Result;
@@ -53,7 +53,10 @@ pub fn spec(name: &str) -> Result<Spec> {
                 format!("ppo.rollout_steps={PPO_STEPS}"),
             ],
         ),
-        "sac" => ("paper-sac.toml", vec![format!("sac.num_envs={n}")]),
+        "sac" => (
+            "paper-sac.toml",
+            vec![format!("sac.num_envs={n}"), "sac.learning_rate=3e-2".into()],
+        ),
         "sac-variant" => (
             "paper-sac.toml",
             vec![
