@@ -30,38 +30,41 @@ pub struct Array {
     pub data: Data,
 }
 
+impl Data {
+    fn len(&self) -> usize {
+        match self {
+            Data::F32(v) => v.len(),
+            Data::F64(v) => v.len(),
+            Data::I64(v) => v.len(),
+            Data::Bool(v) => v.len(),
+        }
+    }
+}
+
 impl Array {
-    /// A 1-D or n-D f32 array. Panics if the shape does not hold `data.len()` elements.
+    /// An array of `shape` holding `data`. Panics if the shape does not hold its length.
+    pub fn new(shape: &[usize], data: Data) -> Array {
+        assert_eq!(shape.iter().product::<usize>(), data.len(), "npy shape");
+        Array {
+            shape: shape.to_vec(),
+            data,
+        }
+    }
+    /// An f32 array ([`Array::new`]).
     pub fn f32(shape: &[usize], data: Vec<f32>) -> Array {
-        assert_eq!(shape.iter().product::<usize>(), data.len(), "npy shape");
-        Array {
-            shape: shape.to_vec(),
-            data: Data::F32(data),
-        }
+        Array::new(shape, Data::F32(data))
     }
-    /// An f64 array (as [`Array::f32`]).
+    /// An f64 array ([`Array::new`]).
     pub fn f64(shape: &[usize], data: Vec<f64>) -> Array {
-        assert_eq!(shape.iter().product::<usize>(), data.len(), "npy shape");
-        Array {
-            shape: shape.to_vec(),
-            data: Data::F64(data),
-        }
+        Array::new(shape, Data::F64(data))
     }
-    /// An i64 array (as [`Array::f32`]).
+    /// An i64 array ([`Array::new`]).
     pub fn i64(shape: &[usize], data: Vec<i64>) -> Array {
-        assert_eq!(shape.iter().product::<usize>(), data.len(), "npy shape");
-        Array {
-            shape: shape.to_vec(),
-            data: Data::I64(data),
-        }
+        Array::new(shape, Data::I64(data))
     }
-    /// A bool array (as [`Array::f32`]).
+    /// A bool array ([`Array::new`]).
     pub fn bool(shape: &[usize], data: Vec<bool>) -> Array {
-        assert_eq!(shape.iter().product::<usize>(), data.len(), "npy shape");
-        Array {
-            shape: shape.to_vec(),
-            data: Data::Bool(data),
-        }
+        Array::new(shape, Data::Bool(data))
     }
 
     fn descr(&self) -> &'static str {
@@ -203,17 +206,6 @@ impl Array {
             Data::F64(v) => v.clone(),
             Data::I64(v) => v.iter().map(|&x| x as f64).collect(),
             Data::Bool(v) => v.iter().map(|&b| b as u8 as f64).collect(),
-        }
-    }
-
-    /// The f32 elements, or an error naming `path` if the type differs.
-    pub fn into_f32(self, path: &Path) -> Result<Vec<f32>> {
-        match self.data {
-            Data::F32(v) => Ok(v),
-            _ => Err(Error::Parse {
-                path: path.to_path_buf(),
-                message: "expected <f4 elements".into(),
-            }),
         }
     }
 }

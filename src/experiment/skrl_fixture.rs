@@ -19,7 +19,8 @@ use crate::env::Env;
 use crate::experiment::spec::Spec;
 use crate::flight::DuctFlight;
 use crate::learn::ppo::PpoLearner;
-use crate::learn::sac::{ReplayBuffer, SacLearner};
+use crate::learn::sac::{GradStats, ReplayBuffer, SacLearner};
+use crate::nn::Mlp;
 use std::path::{Path, PathBuf};
 
 /// The cases, in the order `make.py` runs them.
@@ -212,22 +213,26 @@ fn run_sac(s: &Spec, env: &DuctFlight, mutation: Mutation) -> (Arrays, Arrays) {
     let (g, b) = (SAC_STEPS, c.batch_size as usize);
     let (mut idx, mut e1, mut e2) = (vec![], vec![], vec![]);
     let mut outs = Arrays::new();
-    let mut per_step: Vec<(&str, Vec<f64>)> = [
-        "critic_loss",
-        "actor_loss",
-        "entropy_loss",
-        "alpha",
-        "q_mean",
-        "q1_pi_mean",
-    ]
-    .into_iter()
-    .map(|k| (k, vec![]))
-    .collect();
+    type Scalar = fn(&GradStats) -> f64;
+    let scalars: [(&str, Scalar); 6] = [
+        ("critic_loss", |g| g.critic_loss),
+        ("actor_loss", |g| g.actor_loss),
+        ("entropy_loss", |g| g.entropy_loss),
+        ("alpha", |g| g.alpha),
+        ("q_mean", |g| g.q_mean),
+        ("q1_pi_mean", |g| g.q1_pi_mean),
+    ];
+    type Net = fn(&SacLearner) -> &Mlp;
+    let nets: [(&str, Net); 5] = [
+        ("actor", |l| &l.actor),
+        ("q1", |l| &l.q1),
+        ("q2", |l| &l.q2),
+        ("q1t", |l| &l.q1t),
+        ("q2t", |l| &l.q2t),
+    ];
+    let mut per_step = vec![Vec::new(); scalars.len()];
+    let mut weights = vec![Vec::new(); nets.len()];
     let (mut targets, mut logp, mut log_std) = (vec![], vec![], vec![]);
-    let mut nets: Vec<(&str, Vec<f32>)> = ["actor", "q1", "q2", "q1t", "q2t"]
-        .into_iter()
-        .map(|k| (k, vec![]))
-        .collect();
     for _ in 0..g {
         let draws = l.draws(&replay);
         idx.extend(draws.indices.iter().map(|&i| i as i64));
@@ -239,42 +244,28 @@ fn run_sac(s: &Spec, env: &DuctFlight, mutation: Mutation) -> (Arrays, Arrays) {
             batch.truncated.iter_mut().for_each(|d| *d = false);
         }
         let gs = l.gradient_step_on(&batch, &draws.eps_next, &draws.eps_pi);
-        for (k, v) in per_step.iter_mut() {
-            v.push(match *k {
-                "critic_loss" => gs.critic_loss,
-                "actor_loss" => gs.actor_loss,
-                "entropy_loss" => gs.entropy_loss,
-                "alpha" => gs.alpha,
-                "q_mean" => gs.q_mean,
-                _ => gs.q1_pi_mean,
-            });
+        for ((_, get), v) in scalars.iter().zip(&mut per_step) {
+            v.push(get(&gs));
         }
         targets.extend_from_slice(&gs.targets);
-        logp.extend(gs.logp.iter().copied());
+        logp.extend_from_slice(&gs.logp);
         log_std.extend_from_slice(&l.log_std);
-        for (k, v) in nets.iter_mut() {
-            let net = match *k {
-                "actor" => &l.actor,
-                "q1" => &l.q1,
-                "q2" => &l.q2,
-                "q1t" => &l.q1t,
-                _ => &l.q2t,
-            };
-            v.extend_from_slice(net.params());
+        for ((_, net), v) in nets.iter().zip(&mut weights) {
+            v.extend_from_slice(net(&l).params());
         }
     }
     ins.push(("indices".into(), Array::i64(&[g, b], idx)));
     ins.push(("eps_next".into(), Array::f32(&[g, b, ad], e1)));
     ins.push(("eps_pi".into(), Array::f32(&[g, b, ad], e2)));
-    for (k, v) in per_step {
-        outs.push((k.into(), Array::f64(&[g], v)));
+    for ((k, _), v) in scalars.iter().zip(per_step) {
+        outs.push((k.to_string(), Array::f64(&[g], v)));
     }
     outs.push(("targets".into(), Array::f32(&[g, b], targets)));
     outs.push(("logp".into(), Array::f64(&[g, b], logp)));
     outs.push(("log_std".into(), Array::f32(&[g, ad], log_std)));
-    for (k, v) in nets {
+    for ((k, _), v) in nets.iter().zip(weights) {
         let n = v.len() / g;
-        outs.push((k.into(), Array::f32(&[g, n], v)));
+        outs.push((k.to_string(), Array::f32(&[g, n], v)));
     }
     (ins, outs)
 }

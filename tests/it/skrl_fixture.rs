@@ -58,8 +58,8 @@ fn learners_match_skrl_within_tolerance() {
         let rows = compare(case, &ours, &dir(case)).unwrap();
         let t = table(case, &rows);
         eprintln!("{t}");
-        // PPO: 34 files over two updates; SAC: 14 per case.
-        assert!(rows.len() >= if case == "ppo" { 34 } else { 14 }, "{t}");
+        // One row per skrl file, and every quantity we compute has its skrl file.
+        assert_eq!(rows.len(), ours.len(), "{t}");
         assert!(rows.iter().all(Compared::ok), "{t}");
     }
 }
