@@ -241,12 +241,12 @@ impl Duct {
             .state
             .as_ref()
             .ok_or_else(|| PyRuntimeError::new_err("no episode: call reset first"))?;
-        let Some(d) = self.env.draw(s) else {
+        let Some(p) = self.env.episode_params(s) else {
             return Ok(None);
         };
         let out = pyo3::types::PyDict::new(py);
         let columns = ductbench::flight::randomize::EpisodeParams::columns();
-        for (name, x) in columns.iter().zip(d.params.values()) {
+        for (name, x) in columns.iter().zip(p.values()) {
             out.set_item(*name, x)?;
         }
         Ok(Some(out))

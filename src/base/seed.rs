@@ -304,13 +304,15 @@ pub fn block4(at: [BlockAt; 4]) -> [[u32; 16]; 4] {
 
 /// [`chacha8_lanes`] of four blocks in AVX2 registers (x86-64-v3 builds), a block's four rows
 /// in one half of four registers (two blocks per register set, the diagonal rounds by word
-/// shuffles within each half): half the instructions of one register per word.
+/// shuffles within each half): half the instructions of one register per word. The two sets
+/// run interleaved, so each round's dependency chain has the other's work beside it. Returns
+/// `[set][row]`: row `r` of set `p` holds words `4r..4r+4` of block `2p` (low half) and of
+/// block `2p + 1` (high half).
 #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
 #[inline(always)]
-fn block4_avx2(at: [BlockAt; 4]) -> [[u32; 16]; 4] {
+fn chacha4_rows_avx2(at: &[BlockAt; 4]) -> [[std::arch::x86_64::__m256i; 4]; 2] {
     use std::arch::x86_64::*;
-    // SAFETY: AVX2 is enabled at compile time (cfg); every load and store is of a local array
-    // of the size read or written.
+    // SAFETY: AVX2 is enabled at compile time (cfg); no memory is read or written.
     unsafe {
         let row = |w: [[u32; 4]; 2]| -> __m256i {
             _mm256_setr_epi32(
@@ -343,65 +345,130 @@ fn block4_avx2(at: [BlockAt; 4]) -> [[u32; 16]; 4] {
             10, 15, 12, 13, 14,
         );
         let k = row([CHACHA_CONST, CHACHA_CONST]);
-        let mut out = [[0u32; 16]; 4];
-        for pair in 0..2 {
+        let init: [[__m256i; 4]; 2] = std::array::from_fn(|pair| {
             let (p, q) = (&at[2 * pair], &at[2 * pair + 1]);
-            let init = [
+            [
                 k,
                 row([key_lo(p), key_lo(q)]),
                 row([key_hi(p), key_hi(q)]),
                 row([d_of(p), d_of(q)]),
-            ];
-            let [mut a, mut b, mut c, mut d] = init;
-            macro_rules! half {
-                () => {
-                    a = _mm256_add_epi32(a, b);
-                    d = _mm256_shuffle_epi8(_mm256_xor_si256(d, a), r16);
-                    c = _mm256_add_epi32(c, d);
-                    let t = _mm256_xor_si256(b, c);
-                    b = _mm256_or_si256(_mm256_slli_epi32::<12>(t), _mm256_srli_epi32::<20>(t));
-                    a = _mm256_add_epi32(a, b);
-                    d = _mm256_shuffle_epi8(_mm256_xor_si256(d, a), r8);
-                    c = _mm256_add_epi32(c, d);
-                    let t = _mm256_xor_si256(b, c);
-                    b = _mm256_or_si256(_mm256_slli_epi32::<7>(t), _mm256_srli_epi32::<25>(t));
-                };
-            }
-            for _ in 0..4 {
-                half!();
-                // Diagonals into columns: row b by one word, c by two, d by three.
-                b = _mm256_shuffle_epi32::<0x39>(b);
-                c = _mm256_shuffle_epi32::<0x4e>(c);
-                d = _mm256_shuffle_epi32::<0x93>(d);
-                half!();
-                b = _mm256_shuffle_epi32::<0x93>(b);
-                c = _mm256_shuffle_epi32::<0x4e>(c);
-                d = _mm256_shuffle_epi32::<0x39>(d);
-            }
-            let rows = [
-                _mm256_add_epi32(a, init[0]),
-                _mm256_add_epi32(b, init[1]),
-                _mm256_add_epi32(c, init[2]),
-                _mm256_add_epi32(d, init[3]),
-            ];
-            for (r, v) in rows.iter().enumerate() {
-                let mut w = [0u32; 8];
-                _mm256_storeu_si256(w.as_mut_ptr() as *mut __m256i, *v);
-                out[2 * pair][4 * r..4 * r + 4].copy_from_slice(&w[..4]);
-                out[2 * pair + 1][4 * r..4 * r + 4].copy_from_slice(&w[4..]);
-            }
+            ]
+        });
+        let mut x = init;
+        macro_rules! half {
+            ($s:expr) => {{
+                let [a, b, c, d] = &mut x[$s];
+                *a = _mm256_add_epi32(*a, *b);
+                *d = _mm256_shuffle_epi8(_mm256_xor_si256(*d, *a), r16);
+                *c = _mm256_add_epi32(*c, *d);
+                let t = _mm256_xor_si256(*b, *c);
+                *b = _mm256_or_si256(_mm256_slli_epi32::<12>(t), _mm256_srli_epi32::<20>(t));
+                *a = _mm256_add_epi32(*a, *b);
+                *d = _mm256_shuffle_epi8(_mm256_xor_si256(*d, *a), r8);
+                *c = _mm256_add_epi32(*c, *d);
+                let t = _mm256_xor_si256(*b, *c);
+                *b = _mm256_or_si256(_mm256_slli_epi32::<7>(t), _mm256_srli_epi32::<25>(t));
+            }};
         }
-        out
+        macro_rules! turn {
+            ($s:expr, $b:literal, $c:literal, $d:literal) => {{
+                let [_, b, c, d] = &mut x[$s];
+                *b = _mm256_shuffle_epi32::<$b>(*b);
+                *c = _mm256_shuffle_epi32::<$c>(*c);
+                *d = _mm256_shuffle_epi32::<$d>(*d);
+            }};
+        }
+        for _ in 0..4 {
+            half!(0);
+            half!(1);
+            // Diagonals into columns: row b by one word, c by two, d by three.
+            turn!(0, 0x39, 0x4e, 0x93);
+            turn!(1, 0x39, 0x4e, 0x93);
+            half!(0);
+            half!(1);
+            turn!(0, 0x93, 0x4e, 0x39);
+            turn!(1, 0x93, 0x4e, 0x39);
+        }
+        std::array::from_fn(|p| std::array::from_fn(|r| _mm256_add_epi32(x[p][r], init[p][r])))
     }
 }
+
+/// Splits [`chacha4_rows_avx2`]-layout registers (8 lanes of `T` each) into four blocks.
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[inline(always)]
+fn unrows<T: Copy + Default>(rows: [[[T; 8]; 4]; 2]) -> [[T; 16]; 4] {
+    let mut out = [[T::default(); 16]; 4];
+    for (pair, set) in rows.iter().enumerate() {
+        for (r, w) in set.iter().enumerate() {
+            out[2 * pair][4 * r..4 * r + 4].copy_from_slice(&w[..4]);
+            out[2 * pair + 1][4 * r..4 * r + 4].copy_from_slice(&w[4..]);
+        }
+    }
+    out
+}
+
+#[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+#[inline(always)]
+fn block4_avx2(at: [BlockAt; 4]) -> [[u32; 16]; 4] {
+    use std::arch::x86_64::*;
+    let rows = chacha4_rows_avx2(&at);
+    // SAFETY: AVX2 is enabled at compile time (cfg); each store is of a local 8-word array.
+    unrows(rows.map(|set| {
+        set.map(|v| {
+            let mut w = [0u32; 8];
+            unsafe { _mm256_storeu_si256(w.as_mut_ptr() as *mut __m256i, v) };
+            w
+        })
+    }))
+}
+
+/// [`irwin_hall4_16`] of each of the four blocks [`block4`] gives, computed in the blocks'
+/// registers: the same values (each sum of four bytes is exact in f32, then one subtraction
+/// and one rounded product, as in [`irwin_hall4`]).
+pub fn irwin_hall4_block4(at: [BlockAt; 4]) -> [[f32; 16]; 4] {
+    #[cfg(all(target_arch = "x86_64", target_feature = "avx2"))]
+    {
+        use std::arch::x86_64::*;
+        let rows = chacha4_rows_avx2(&at);
+        // SAFETY: AVX2 is enabled at compile time (cfg); each store is of a local 8-value
+        // array.
+        unsafe {
+            let ones8 = _mm256_set1_epi8(1);
+            let ones16 = _mm256_set1_epi16(1);
+            let (off, scale) = (_mm256_set1_ps(510.0), _mm256_set1_ps(IRWIN_HALL4_SCALE));
+            unrows(rows.map(|set| {
+                set.map(|v| {
+                    // Bytes as unsigned times 1, pairs summed (≤ 510), then pairs of those.
+                    let pairs = _mm256_maddubs_epi16(v, ones8);
+                    let sum = _mm256_madd_epi16(pairs, ones16);
+                    let x = _mm256_mul_ps(_mm256_sub_ps(_mm256_cvtepi32_ps(sum), off), scale);
+                    let mut w = [0f32; 8];
+                    _mm256_storeu_ps(w.as_mut_ptr(), x);
+                    w
+                })
+            }))
+        }
+    }
+    #[cfg(not(all(target_arch = "x86_64", target_feature = "avx2")))]
+    {
+        chacha8_lanes(at).map(|w| {
+            let mut n = [0f32; 16];
+            irwin_hall4_16(&w, &mut n);
+            n
+        })
+    }
+}
+
+/// [`irwin_hall4`]'s scale: bytes b as uniforms (b + 1/2)/256, mean 1/2 and variance
+/// (256² − 1)/(12·256²) each, so 1 / (256 · sqrt(4 · (256² − 1) / (12 · 256²))).
+const IRWIN_HALL4_SCALE: f32 = 0.006_765_875;
 
 /// An approximately standard normal value from one 32-bit word: the sum of its four bytes as
 /// uniforms on (0, 1) (Irwin–Hall, n = 4), centred and scaled to variance 1 (excess kurtosis
 /// −0.3, within ±3.451). No transcendental function: for noise whose tails do not matter.
 #[inline(always)]
 pub fn irwin_hall4(w: u32) -> f32 {
-    // Bytes b as uniforms (b + 1/2)/256: mean 1/2, variance (256² − 1)/(12·256²) each.
-    const SCALE: f32 = 0.006_765_875; // 1 / (256 · sqrt(4 · (256² − 1) / (12 · 256²)))
+    const SCALE: f32 = IRWIN_HALL4_SCALE;
     let sum = (w & 0xff) + ((w >> 8) & 0xff) + ((w >> 16) & 0xff) + (w >> 24);
     // Σ (b_i + 1/2) − 4·128, in units of 1/256: sum + 2 − 512.
     (sum as f32 - 510.0) * SCALE
@@ -410,7 +477,7 @@ pub fn irwin_hall4(w: u32) -> f32 {
 /// [`irwin_hall4`] of 16 words (one ChaCha block), written to vectorise: the same values.
 #[inline(always)]
 pub fn irwin_hall4_16(w: &[u32; 16], out: &mut [f32; 16]) {
-    const SCALE: f32 = 0.006_765_875;
+    const SCALE: f32 = IRWIN_HALL4_SCALE;
     for i in 0..16 {
         let x = w[i];
         let sum = (x & 0xff) + ((x >> 8) & 0xff) + ((x >> 16) & 0xff) + (x >> 24);
@@ -467,6 +534,23 @@ mod block_tests {
                 episode: 3 * l as u64,
             };
             assert_eq!(four[l], block(l as u64 * 77 + 1, id, a.block), "lane {l}");
+        }
+    }
+
+    #[test]
+    fn the_fused_normals_are_irwin_hall_of_the_blocks_words() {
+        for m in [0u64, 20250822, u64::MAX] {
+            let at: [BlockAt; 4] = std::array::from_fn(|l| BlockAt {
+                key: chacha_key(m),
+                stream: l as u64 * 0x1_0000_0001 + m,
+                block: 2 * l as u64 + (m >> 3),
+            });
+            let want = block4(at).map(|w| w.map(irwin_hall4));
+            let got = irwin_hall4_block4(at);
+            assert_eq!(
+                got.map(|b| b.map(f32::to_bits)),
+                want.map(|b| b.map(f32::to_bits))
+            );
         }
     }
 

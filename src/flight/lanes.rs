@@ -17,24 +17,27 @@ impl DuctFlight {
         mut info: impl FnMut(usize, &StepInfo),
     ) {
         let a = clip_actions4(actions);
-        // Per lane: its episode's model (a randomised draw, else the spec's), the action the
-        // rotors run (the previous one under latency), and the rotor speeds after the lag.
-        let randomized = self.randomize.is_some();
+        // Per lane: its episode's draw (one lookup per step), its model's lane values (a
+        // randomised draw's, else the spec's), the action the rotors run (the previous one
+        // under latency), and the rotor speeds after the lag.
+        let draws: [Option<&EpisodeDraw>; LANES] = std::array::from_fn(|k| self.draw(&st[k]));
+        let lm: [&LaneModel; LANES] =
+            std::array::from_fn(|k| draws[k].map_or(&self.lane_model, |d| &d.lane));
         let drawn;
-        let params = if randomized {
-            drawn = Params4::gather(std::array::from_fn(|k| self.model_of(&st[k])));
+        let params = if self.randomize.is_some() {
+            drawn = Params4::gather(lm, self.model.spin());
             &drawn
         } else {
             &self.params4
         };
         let cmd: [[f64; ACT_DIM]; LANES] = std::array::from_fn(|k| {
-            let m = self.model_of(&st[k]);
-            let run = if self.latency_of(&st[k]) {
-                st[k].prev_action
-            } else {
-                a[k]
-            };
-            m.rotor_speeds(&st[k].dynamics.rpm, &run.map(|x| m.rpm_of_clipped(x)))
+            let m = lm[k];
+            let late = draws[k].map_or(self.latency, |d| d.latency);
+            let run = if late { st[k].prev_action } else { a[k] };
+            m.rotor_speeds(
+                &st[k].dynamics.rpm,
+                &run.map(|x| self.model.rpm_of_clipped(x)),
+            )
         });
         let (seg_i, seg_dir, wp) = {
             let ducts: [&Arc<Duct>; LANES] = std::array::from_fn(|k| self.duct(&st[k]));

@@ -32,7 +32,7 @@ use crate::sim::collision::CollisionMode;
 use crate::sim::collision::DroneShape;
 use crate::sim::duct::DuctSpec;
 use crate::sim::duct::{Duct, Probe};
-use crate::sim::dynamics::{Model, Params4, State as DynState, State4, WallPlane};
+use crate::sim::dynamics::{LaneModel, Model, Params4, State as DynState, State4, WallPlane};
 use serde::{Deserialize, Serialize};
 use std::sync::{Arc, OnceLock};
 
@@ -108,6 +108,20 @@ pub struct DuctCell {
 /// `[randomize]` is off and for evaluation episodes.
 #[derive(Clone, Debug, Default)]
 pub struct DrawCell(OnceLock<Arc<EpisodeDraw>>);
+
+impl DrawCell {
+    /// A cell holding `x`: in `old`'s allocation when no one else holds it (a reset then
+    /// allocates nothing), else in a new one.
+    fn holding(mut old: DrawCell, x: EpisodeDraw) -> DrawCell {
+        if let Some(d) = old.0.get_mut().and_then(Arc::get_mut) {
+            *d = x;
+            return old;
+        }
+        let cell = DrawCell::default();
+        let _ = cell.0.set(Arc::new(x));
+        cell
+    }
+}
 
 /// The state of one duct-flight episode.
 #[derive(Clone, Debug, Serialize, Deserialize)]
@@ -225,6 +239,8 @@ pub struct DuctFlight {
     obs_noise: Option<[f64; OBS_DIM]>,
     /// The lane step's parameters of the spec's model (every lane).
     params4: Params4,
+    /// The lane step's values of the spec's model.
+    lane_model: LaneModel,
     /// `[randomize]` when on.
     randomize: Option<RandomizeSpec>,
     /// The duct spec per curriculum level (entry 0: the full task, `[duct]`).
@@ -258,6 +274,7 @@ impl DuctFlight {
             latency: spec.perturb.action_latency_steps > 0,
             obs_noise: obs::per_obs_value(&spec.perturb.observation_noise_std),
             params4: Params4::splat(&Model::new(&spec.vehicle, &spec.dynamics)),
+            lane_model: Model::new(&spec.vehicle, &spec.dynamics).lane_model(),
             randomize: spec.randomize.on.then(|| spec.randomize.clone()),
             level_ducts: if spec.curriculum.on {
                 (0..=spec.curriculum.levels)
@@ -281,6 +298,15 @@ impl DuctFlight {
             let d = r.draw(&s.key, &self.spec.vehicle, &self.spec.dynamics);
             Arc::new(d.expect("a training key of a spec with [randomize] on draws"))
         }))
+    }
+
+    /// The values `s`'s episode drew ([`RandomizeSpec::params`] of its key); None where it is
+    /// not randomised (`[randomize]` off, or an evaluation episode).
+    pub fn episode_params(
+        &self,
+        s: &FlightState,
+    ) -> Option<crate::flight::randomize::EpisodeParams> {
+        self.randomize.as_ref()?.params(&s.key)
     }
 
     /// The dynamics model of `s`'s episode (its draw's, else the spec's).
@@ -344,12 +370,18 @@ impl DuctFlight {
     pub fn start_state(&self, key: EpisodeKey, duct: Arc<Duct>) -> FlightState {
         let cell = DuctCell::default();
         let _ = cell.duct.set(duct);
-        self.start_in(key, cell, Vec::new())
+        self.start_in(key, cell, Vec::new(), DrawCell::default())
     }
 
     /// [`start_state`](Self::start_state) in the duct `cell` already holds, reusing `ring`'s
-    /// allocation for the arc ring.
-    fn start_in(&self, key: EpisodeKey, mut cell: DuctCell, mut ring: Vec<f64>) -> FlightState {
+    /// allocation for the arc ring and `old`'s for a randomised draw.
+    fn start_in(
+        &self,
+        key: EpisodeKey,
+        mut cell: DuctCell,
+        mut ring: Vec<f64>,
+        old: DrawCell,
+    ) -> FlightState {
         let duct = cell.duct.get().expect("the cell holds the episode's duct");
         let s0 = duct.segment(0);
         let p = s0.start + s0.dir * self.spec.env.start_offset_m.min(s0.length_m);
@@ -359,22 +391,20 @@ impl DuctFlight {
         if self.spec.env.start_speed_m_s > 0.0 {
             d.v = s0.dir * self.spec.env.start_speed_m_s;
         }
-        let draw = DrawCell::default();
-        if let Some(r) = &self.randomize {
-            if let Some(x) = r.draw(&key, &self.spec.vehicle, &self.spec.dynamics) {
-                let e = &x.params;
-                // Offset across the first segment; tilt about a horizontal body axis; velocity.
-                d.p = d.p + s0.u * e.start_offset_m[0] + s0.w * e.start_offset_m[1];
-                let (sa, ca) = libm::sincos(e.start_tilt_axis_rad);
-                d.q =
-                    d.q.mul(Quat::from_axis_angle(
-                        Vec3::new(ca, sa, 0.0),
-                        e.start_tilt_rad,
-                    ))
-                    .normalize();
-                d.v += Vec3::from_array(e.start_velocity_m_s);
-                let _ = draw.0.set(Arc::new(x));
-            }
+        let mut draw = DrawCell::default();
+        if let Some(e) = self.randomize.as_ref().and_then(|r| r.params(&key)) {
+            // Offset across the first segment; tilt about a horizontal body axis; velocity.
+            d.p = d.p + s0.u * e.start_offset_m[0] + s0.w * e.start_offset_m[1];
+            let (sa, ca) = libm::sincos(e.start_tilt_axis_rad);
+            d.q =
+                d.q.mul(Quat::from_axis_angle(
+                    Vec3::new(ca, sa, 0.0),
+                    e.start_tilt_rad,
+                ))
+                .normalize();
+            d.v += Vec3::from_array(e.start_velocity_m_s);
+            let x = RandomizeSpec::draw_of(&key, &e, &self.spec.vehicle, &self.spec.dynamics);
+            draw = DrawCell::holding(old, x);
         }
         ring.clear();
         if self.np_window > 0 {
@@ -734,7 +764,8 @@ impl Env for DuctFlight {
         duct.regenerate(self.duct_spec_at(key.level), &mut rng)
             .unwrap_or_else(|e| duct_failure(key, e));
         let ring = std::mem::take(&mut s.arc_ring);
-        *s = self.start_in(*key, std::mem::take(&mut s.duct), ring);
+        let old = std::mem::take(&mut s.draw);
+        *s = self.start_in(*key, std::mem::take(&mut s.duct), ring, old);
     }
 
     fn observe(&self, s: &FlightState, obs: &mut [f32]) {
@@ -790,10 +821,11 @@ impl Env for DuctFlight {
         // A randomised episode's draw (its model and noise) lives in its own allocation.
         if !deep {
             if let Some(d) = s.draw.0.get() {
-                crate::sim::duct::prefetch_lines(
-                    Arc::as_ptr(d) as *const u8,
-                    std::mem::size_of::<EpisodeDraw>(),
-                );
+                // What a step reads of it, a fixed count of lines (the draw is line-aligned).
+                let p = Arc::as_ptr(d) as *const u8;
+                for line in 0..EpisodeDraw::HOT_BYTES.div_ceil(64) {
+                    crate::sim::duct::prefetch_line(p.wrapping_add(64 * line));
+                }
             }
         }
         let (addr, len) = s.duct.hint;

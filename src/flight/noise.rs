@@ -2,6 +2,7 @@
 //! (one ChaCha block a step), row by row and four rows at once, the same values either way.
 
 use super::*;
+use crate::flight::obs::OBS_BLOCK_OF;
 
 impl DuctFlight {
     /// Adds `s`'s episode's observation noise to its row `obs`: a randomised episode's drawn
@@ -11,9 +12,11 @@ impl DuctFlight {
     pub(super) fn add_noise_of(&self, s: &FlightState, obs: &mut [f32]) {
         match self.draw(s) {
             Some(d) => {
-                if let Some(std) = &d.obs_noise {
+                if d.noise {
+                    let mut n = [0.0f32; 16];
                     let w = crate::base::seed::block_at(noise_block(d, s.steps));
-                    add_randomized_noise(d, std, s.steps, &w, obs);
+                    crate::base::seed::irwin_hall4_16(&w, &mut n);
+                    add_randomized_noise(d, s.steps, &n, obs);
                 }
             }
             None => {
@@ -28,31 +31,28 @@ impl DuctFlight {
     /// randomised episodes' ChaCha blocks four at once: the same values row by row.
     pub(super) fn add_noise4(&self, st: &[FlightState], obs: &mut [f32]) {
         let draws: [Option<&EpisodeDraw>; LANES] =
-            std::array::from_fn(|k| self.draw(&st[k]).filter(|d| d.obs_noise.is_some()));
-        let mut at = [crate::base::seed::BlockAt {
-            key: [0; 8],
-            stream: 0,
-            block: 0,
-        }; LANES];
-        for k in 0..LANES {
-            if let Some(d) = draws[k] {
-                at[k] = noise_block(d, st[k].steps);
-            }
-        }
+            std::array::from_fn(|k| self.draw(&st[k]).filter(|d| d.noise));
         if draws.iter().all(Option::is_none) && self.obs_noise.is_none() {
             return;
         }
-        let words = if draws.iter().any(Option::is_some) {
-            crate::base::seed::block4(at)
+        let normals = if draws.iter().any(Option::is_some) {
+            let mut at = [crate::base::seed::BlockAt {
+                key: [0; 8],
+                stream: 0,
+                block: 0,
+            }; LANES];
+            for k in 0..LANES {
+                if let Some(d) = draws[k] {
+                    at[k] = noise_block(d, st[k].steps);
+                }
+            }
+            crate::base::seed::irwin_hall4_block4(at)
         } else {
-            [[0; 16]; LANES]
+            [[0.0; 16]; LANES]
         };
         for (k, o) in obs.chunks_exact_mut(OBS_DIM).enumerate().take(LANES) {
             match draws[k] {
-                Some(d) => {
-                    let std = d.obs_noise.as_ref().expect("filtered on noise");
-                    add_randomized_noise(d, std, st[k].steps, &words[k], o);
-                }
+                Some(d) => add_randomized_noise(d, st[k].steps, &normals[k], o),
                 None if self.draw(&st[k]).is_none() => {
                     if let Some(std) = &self.obs_noise {
                         self.add_obs_noise(&st[k], std, o);
@@ -82,39 +82,33 @@ impl DuctFlight {
 #[inline(always)]
 fn noise_block(d: &EpisodeDraw, steps: u32) -> crate::base::seed::BlockAt {
     crate::base::seed::BlockAt {
+        key: d.noise_key,
+        stream: d.noise_stream,
         block: 2 * steps as u64,
-        ..d.noise_at
     }
 }
 
 /// The noise of a randomised training episode at step `steps` added to its row `obs`:
 /// σ_i·n_i with n_i = [`irwin_hall4`](crate::base::seed::irwin_hall4) of word i of block
-/// `2·steps` of the episode's `RandomizeObsNoise` stream (`words`); values 16..20 (the last
-/// action) from block `2·steps + 1`, drawn only where their σ is not 0. One ChaCha block a
-/// step and no transcendental function, so the batch env keeps its speed.
+/// `2·steps` of the episode's `RandomizeObsNoise` stream (`normals`, values 0..16); values
+/// 16..20 (the last action) from block `2·steps + 1`, drawn only where their σ is not 0. One
+/// ChaCha block a step and no transcendental function, so the batch env keeps its speed.
 #[inline(always)]
-fn add_randomized_noise(
-    d: &EpisodeDraw,
-    std: &[f64; OBS_DIM],
-    steps: u32,
-    words: &[u32; 16],
-    obs: &mut [f32],
-) {
-    // Fixed-size arrays and plain loops, so both vectorise (the values of `irwin_hall4`).
-    let mut n = [0.0f32; 16];
-    crate::base::seed::irwin_hall4_16(words, &mut n);
+fn add_randomized_noise(d: &EpisodeDraw, steps: u32, normals: &[f32; 16], obs: &mut [f32]) {
+    // σ per value from σ per block; fixed-size arrays and a plain loop, so it vectorises.
+    let sd: [f64; 16] = std::array::from_fn(|i| d.obs_noise_std[OBS_BLOCK_OF[i]]);
     let row: &mut [f32; 16] = (&mut obs[..16]).try_into().expect("a row of 20");
-    let sd: &[f64; 16] = std[..16].try_into().expect("20 values");
     for i in 0..16 {
-        row[i] = (row[i] as f64 + sd[i] * n[i] as f64) as f32;
+        row[i] = (row[i] as f64 + sd[i] * normals[i] as f64) as f32;
     }
-    if std[16..].iter().any(|&x| x != 0.0) {
+    let tail = d.obs_noise_std[OBS_BLOCK_OF[16]];
+    if tail != 0.0 {
         let mut at = noise_block(d, steps);
         at.block += 1;
         let w = crate::base::seed::block_at(at);
         for i in 16..OBS_DIM {
             let n = crate::base::seed::irwin_hall4(w[i - 16]);
-            obs[i] = (obs[i] as f64 + std[i] * n as f64) as f32;
+            obs[i] = (obs[i] as f64 + tail * n as f64) as f32;
         }
     }
 }

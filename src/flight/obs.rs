@@ -28,3 +28,19 @@ pub fn per_obs_value(std: &[f64; 6]) -> Option<[f64; OBS_DIM]> {
         per
     })
 }
+
+/// The observation block ([`OBS_BLOCKS`] index) of each observation value.
+pub const OBS_BLOCK_OF: [usize; OBS_DIM] = {
+    let mut of = [0; OBS_DIM];
+    let (mut b, mut i) = (0, 0);
+    while b < OBS_BLOCKS.len() {
+        let mut j = 0;
+        while j < OBS_BLOCKS[b].1 {
+            of[i] = b;
+            i += 1;
+            j += 1;
+        }
+        b += 1;
+    }
+    of
+};

@@ -11,8 +11,8 @@
 use crate::base::seed::Component;
 use crate::base::validate::Section;
 use crate::env::EpisodeKey;
-use crate::flight::obs::{per_obs_value, OBS_BLOCKS, OBS_DIM};
-use crate::sim::dynamics::{DynamicsSpec, Model, QuadrotorParams};
+use crate::flight::obs::{per_obs_value, OBS_BLOCKS};
+use crate::sim::dynamics::{DynamicsSpec, LaneModel, Model, QuadrotorParams};
 use serde::{Deserialize, Serialize};
 
 /// `[randomize]`: per-episode ranges (training episodes only).
@@ -191,20 +191,33 @@ impl EpisodeParams {
 }
 
 /// A training episode's draw with what the env steps with: its dynamics model, the noise σ per
-/// observation value (None: no noise) and its latency.
-#[derive(Clone, Debug)]
+/// observation block and its latency.
+#[derive(Clone, Debug, PartialEq)]
+#[repr(C, align(64))]
 pub struct EpisodeDraw {
-    /// The drawn values.
-    pub params: EpisodeParams,
-    /// The episode's model (the spec's, scaled; motor lag on when its time constant is > 0).
-    pub model: Model,
-    /// σ per observation value (None: all zero).
-    pub obs_noise: Option<[f64; OBS_DIM]>,
+    // What a step reads comes first, in three cache lines (`HOT_BYTES`, which a batch
+    // prefetches); the model after it. The drawn values themselves are
+    // [`RandomizeSpec::params`] of the key, a pure function, made again where needed.
+    /// The lane step's values of `model`.
+    pub(crate) lane: LaneModel,
+    /// The episode's noise stream, `RandomizeObsNoise` at (env, episode): its ChaCha key
+    /// ([`crate::base::seed::chacha_key`] of the master seed) and packed stream id.
+    pub noise_key: [u32; 8],
+    /// See `noise_key`.
+    pub noise_stream: u64,
+    /// σ per observation block ([`OBS_BLOCKS`] order; `params.observation_noise_std`).
+    pub obs_noise_std: [f64; OBS_BLOCKS.len()],
+    /// Whether the episode's observations are noisy (some σ > 0; else no noise is added).
+    pub noise: bool,
     /// One step of action latency.
     pub latency: bool,
-    /// Where the episode's noise comes from: its `RandomizeObsNoise` stream, as a ChaCha key
-    /// and stream number ([`crate::base::seed::BlockAt`] of block 0).
-    pub noise_at: crate::base::seed::BlockAt,
+    /// The episode's model (the spec's, scaled; motor lag on when its time constant is > 0).
+    pub model: Model,
+}
+
+impl EpisodeDraw {
+    /// The bytes from the start that a step reads (everything before `model`).
+    pub(crate) const HOT_BYTES: usize = std::mem::offset_of!(EpisodeDraw, model);
 }
 
 impl RandomizeSpec {
@@ -318,6 +331,16 @@ impl RandomizeSpec {
         dynamics: &DynamicsSpec,
     ) -> Option<EpisodeDraw> {
         let params = self.params(key)?;
+        Some(Self::draw_of(key, &params, vehicle, dynamics))
+    }
+
+    /// The model and noise of the episode `key` that drew `params` (its [`params`](Self::params)).
+    pub fn draw_of(
+        key: &EpisodeKey,
+        params: &EpisodeParams,
+        vehicle: &QuadrotorParams,
+        dynamics: &DynamicsSpec,
+    ) -> EpisodeDraw {
         let mut v = vehicle.clone();
         v.mass_kg *= params.mass_scale;
         v.inertia_kg_m2 = v.inertia_kg_m2.map(|j| j * params.inertia_scale);
@@ -328,23 +351,21 @@ impl RandomizeSpec {
             d.motor_lag = true;
             d.motor_time_constant_s = params.motor_time_constant_s;
         }
-        let per_value = per_obs_value(&params.observation_noise_std);
         let noise_id = crate::base::seed::StreamId {
             component: Component::RandomizeObsNoise,
             env: key.env,
             episode: key.episode,
         };
-        Some(EpisodeDraw {
-            model: Model::new(&v, &d),
-            obs_noise: per_value,
+        let model = Model::new(&v, &d);
+        EpisodeDraw {
+            lane: model.lane_model(),
+            noise_key: crate::base::seed::chacha_key(key.master),
+            noise_stream: noise_id.pack(),
+            obs_noise_std: params.observation_noise_std,
+            noise: per_obs_value(&params.observation_noise_std).is_some(),
             latency: params.action_latency_steps > 0,
-            noise_at: crate::base::seed::BlockAt {
-                key: crate::base::seed::chacha_key(key.master),
-                stream: noise_id.pack(),
-                block: 0,
-            },
-            params,
-        })
+            model,
+        }
     }
 }
 

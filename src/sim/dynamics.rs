@@ -54,7 +54,7 @@ use crate::base::lanes::Lane;
 mod lanes;
 use crate::base::math::{Quat, Vec3};
 use crate::base::validate::Section;
-pub(crate) use lanes::{Params4, State4};
+pub(crate) use lanes::{LaneModel, Params4, State4};
 use serde::{Deserialize, Serialize};
 
 /// `[vehicle]`: physical constants of the airframe (default [`QuadrotorParams::crazyflie2`]).
@@ -361,6 +361,8 @@ pub struct Model {
     newton: u32,
     rotor: [Vec3; 4],
     kf: f64,
+    km: f64,
+    spin: [f64; 4],
     yaw: [f64; 4],
     hover_rpm: f64,
     gain_rpm: f64,
@@ -416,6 +418,8 @@ impl Model {
             newton: NEWTON_ITERATIONS,
             rotor: params.rotor_positions_m.map(Vec3::from_array),
             kf: params.kf,
+            km: params.km,
+            spin: params.spin,
             yaw: [0, 1, 2, 3].map(|i| params.km * params.spin[i]),
             hover_rpm: params.hover_rpm,
             gain_rpm: spec.action_gain * params.hover_rpm,
@@ -461,13 +465,6 @@ impl Model {
             let x = if x.is_nan() { 0.0 } else { x.clamp(-1.0, 1.0) };
             self.hover_rpm + self.gain_rpm * x
         })
-    }
-
-    /// [`action_to_rpm`](Self::action_to_rpm) of one value already clipped to [−1, 1] (not
-    /// NaN): the same bits.
-    #[inline(always)]
-    pub(crate) fn rpm_of_clipped(&self, x: f32) -> f64 {
-        self.hover_rpm + self.gain_rpm * x as f64
     }
 
     /// Force and torque for rotor speeds `rpm` at state `s` (its `p`, `v`, `q`).

@@ -48,11 +48,14 @@ fn draws_are_addressed_by_episode_in_a_batch_and_after_a_checkpoint_round_trip()
         for (i, s) in venv.states().iter().enumerate() {
             let key = EpisodeKey::train(9, i as u32, venv.episodes()[i]);
             assert_eq!(s.key, key);
-            let p = &env
-                .draw(s)
-                .expect("a training episode is randomised")
-                .params;
-            assert_eq!(Some(p), r.params(&key).as_ref(), "step {step} env {i}");
+            let d = env.draw(s).expect("a training episode is randomised");
+            let p = &r.params(&key).expect("a training key draws");
+            let flight = spec.flight();
+            assert_eq!(
+                Some(d),
+                r.draw(&key, &flight.vehicle, &flight.dynamics).as_ref(),
+                "step {step} env {i}"
+            );
             seen.insert(p.mass_scale.to_bits());
             for (x, [lo, hi]) in [
                 (p.mass_scale, r.mass_scale),
@@ -112,10 +115,7 @@ fn draws_are_addressed_by_episode_in_a_batch_and_after_a_checkpoint_round_trip()
     let mut back: Vec<FlightState> = serde_json::from_value(tree).unwrap();
     let mut orig = states.clone();
     for k in 0..n {
-        assert_eq!(
-            env.draw(&back[k]).unwrap().params,
-            env.draw(&orig[k]).unwrap().params
-        );
+        assert_eq!(env.draw(&back[k]).unwrap(), env.draw(&orig[k]).unwrap());
     }
     for _ in 0..50 {
         let a: Vec<f32> = (0..4).map(|_| rng.range_f32(-0.3, 0.3)).collect();

@@ -56,9 +56,38 @@ impl State4 {
     }
 }
 
+/// What one lane of [`Model::step4`] and its rotor speeds read of a model (what a
+/// domain-randomised episode changes: mass, inertia, kf, km, the motor lag), copied into one
+/// 96-byte block (two cache lines per env, not the model's seven).
+/// [`Model::lane_model`] makes it; every value is the model's own, bit for bit.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct LaneModel {
+    kf: f64,
+    /// The yaw moment per rotor is `km · spin_i` (the model's own product, formed per step).
+    km: f64,
+    weight: f64,
+    inv_mass: f64,
+    mid_a: [f64; 3],
+    gyro_d: [f64; 3],
+    lag_alpha_step: f64,
+    motor_lag: bool,
+}
+
+impl LaneModel {
+    /// [`Model::rotor_speeds`] of the model it was made from: the same bits.
+    #[inline(always)]
+    pub fn rotor_speeds(&self, rpm: &[f64; 4], cmd: &[f64; 4]) -> [f64; 4] {
+        if self.motor_lag {
+            [0, 1, 2, 3].map(|i| cmd[i] + (rpm[i] - cmd[i]) * self.lag_alpha_step)
+        } else {
+            *cmd
+        }
+    }
+}
+
 /// The per-lane parameters of [`Model::step4`]: what a domain-randomised episode changes
-/// (mass, inertia, kf, km, the motor lag), one lane per model. [`splat`](Self::splat) of one
-/// model gives every lane its values.
+/// (mass, inertia, kf, km), one lane per model. [`splat`](Self::splat) of one model gives every
+/// lane its values.
 #[derive(Clone, Copy, Debug, Default)]
 pub(crate) struct Params4 {
     kf: F4,
@@ -70,9 +99,10 @@ pub(crate) struct Params4 {
 }
 
 impl Params4 {
-    /// Lane `k` from `m[k]`.
+    /// Lane `k` from `m[k]`, the rotors' spin directions `spin` (the vehicle's; no draw
+    /// changes them).
     #[inline(always)]
-    pub fn gather(m: [&Model; LANES]) -> Params4 {
+    pub fn gather(m: [&LaneModel; LANES], spin: &[f64; 4]) -> Params4 {
         macro_rules! lanes {
             ($x:ident => $e:expr) => {
                 F4::from_fn(|k| {
@@ -84,32 +114,59 @@ impl Params4 {
         Params4 {
             kf: lanes!(x => x.kf),
             yaw: [
-                lanes!(x => x.yaw[0]),
-                lanes!(x => x.yaw[1]),
-                lanes!(x => x.yaw[2]),
-                lanes!(x => x.yaw[3]),
+                lanes!(x => x.km * spin[0]),
+                lanes!(x => x.km * spin[1]),
+                lanes!(x => x.km * spin[2]),
+                lanes!(x => x.km * spin[3]),
             ],
-            weight: lanes!(x => x.mass * x.g),
+            weight: lanes!(x => x.weight),
             inv_mass: lanes!(x => x.inv_mass),
             mid_a: [
-                lanes!(x => x.mid_a.x),
-                lanes!(x => x.mid_a.y),
-                lanes!(x => x.mid_a.z),
+                lanes!(x => x.mid_a[0]),
+                lanes!(x => x.mid_a[1]),
+                lanes!(x => x.mid_a[2]),
             ],
             gyro_d: [
-                lanes!(x => x.gyro_d.x),
-                lanes!(x => x.gyro_d.y),
-                lanes!(x => x.gyro_d.z),
+                lanes!(x => x.gyro_d[0]),
+                lanes!(x => x.gyro_d[1]),
+                lanes!(x => x.gyro_d[2]),
             ],
         }
     }
     /// Every lane from `m`.
     pub fn splat(m: &Model) -> Params4 {
-        Params4::gather([m; LANES])
+        Params4::gather([&m.lane_model(); LANES], &m.spin)
     }
 }
 
 impl Model {
+    /// The values one lane of [`step4`](Self::step4) and [`rotor_speeds`](Self::rotor_speeds)
+    /// read, in one block.
+    pub(crate) fn lane_model(&self) -> LaneModel {
+        LaneModel {
+            kf: self.kf,
+            km: self.km,
+            weight: self.mass * self.g,
+            inv_mass: self.inv_mass,
+            mid_a: self.mid_a.to_array(),
+            gyro_d: self.gyro_d.to_array(),
+            lag_alpha_step: self.lag_alpha_step,
+            motor_lag: self.motor_lag,
+        }
+    }
+
+    /// The rotors' spin directions (±1 per rotor).
+    pub(crate) fn spin(&self) -> &[f64; 4] {
+        &self.spin
+    }
+
+    /// [`action_to_rpm`](Self::action_to_rpm) of one value already clipped to [−1, 1] (not
+    /// NaN): the same bits.
+    #[inline(always)]
+    pub(crate) fn rpm_of_clipped(&self, x: f32) -> f64 {
+        self.hover_rpm + self.gain_rpm * x as f64
+    }
+
     /// Whether [`step4`](Self::step4) applies to this model: the `genesis` integrator with the
     /// wall effect off (the default; motor lag on or off).
     pub(crate) fn lanes_apply(&self) -> bool {
