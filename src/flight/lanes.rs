@@ -25,7 +25,7 @@ impl DuctFlight {
             std::array::from_fn(|k| draws[k].map_or(&self.lane_model, |d| &d.lane));
         let drawn;
         let params = if self.randomize.is_some() {
-            drawn = Params4::gather(lm, self.model.spin());
+            drawn = Params4::gather(lm, &self.model);
             &drawn
         } else {
             &self.params4

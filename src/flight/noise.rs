@@ -13,10 +13,11 @@ impl DuctFlight {
         match self.draw(s) {
             Some(d) => {
                 if d.noise {
+                    let key = crate::base::seed::chacha_key(s.key.master);
                     let mut n = [0.0f32; 16];
-                    let w = crate::base::seed::block_at(noise_block(d, s.steps));
+                    let w = crate::base::seed::block_at(noise_block(d, key, s.steps));
                     crate::base::seed::irwin_hall4_16(&w, &mut n);
-                    add_randomized_noise(d, s.steps, &n, obs);
+                    add_randomized_noise(d, key, s.steps, &n, obs);
                 }
             }
             None => {
@@ -35,6 +36,20 @@ impl DuctFlight {
         if draws.iter().all(Option::is_none) && self.obs_noise.is_none() {
             return;
         }
+        // The ChaCha key of each lane's master seed: a batch's envs share one, made once.
+        let mut keys = [[0u32; 8]; LANES];
+        let mut last: Option<(u64, [u32; 8])> = None;
+        for k in 0..LANES {
+            if draws[k].is_some() {
+                let m = st[k].key.master;
+                let key = match last {
+                    Some((m0, key)) if m0 == m => key,
+                    _ => crate::base::seed::chacha_key(m),
+                };
+                last = Some((m, key));
+                keys[k] = key;
+            }
+        }
         let normals = if draws.iter().any(Option::is_some) {
             let mut at = [crate::base::seed::BlockAt {
                 key: [0; 8],
@@ -43,7 +58,7 @@ impl DuctFlight {
             }; LANES];
             for k in 0..LANES {
                 if let Some(d) = draws[k] {
-                    at[k] = noise_block(d, st[k].steps);
+                    at[k] = noise_block(d, keys[k], st[k].steps);
                 }
             }
             crate::base::seed::irwin_hall4_block4(at)
@@ -52,7 +67,7 @@ impl DuctFlight {
         };
         for (k, o) in obs.chunks_exact_mut(OBS_DIM).enumerate().take(LANES) {
             match draws[k] {
-                Some(d) => add_randomized_noise(d, st[k].steps, &normals[k], o),
+                Some(d) => add_randomized_noise(d, keys[k], st[k].steps, &normals[k], o),
                 None if self.draw(&st[k]).is_none() => {
                     if let Some(std) = &self.obs_noise {
                         self.add_obs_noise(&st[k], std, o);
@@ -78,11 +93,12 @@ impl DuctFlight {
 }
 
 /// The ChaCha block of a randomised episode's noise at step `steps`: block `2·steps` of its
-/// `RandomizeObsNoise` stream.
+/// `RandomizeObsNoise` stream (`key`: [`chacha_key`](crate::base::seed::chacha_key) of the
+/// episode's master seed).
 #[inline(always)]
-fn noise_block(d: &EpisodeDraw, steps: u32) -> crate::base::seed::BlockAt {
+fn noise_block(d: &EpisodeDraw, key: [u32; 8], steps: u32) -> crate::base::seed::BlockAt {
     crate::base::seed::BlockAt {
-        key: d.noise_key,
+        key,
         stream: d.noise_stream,
         block: 2 * steps as u64,
     }
@@ -94,7 +110,13 @@ fn noise_block(d: &EpisodeDraw, steps: u32) -> crate::base::seed::BlockAt {
 /// 16..20 (the last action) from block `2·steps + 1`, drawn only where their σ is not 0. One
 /// ChaCha block a step and no transcendental function, so the batch env keeps its speed.
 #[inline(always)]
-fn add_randomized_noise(d: &EpisodeDraw, steps: u32, normals: &[f32; 16], obs: &mut [f32]) {
+fn add_randomized_noise(
+    d: &EpisodeDraw,
+    key: [u32; 8],
+    steps: u32,
+    normals: &[f32; 16],
+    obs: &mut [f32],
+) {
     // σ per value from σ per block; fixed-size arrays and a plain loop, so it vectorises.
     let sd: [f64; 16] = std::array::from_fn(|i| d.obs_noise_std[OBS_BLOCK_OF[i]]);
     let row: &mut [f32; 16] = (&mut obs[..16]).try_into().expect("a row of 20");
@@ -103,7 +125,7 @@ fn add_randomized_noise(d: &EpisodeDraw, steps: u32, normals: &[f32; 16], obs: &
     }
     let tail = d.obs_noise_std[OBS_BLOCK_OF[16]];
     if tail != 0.0 {
-        let mut at = noise_block(d, steps);
+        let mut at = noise_block(d, key, steps);
         at.block += 1;
         let w = crate::base::seed::block_at(at);
         for i in 16..OBS_DIM {

@@ -7,11 +7,21 @@
 //! Every range is `[lo, hi]`, drawn uniformly; `lo == hi` fixes the value. The section is off
 //! by default and left out of the spec hash while off. The default ranges and their sources are
 //! on each field.
+//!
+//! Why a randomised batch steps nearly as fast as a nominal one (`bench env --randomize`), with
+//! the same bytes: a draw is made once per episode, at the reset, into the allocation of the
+//! env's previous draw (no allocation per episode); what a step reads of it (the lane model's
+//! 64 bytes, σ per block, the noise stream, the flags) is its first two cache lines, the only
+//! ones the batch prefetches, and the step's per-lane terms are formed from those values with
+//! the model's own operations; the drawn values themselves are not kept (they are a pure
+//! function of the key); each block of four envs looks its draws up once; and the noise is
+//! one ChaCha block per env step, four blocks at once in AVX2 with both register sets
+//! interleaved and the Irwin–Hall sums taken in the blocks' registers.
 
 use crate::base::seed::Component;
 use crate::base::validate::Section;
 use crate::env::EpisodeKey;
-use crate::flight::obs::{per_obs_value, OBS_BLOCKS};
+use crate::flight::obs::OBS_BLOCKS;
 use crate::sim::dynamics::{DynamicsSpec, LaneModel, Model, QuadrotorParams};
 use serde::{Deserialize, Serialize};
 
@@ -195,15 +205,13 @@ impl EpisodeParams {
 #[derive(Clone, Debug, PartialEq)]
 #[repr(C, align(64))]
 pub struct EpisodeDraw {
-    // What a step reads comes first, in three cache lines (`HOT_BYTES`, which a batch
+    // What a step reads comes first, in two cache lines (`HOT_BYTES`, which a batch
     // prefetches); the model after it. The drawn values themselves are
     // [`RandomizeSpec::params`] of the key, a pure function, made again where needed.
     /// The lane step's values of `model`.
     pub(crate) lane: LaneModel,
-    /// The episode's noise stream, `RandomizeObsNoise` at (env, episode): its ChaCha key
-    /// ([`crate::base::seed::chacha_key`] of the master seed) and packed stream id.
-    pub noise_key: [u32; 8],
-    /// See `noise_key`.
+    /// The episode's noise stream, `RandomizeObsNoise` at (env, episode), packed (its ChaCha
+    /// key is [`crate::base::seed::chacha_key`] of the key's master seed).
     pub noise_stream: u64,
     /// σ per observation block ([`OBS_BLOCKS`] order; `params.observation_noise_std`).
     pub obs_noise_std: [f64; OBS_BLOCKS.len()],
@@ -359,10 +367,9 @@ impl RandomizeSpec {
         let model = Model::new(&v, &d);
         EpisodeDraw {
             lane: model.lane_model(),
-            noise_key: crate::base::seed::chacha_key(key.master),
             noise_stream: noise_id.pack(),
             obs_noise_std: params.observation_noise_std,
-            noise: per_obs_value(&params.observation_noise_std).is_some(),
+            noise: params.observation_noise_std.iter().any(|&x| x > 0.0),
             latency: params.action_latency_steps > 0,
             model,
         }

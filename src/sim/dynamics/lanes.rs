@@ -56,19 +56,17 @@ impl State4 {
     }
 }
 
-/// What one lane of [`Model::step4`] and its rotor speeds read of a model (what a
-/// domain-randomised episode changes: mass, inertia, kf, km, the motor lag), copied into one
-/// 96-byte block (two cache lines per env, not the model's seven).
-/// [`Model::lane_model`] makes it; every value is the model's own, bit for bit.
+/// What one lane of [`Model::step4`] and its rotor speeds read of a model that a
+/// domain-randomised episode changes (mass, inertia, kf, km, the motor lag), in 64 bytes (one
+/// cache line per env, not the model's seven); [`Params4::gather`] forms the step's terms from
+/// them with the model's own operations. [`Model::lane_model`] makes it.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub(crate) struct LaneModel {
     kf: f64,
     /// The yaw moment per rotor is `km · spin_i` (the model's own product, formed per step).
     km: f64,
-    weight: f64,
-    inv_mass: f64,
-    mid_a: [f64; 3],
-    gyro_d: [f64; 3],
+    mass: f64,
+    inertia: [f64; 3],
     lag_alpha_step: f64,
     motor_lag: bool,
 }
@@ -99,43 +97,33 @@ pub(crate) struct Params4 {
 }
 
 impl Params4 {
-    /// Lane `k` from `m[k]`, the rotors' spin directions `spin` (the vehicle's; no draw
-    /// changes them).
+    /// Lane `k` from `m[k]`; what no draw changes (the substep, the angular damping, gravity,
+    /// the rotors' spin directions) from `base`. Each term is formed with [`Model::new`]'s
+    /// operations, so lane `k` holds the bits of `Model::new` of lane `k`'s parameters.
     #[inline(always)]
-    pub fn gather(m: [&LaneModel; LANES], spin: &[f64; 4]) -> Params4 {
-        macro_rules! lanes {
-            ($x:ident => $e:expr) => {
-                F4::from_fn(|k| {
-                    let $x = m[k];
-                    $e
-                })
-            };
+    pub fn gather(m: [&LaneModel; LANES], base: &Model) -> Params4 {
+        #[inline(always)]
+        fn lanes(m: &[&LaneModel; LANES], f: impl Fn(&LaneModel) -> f64) -> F4 {
+            F4::from_fn(|k| f(m[k]))
         }
+        let sp = F4::splat;
+        let (mass, km) = (lanes(&m, |x| x.mass), lanes(&m, |x| x.km));
+        let j = [0, 1, 2].map(|i| lanes(&m, |x| x.inertia[i]));
+        let (h, c) = (base.h, base.damping);
+        // `2.0 / h * (inertia + c * h)` and `inertia.z - inertia.y` etc., as in `Model::new`.
+        let (two_h, ch) = (sp(2.0 / h), sp(c * h));
         Params4 {
-            kf: lanes!(x => x.kf),
-            yaw: [
-                lanes!(x => x.km * spin[0]),
-                lanes!(x => x.km * spin[1]),
-                lanes!(x => x.km * spin[2]),
-                lanes!(x => x.km * spin[3]),
-            ],
-            weight: lanes!(x => x.weight),
-            inv_mass: lanes!(x => x.inv_mass),
-            mid_a: [
-                lanes!(x => x.mid_a[0]),
-                lanes!(x => x.mid_a[1]),
-                lanes!(x => x.mid_a[2]),
-            ],
-            gyro_d: [
-                lanes!(x => x.gyro_d[0]),
-                lanes!(x => x.gyro_d[1]),
-                lanes!(x => x.gyro_d[2]),
-            ],
+            kf: lanes(&m, |x| x.kf),
+            yaw: [0, 1, 2, 3].map(|i| km * sp(base.spin[i])),
+            weight: mass * sp(base.g),
+            inv_mass: sp(1.0) / mass,
+            mid_a: j.map(|x| two_h * (x + ch)),
+            gyro_d: [j[2] - j[1], j[0] - j[2], j[1] - j[0]],
         }
     }
     /// Every lane from `m`.
     pub fn splat(m: &Model) -> Params4 {
-        Params4::gather([&m.lane_model(); LANES], &m.spin)
+        Params4::gather([&m.lane_model(); LANES], m)
     }
 }
 
@@ -146,18 +134,11 @@ impl Model {
         LaneModel {
             kf: self.kf,
             km: self.km,
-            weight: self.mass * self.g,
-            inv_mass: self.inv_mass,
-            mid_a: self.mid_a.to_array(),
-            gyro_d: self.gyro_d.to_array(),
+            mass: self.mass,
+            inertia: self.inertia.to_array(),
             lag_alpha_step: self.lag_alpha_step,
             motor_lag: self.motor_lag,
         }
-    }
-
-    /// The rotors' spin directions (±1 per rotor).
-    pub(crate) fn spin(&self) -> &[f64; 4] {
-        &self.spin
     }
 
     /// [`action_to_rpm`](Self::action_to_rpm) of one value already clipped to [−1, 1] (not
