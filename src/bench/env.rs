@@ -32,6 +32,8 @@ pub struct EnvCase {
 /// `bench env`'s report (its `--format json` object).
 #[derive(Clone, Debug, Serialize)]
 pub struct EnvReport {
+    /// Where it ran.
+    pub machine: super::machine::Machine,
     /// Envs in the batch.
     pub envs: usize,
     /// Batch steps per trial.
@@ -153,6 +155,7 @@ pub fn measure_all(
         let reset_ns = t0.elapsed().as_secs_f64() * 1e9 / resets as f64;
         std::hint::black_box(sink);
         reports.push(EnvReport {
+            machine: super::machine::this(),
             envs: n,
             steps,
             repeat,

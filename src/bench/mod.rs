@@ -2,5 +2,7 @@
 //! library modules they measure.
 
 pub mod env;
+pub mod machine;
 pub mod nn;
+pub mod ppo;
 pub mod sac;

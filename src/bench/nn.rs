@@ -30,11 +30,18 @@ pub struct Case {
     pub reference_gflops: f64,
     /// faer's products alone (no bias, ELU or bias gradients), GFLOP/s.
     pub reference_products_gflops: f64,
+    /// `gflops / reference_gflops`.
+    pub ratio_to_reference: f64,
+    /// `gflops` as a fraction of the FMA peak at the kernels' width for `threads` threads
+    /// (the report's `build_peak_gflops` or `build_peak2_gflops`; the target is ≥ 0.8).
+    pub fraction_of_peak: f64,
 }
 
 /// The whole report.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Report {
+    /// Where it ran.
+    pub machine: super::machine::Machine,
     /// All cases.
     pub cases: Vec<Case>,
     /// The machine's single-thread FMA peak with its widest vectors, GFLOP/s
@@ -397,18 +404,27 @@ pub fn measure(quick: bool) -> Report {
                     theirs.push(time_it(reps.div_ceil(3), || fc.run(batch, threads, true)));
                     products.push(time_it(reps.div_ceil(3), || fc.run(batch, threads, false)));
                 }
+                let (gflops, reference) = (flops / min(ours) / 1e9, flops / min(theirs) / 1e9);
+                let peak_t = if threads == 1 {
+                    build_peak
+                } else {
+                    build_peak2
+                };
                 cases.push(Case {
                     net: name.to_string(),
                     batch,
                     threads,
-                    gflops: flops / min(ours) / 1e9,
-                    reference_gflops: flops / min(theirs) / 1e9,
+                    gflops,
+                    reference_gflops: reference,
                     reference_products_gflops: flops / min(products) / 1e9,
+                    ratio_to_reference: gflops / reference,
+                    fraction_of_peak: gflops / peak_t,
                 });
             }
         }
     }
     Report {
+        machine: super::machine::this(),
         cases,
         peak_gflops: peak,
         build_peak_gflops: build_peak,
@@ -443,14 +459,9 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
             c.threads,
             c.gflops,
             c.reference_gflops,
-            c.gflops / c.reference_gflops,
+            c.ratio_to_reference,
             c.reference_products_gflops,
-            100.0 * c.gflops
-                / if c.threads == 1 {
-                    r.build_peak_gflops
-                } else {
-                    r.build_peak2_gflops
-                }
+            100.0 * c.fraction_of_peak
         );
     }
     let width = if r.peak_lanes == 16 {

@@ -74,3 +74,83 @@ fn bench_env_refuses_zero_steps_envs_and_repeats() {
         assert!(err.contains(args[0]), "{args:?}: {err}");
     }
 }
+
+/// `bench ppo|sac --format json`: the machine, the peaks, each figure beside its floor, and
+/// the ratios consistent with the figures they are made of (never the speed itself).
+#[test]
+fn bench_ppo_and_sac_json_report_the_machine_peaks_and_floors() {
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = bin().args(args).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+    let machine = |v: &serde_json::Value| {
+        let m = &v["machine"];
+        assert!(!m["cpu_model"].as_str().unwrap().is_empty());
+        assert!(m["logical_cpus"].as_u64().unwrap() >= 1);
+        let isa = m["isa_path"].as_str().unwrap();
+        assert!(["avx512f", "avx2+fma", "portable"].contains(&isa), "{isa}");
+    };
+    let v = json(&[
+        "bench",
+        "ppo",
+        "--envs",
+        "64",
+        "--rollout",
+        "16",
+        "--updates",
+        "2",
+        "--format",
+        "json",
+    ]);
+    machine(&v);
+    let f = |k: &str| v[k].as_f64().unwrap();
+    assert_eq!(v["sizes"], serde_json::json!([64, 16, 8, 2]));
+    assert_eq!(v["updates"].as_array().unwrap().len(), 2);
+    assert!(close(
+        f("floor_s"),
+        f("gflop_per_update") / f("peak_gflops")
+    ));
+    assert!(close(
+        f("floor1_s"),
+        f("gflop_per_update") / f("peak1_gflops")
+    ));
+    assert!(close(f("best_over_floor"), f("best_s") / f("floor_s")));
+    assert!(close(f("fraction_of_peak"), f("floor_s") / f("best_s")));
+    let best = v["updates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|u| u["total_s"].as_f64().unwrap())
+        .fold(f64::INFINITY, f64::min);
+    assert!(close(best, f("best_s")));
+
+    let v = json(&["bench", "sac", "--quick", "--format", "json"]);
+    machine(&v);
+    for (key, cols) in [("gradient_steps", "ratio"), ("timesteps", "over_floor")] {
+        let cases = v[key].as_array().unwrap();
+        let threads: Vec<u64> = cases
+            .iter()
+            .map(|c| c["threads"].as_u64().unwrap())
+            .collect();
+        assert_eq!(threads, [1, 2], "{key}");
+        for c in cases {
+            let g = |k: &str| c[k].as_f64().unwrap();
+            if key == "timesteps" {
+                assert_eq!(c["envs"], 4096);
+                assert!(g("best_ms") <= g("ms"));
+                assert!(close(g(cols), g("ms") / g("floor_ms")));
+            } else {
+                assert!(close(
+                    g(cols),
+                    g("grad_steps_per_s") / g("skrl_grad_steps_per_s")
+                ));
+            }
+        }
+    }
+}

@@ -454,7 +454,9 @@ fn actor_step_follows_the_finite_difference_gradient() {
 #[test]
 #[ignore]
 fn bench_sac() {
-    ductbench::bench::sac::run_bench(false, std::env::var_os("SAC_BENCH_QUICK").is_some()).unwrap();
+    let spec = std::path::Path::new("bench-spec/paper-sac.toml");
+    ductbench::bench::sac::run_bench(spec, false, std::env::var_os("SAC_BENCH_QUICK").is_some())
+        .unwrap();
 }
 
 /// `SAC_SPEC=bench-spec/quick-sac.toml SAC_OUT=/tmp/x cargo test --release --test sac --
