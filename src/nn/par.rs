@@ -283,7 +283,9 @@ mod pool {
 /// evenly, one thread alone would take up to `t` times the caller's share, less where the
 /// threads slow each other (shared caches and memory: on this project's 2-core machine two
 /// threads run a PPO update 1.46× as fast as one, not 2×); the team is judged against
-/// `(t + 1) / 2` times that share (1.5× for two threads). When, over a window of passes, the
+/// `(t + 1) / 2` times that share (1.5× for two threads) plus [`SLACK_NS`] per pass, so the
+/// fixed costs of SAC's many small passes never count as a lost core (without the slack,
+/// SAC's 2-thread gradient steps ran at the 1-thread rate). When, over a window of passes, the
 /// team took longer, a thread of it has been kept off its core (another process took it) and
 /// every barrier waits for that thread. Then
 /// [`effective`] answers 1 for a while, so passes run on the caller alone, at the speed of one
@@ -304,6 +306,11 @@ pub mod governor {
     /// ... or at once after this much pass time (ns): a probe of a slow team costs one long
     /// pass, not eight.
     const WINDOW_LONG_NS: u64 = 20_000_000;
+    /// Allowed per pass beyond the estimate (ns): a team's fixed costs (waking a worker,
+    /// the barriers of a small or unevenly split pass) are tens of microseconds on an idle
+    /// machine, while a thread kept off its core costs the scheduler's time slices
+    /// (milliseconds), so short passes never look slow for their overheads.
+    pub const SLACK_NS: u64 = 250_000;
     /// The first solo period (ms).
     pub const SOLO_MIN_MS: u64 = 100;
     /// The longest solo period (ms).
@@ -352,7 +359,7 @@ pub mod governor {
         if off() {
             return;
         }
-        let est = busy_ns.saturating_mul(threads as u64 + 1) / 2;
+        let est = busy_ns.saturating_mul(threads as u64 + 1) / 2 + SLACK_NS;
         let n = PASSES.fetch_add(1, Ordering::Relaxed) + 1;
         let t = PASS_NS.fetch_add(pass_ns, Ordering::Relaxed) + pass_ns;
         let e = SOLO_EST_NS.fetch_add(est, Ordering::Relaxed) + est;
