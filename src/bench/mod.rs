@@ -6,3 +6,4 @@ pub mod machine;
 pub mod nn;
 pub mod ppo;
 pub mod sac;
+pub mod shapes;

@@ -53,6 +53,8 @@ pub struct Report {
     pub build_peak2_gflops: f64,
     /// Lanes of the kernels' vectors in this build (8 = AVX2, 16 = AVX-512).
     pub peak_lanes: usize,
+    /// Every product of the forward+backward at batch 4096, one by one, on one thread.
+    pub shapes: Vec<super::shapes::ShapeCase>,
 }
 
 /// Networks of the benchmark: `(name, sizes)`.
@@ -425,6 +427,7 @@ pub fn measure(quick: bool) -> Report {
     }
     Report {
         machine: super::machine::this(),
+        shapes: super::shapes::measure(4096, quick, build_peak),
         cases,
         peak_gflops: peak,
         build_peak_gflops: build_peak,
@@ -473,5 +476,24 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
         "FMA peak: machine {:.1} GFLOP/s on one thread (widest vectors); at the kernels' width ({} lanes, {width}) {:.1} on one thread, {:.1} on two (%peak: of the peak at the case's thread count)",
         r.peak_gflops, r.peak_lanes, r.build_peak_gflops, r.build_peak2_gflops
     );
+    println!("\nthe products one by one, batch 4096, 1 thread (shares: of all the products below)");
+    println!(
+        "{:<7} {:>5} {:<11} {:>18} {:>9} {:>6} {:>7} {:>7}",
+        "net", "layer", "phase", "M x N x K", "GFLOP/s", "%peak", "%flops", "%time"
+    );
+    for c in &r.shapes {
+        let [m, n, k] = c.mnk;
+        println!(
+            "{:<7} {:>5} {:<11} {:>18} {:>9.1} {:>5.0}% {:>6.1}% {:>6.1}%",
+            c.net,
+            c.layer,
+            c.phase,
+            format!("{m} x {n} x {k}"),
+            c.gflops,
+            100.0 * c.fraction_of_peak,
+            100.0 * c.share_of_flops,
+            100.0 * c.share_of_time
+        );
+    }
     Ok(())
 }

@@ -154,3 +154,59 @@ fn bench_ppo_and_sac_json_report_the_machine_peaks_and_floors() {
         }
     }
 }
+
+/// `bench nn --quick --format json`: each case's fractions against its own peak and
+/// reference, and the product-by-product profile (every product of both networks once, its
+/// FLOP and time shares summing to 1).
+#[test]
+fn bench_nn_json_reports_fractions_and_the_products_one_by_one() {
+    let out = bin()
+        .args(["bench", "nn", "--quick", "--format", "json"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
+    let peak = |t: u64| {
+        v[if t == 1 {
+            "build_peak_gflops"
+        } else {
+            "build_peak2_gflops"
+        }]
+        .as_f64()
+        .unwrap()
+    };
+    for c in v["cases"].as_array().unwrap() {
+        let g = |k: &str| c[k].as_f64().unwrap();
+        assert!(close(
+            g("fraction_of_peak"),
+            g("gflops") / peak(c["threads"].as_u64().unwrap())
+        ));
+        assert!(close(
+            g("ratio_to_reference"),
+            g("gflops") / g("reference_gflops")
+        ));
+    }
+    let shapes = v["shapes"].as_array().unwrap();
+    // Three layers per net: forward and weight gradient each, input gradient past the first.
+    assert_eq!(shapes.len(), 2 * (3 + 3 + 2));
+    let sum = |k: &str| shapes.iter().map(|c| c[k].as_f64().unwrap()).sum::<f64>();
+    assert!(close(sum("share_of_flops"), 1.0) && close(sum("share_of_time"), 1.0));
+    for c in shapes {
+        let mnk: Vec<u64> = c["mnk"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_u64().unwrap())
+            .collect();
+        assert!(mnk.contains(&4096), "{mnk:?}");
+        assert!(close(
+            c["fraction_of_peak"].as_f64().unwrap(),
+            c["gflops"].as_f64().unwrap() / peak(1)
+        ));
+    }
+}

@@ -1,0 +1,215 @@
+//! `ductbench bench nn --shapes`: the matrix products of one forward+backward of the paper's
+//! actor and critic, one by one, each at the operand layout the network uses, with its GFLOP/s
+//! on one thread, its fraction of the FMA peak and its share of the step's FLOPs: where the
+//! network's time goes, by layer shape (a profile, not a figure of the network itself: the
+//! network interleaves its layers by row chunks and runs bias, ELU and packing around them).
+
+use crate::nn::kernels::{gemm, gemm_elu, Init, Scratch, View, ViewMut, MR, NR};
+use serde::Serialize;
+use std::time::Instant;
+
+/// One product.
+#[derive(Clone, Debug, Serialize)]
+pub struct ShapeCase {
+    /// `actor` or `critic`.
+    pub net: String,
+    /// Layer index (0: the input layer).
+    pub layer: usize,
+    /// `forward` (`Z = A·Wᵀ + b`, ELU in the hidden layers), `input_grad` (`dA = dZ·W`) or
+    /// `weight_grad` (`dW += dZᵀ·A`).
+    pub phase: String,
+    /// The product's M, N and K.
+    pub mnk: [usize; 3],
+    /// GFLOP/s on one thread (best of the repetitions).
+    pub gflops: f64,
+    /// `gflops` over the one-thread FMA peak of the same run.
+    pub fraction_of_peak: f64,
+    /// This product's share of the forward+backward FLOPs of all the cases.
+    pub share_of_flops: f64,
+    /// Its share of their summed time.
+    pub share_of_time: f64,
+}
+
+/// Times every product of a forward+backward of the actor and the critic at `batch` rows on
+/// one thread (`peak`: the one-thread FMA peak, GFLOP/s).
+pub fn measure(batch: usize, quick: bool, peak: f64) -> Vec<ShapeCase> {
+    let mut s = crate::base::seed::stream(3, crate::base::seed::Component::Test, 0, 0);
+    let mut fill = |n: usize| -> Vec<f32> { (0..n).map(|_| s.range_f32(-1.0, 1.0)).collect() };
+    let reps = if quick { 3 } else { 10 };
+    let mut cases = Vec::new();
+    let mut scratch = Scratch::default();
+    for (name, sizes) in super::nn::NETS {
+        for layer in 0..sizes.len() - 1 {
+            let (k_in, n_out) = (sizes[layer], sizes[layer + 1]);
+            let a_in = fill(batch * k_in);
+            let w = fill(n_out * k_in);
+            let bias = fill(n_out);
+            let dz = fill(batch * n_out);
+            let mut out = vec![0.0f32; batch * n_out.max(k_in)];
+            let mut dw = vec![0.0f32; n_out * k_in];
+            let elu = layer + 2 < sizes.len();
+            let mut phases: Vec<(&str, [usize; 3])> = vec![("forward", [batch, n_out, k_in])];
+            if layer > 0 {
+                phases.push(("input_grad", [batch, k_in, n_out]));
+            }
+            phases.push(("weight_grad", [n_out, k_in, batch]));
+            for (phase, mnk) in phases {
+                let [m, n, k] = mnk;
+                let run = |sc: &mut Scratch, out: &mut [f32], dw: &mut [f32]| unsafe {
+                    // SAFETY: every view covers its buffer's shape; outputs alias no input.
+                    match phase {
+                        "forward" => {
+                            sc.forget_packed();
+                            sc.b_is_constant = true;
+                            let f = if elu { gemm_elu } else { gemm };
+                            f(
+                                m,
+                                n,
+                                k,
+                                View {
+                                    ptr: a_in.as_ptr(),
+                                    rs: k,
+                                    cs: 1,
+                                },
+                                View {
+                                    ptr: w.as_ptr(),
+                                    rs: 1,
+                                    cs: k,
+                                },
+                                ViewMut {
+                                    ptr: out.as_mut_ptr(),
+                                    rs: n,
+                                    cs: 1,
+                                },
+                                Init::Bias(bias.as_ptr()),
+                                sc,
+                            );
+                            sc.b_is_constant = false;
+                        }
+                        "input_grad" => {
+                            sc.forget_packed();
+                            sc.b_is_constant = true;
+                            gemm(
+                                m,
+                                n,
+                                k,
+                                View {
+                                    ptr: dz.as_ptr(),
+                                    rs: k,
+                                    cs: 1,
+                                },
+                                View {
+                                    ptr: w.as_ptr(),
+                                    rs: n,
+                                    cs: 1,
+                                },
+                                ViewMut {
+                                    ptr: out.as_mut_ptr(),
+                                    rs: n,
+                                    cs: 1,
+                                },
+                                Init::Zero,
+                                sc,
+                            );
+                            sc.b_is_constant = false;
+                        }
+                        _ => weight_grad(n_out, k_in, batch, &dz, &a_in, dw, sc),
+                    }
+                };
+                run(&mut scratch, &mut out, &mut dw);
+                let best = (0..reps)
+                    .map(|_| {
+                        let t = Instant::now();
+                        run(&mut scratch, &mut out, &mut dw);
+                        t.elapsed().as_secs_f64()
+                    })
+                    .fold(f64::INFINITY, f64::min);
+                let flops = 2.0 * (m * n * k) as f64;
+                cases.push(ShapeCase {
+                    net: name.into(),
+                    layer,
+                    phase: phase.into(),
+                    mnk,
+                    gflops: flops / best / 1e9,
+                    fraction_of_peak: flops / best / 1e9 / peak,
+                    share_of_flops: flops,
+                    share_of_time: best,
+                });
+            }
+        }
+    }
+    let (flops, time): (f64, f64) = cases.iter().fold((0.0, 0.0), |(f, t), c| {
+        (f + c.share_of_flops, t + c.share_of_time)
+    });
+    for c in &mut cases {
+        c.share_of_flops /= flops;
+        c.share_of_time /= time;
+    }
+    cases
+}
+
+/// `dW += dZᵀ·A` in the orientation the network picks (`Mlp`'s weight-gradient phase: the
+/// padded tile work of each, the transposed store costing 10 % more).
+#[allow(clippy::too_many_arguments)]
+fn weight_grad(
+    n_out: usize,
+    k_in: usize,
+    rows: usize,
+    dz: &[f32],
+    a_in: &[f32],
+    dw: &mut [f32],
+    s: &mut Scratch,
+) {
+    let cost1 = n_out.div_ceil(MR) * MR * k_in.div_ceil(NR) * NR * 9;
+    let cost2 = k_in.div_ceil(MR) * MR * n_out.div_ceil(NR) * NR * 10;
+    // SAFETY: the views cover `dz` (rows × n_out), `a_in` (rows × k_in), `dw` (n_out × k_in).
+    unsafe {
+        if cost1 <= cost2 {
+            gemm(
+                n_out,
+                k_in,
+                rows,
+                View {
+                    ptr: dz.as_ptr(),
+                    rs: 1,
+                    cs: n_out,
+                },
+                View {
+                    ptr: a_in.as_ptr(),
+                    rs: k_in,
+                    cs: 1,
+                },
+                ViewMut {
+                    ptr: dw.as_mut_ptr(),
+                    rs: k_in,
+                    cs: 1,
+                },
+                Init::Accumulate,
+                s,
+            );
+        } else {
+            gemm(
+                k_in,
+                n_out,
+                rows,
+                View {
+                    ptr: a_in.as_ptr(),
+                    rs: 1,
+                    cs: k_in,
+                },
+                View {
+                    ptr: dz.as_ptr(),
+                    rs: n_out,
+                    cs: 1,
+                },
+                ViewMut {
+                    ptr: dw.as_mut_ptr(),
+                    rs: 1,
+                    cs: k_in,
+                },
+                Init::Accumulate,
+                s,
+            );
+        }
+    }
+}
