@@ -427,7 +427,7 @@ pub fn measure(quick: bool) -> Report {
     }
     Report {
         machine: super::machine::this(),
-        shapes: super::shapes::measure(4096, quick, build_peak),
+        shapes: super::shapes::measure(&NETS, 4096, quick, build_peak),
         cases,
         peak_gflops: peak,
         build_peak_gflops: build_peak,

@@ -30,15 +30,20 @@ pub struct ShapeCase {
     pub share_of_time: f64,
 }
 
-/// Times every product of a forward+backward of the actor and the critic at `batch` rows on
-/// one thread (`peak`: the one-thread FMA peak, GFLOP/s).
-pub fn measure(batch: usize, quick: bool, peak: f64) -> Vec<ShapeCase> {
+/// Times every product of a forward+backward of each `(name, layer widths)` of `nets` at
+/// `batch` rows on one thread (`peak`: the one-thread FMA peak, GFLOP/s).
+pub fn measure(
+    nets: &[(&str, [usize; 4])],
+    batch: usize,
+    quick: bool,
+    peak: f64,
+) -> Vec<ShapeCase> {
     let mut s = crate::base::seed::stream(3, crate::base::seed::Component::Test, 0, 0);
     let mut fill = |n: usize| -> Vec<f32> { (0..n).map(|_| s.range_f32(-1.0, 1.0)).collect() };
     let reps = if quick { 3 } else { 10 };
     let mut cases = Vec::new();
     let mut scratch = Scratch::default();
-    for (name, sizes) in super::nn::NETS {
+    for &(name, sizes) in nets {
         for layer in 0..sizes.len() - 1 {
             let (k_in, n_out) = (sizes[layer], sizes[layer + 1]);
             let a_in = fill(batch * k_in);
