@@ -4,7 +4,7 @@
 //! network's time goes, by layer shape (a profile, not a figure of the network itself: the
 //! network interleaves its layers by row chunks and runs bias, ELU and packing around them).
 
-use crate::nn::kernels::{gemm, gemm_elu, Init, Scratch, View, ViewMut, MR, NR};
+use crate::nn::kernels::{gemm, gemm_elu, Init, Scratch, View, ViewMut};
 use serde::Serialize;
 use std::time::Instant;
 
@@ -153,8 +153,8 @@ pub fn measure(
     cases
 }
 
-/// `dW += dZᵀ·A` in the orientation the network picks (`Mlp`'s weight-gradient phase: the
-/// padded tile work of each, the transposed store costing 10 % more).
+/// `dW += dZᵀ·A` in the orientation the network picks
+/// ([`weight_grad_outputs_as_rows`](crate::nn::mlp::weight_grad_outputs_as_rows)).
 #[allow(clippy::too_many_arguments)]
 fn weight_grad(
     n_out: usize,
@@ -165,11 +165,9 @@ fn weight_grad(
     dw: &mut [f32],
     s: &mut Scratch,
 ) {
-    let cost1 = n_out.div_ceil(MR) * MR * k_in.div_ceil(NR) * NR * 9;
-    let cost2 = k_in.div_ceil(MR) * MR * n_out.div_ceil(NR) * NR * 10;
     // SAFETY: the views cover `dz` (rows × n_out), `a_in` (rows × k_in), `dw` (n_out × k_in).
     unsafe {
-        if cost1 <= cost2 {
+        if crate::nn::mlp::weight_grad_outputs_as_rows(n_out, k_in) {
             gemm(
                 n_out,
                 k_in,

@@ -428,6 +428,16 @@ struct LayerChunk {
     tid: usize,
 }
 
+/// Whether a layer's weight gradient `dW += dZᵀ·A` runs with the output features as the
+/// product's rows (M = `n_out`, N = `k_in`), else as its columns (storing dWᵀ): the orientation
+/// of less padded tile work, the second needing to win by more than 10 % because it stores with
+/// a stride (element by element).
+pub(crate) fn weight_grad_outputs_as_rows(n_out: usize, k_in: usize) -> bool {
+    let cost1 = n_out.div_ceil(MR) * MR * k_in.div_ceil(NR) * NR * 9;
+    let cost2 = k_in.div_ceil(MR) * MR * n_out.div_ceil(NR) * NR * 10;
+    cost1 <= cost2
+}
+
 impl LayerChunk {
     /// Phase B: `dW += dZᵀ·A` into `dw` (`[n_out × k_in]`), `db += colsum(dZ)` into `db`,
     /// over this thread's output features.
@@ -445,18 +455,15 @@ impl LayerChunk {
             threads,
             tid,
         } = self;
-        // Padded tile work of the two orientations; the second stores dWᵀ
-        // with a stride (element by element), so it must win by > 10%.
-        let cost1 = n_out.div_ceil(MR) * MR * k_in.div_ceil(NR) * NR * 9;
-        let cost2 = k_in.div_ceil(MR) * MR * n_out.div_ceil(NR) * NR * 10;
-        let (j0, j1) = if cost1 <= cost2 {
+        let outputs_as_rows = weight_grad_outputs_as_rows(n_out, k_in);
+        let (j0, j1) = if outputs_as_rows {
             split(n_out, threads, tid, MR)
         } else {
             split(n_out, threads, tid, NR)
         };
         if j1 > j0 {
             let nj = j1 - j0;
-            if cost1 <= cost2 {
+            if outputs_as_rows {
                 // M = out features, N = in features.
                 gemm(
                     nj,

@@ -6,6 +6,17 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_ductbench"))
 }
 
+/// The JSON object `ductbench <args>` prints (it must succeed).
+fn json(args: &[&str]) -> serde_json::Value {
+    let out = bin().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 #[test]
 fn bench_env_json_reports_both_thread_counts_episode_length_and_reset_cost() {
     let out = bin()
@@ -79,15 +90,6 @@ fn bench_env_refuses_zero_steps_envs_and_repeats() {
 /// the ratios consistent with the figures they are made of (never the speed itself).
 #[test]
 fn bench_ppo_and_sac_json_report_the_machine_peaks_and_floors() {
-    let json = |args: &[&str]| -> serde_json::Value {
-        let out = bin().args(args).output().unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
-    };
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
     let machine = |v: &serde_json::Value| {
         let m = &v["machine"];
@@ -160,16 +162,7 @@ fn bench_ppo_and_sac_json_report_the_machine_peaks_and_floors() {
 /// FLOP and time shares summing to 1).
 #[test]
 fn bench_nn_json_reports_fractions_and_the_products_one_by_one() {
-    let out = bin()
-        .args(["bench", "nn", "--quick", "--format", "json"])
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let v = json(&["bench", "nn", "--quick", "--format", "json"]);
     let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs().max(1.0);
     let peak = |t: u64| {
         v[if t == 1 {
