@@ -153,9 +153,8 @@ pub fn measure(
     cases
 }
 
-/// `dW += dZᵀ·A` in the orientation the network picks
-/// ([`weight_grad_outputs_as_rows`](crate::nn::mlp::weight_grad_outputs_as_rows)).
-#[allow(clippy::too_many_arguments)]
+/// `dW += dZᵀ·A` of a whole layer, as the network runs it
+/// ([`weight_grad_product`](crate::nn::mlp::weight_grad_product)).
 fn weight_grad(
     n_out: usize,
     k_in: usize,
@@ -165,54 +164,17 @@ fn weight_grad(
     dw: &mut [f32],
     s: &mut Scratch,
 ) {
-    // SAFETY: the views cover `dz` (rows × n_out), `a_in` (rows × k_in), `dw` (n_out × k_in).
+    // SAFETY: `dz` is rows × n_out, `a_in` rows × k_in, `dw` n_out × k_in, all distinct.
     unsafe {
-        if crate::nn::mlp::weight_grad_outputs_as_rows(n_out, k_in) {
-            gemm(
-                n_out,
-                k_in,
-                rows,
-                View {
-                    ptr: dz.as_ptr(),
-                    rs: 1,
-                    cs: n_out,
-                },
-                View {
-                    ptr: a_in.as_ptr(),
-                    rs: k_in,
-                    cs: 1,
-                },
-                ViewMut {
-                    ptr: dw.as_mut_ptr(),
-                    rs: k_in,
-                    cs: 1,
-                },
-                Init::Accumulate,
-                s,
-            );
-        } else {
-            gemm(
-                k_in,
-                n_out,
-                rows,
-                View {
-                    ptr: a_in.as_ptr(),
-                    rs: 1,
-                    cs: k_in,
-                },
-                View {
-                    ptr: dz.as_ptr(),
-                    rs: n_out,
-                    cs: 1,
-                },
-                ViewMut {
-                    ptr: dw.as_mut_ptr(),
-                    rs: 1,
-                    cs: k_in,
-                },
-                Init::Accumulate,
-                s,
-            );
-        }
+        crate::nn::mlp::weight_grad_product(
+            n_out,
+            n_out,
+            k_in,
+            rows,
+            dz.as_ptr(),
+            a_in.as_ptr(),
+            dw.as_mut_ptr(),
+            s,
+        )
     }
 }

@@ -438,6 +438,63 @@ pub(crate) fn weight_grad_outputs_as_rows(n_out: usize, k_in: usize) -> bool {
     cost1 <= cost2
 }
 
+/// `dW[nj × k_in] += dZᵀ·A` for `nj` output features of a layer of `n_out` outputs over `rows`
+/// rows, in the orientation [`weight_grad_outputs_as_rows`] picks for the whole layer: `dz`
+/// points at the first feature's column of `dZ` (`rows × n_out` row-major), `a_in` at `A`
+/// (`rows × k_in`), `dw` at the first feature's row of `dW`.
+///
+/// # Safety
+/// The pointers must cover those shapes; `dw` must alias neither input.
+#[allow(clippy::too_many_arguments)]
+pub(crate) unsafe fn weight_grad_product(
+    nj: usize,
+    n_out: usize,
+    k_in: usize,
+    rows: usize,
+    dz: *const f32,
+    a_in: *const f32,
+    dw: *mut f32,
+    s: &mut Scratch,
+) {
+    if weight_grad_outputs_as_rows(n_out, k_in) {
+        // M = out features, N = in features.
+        let a = View {
+            ptr: dz,
+            rs: 1,
+            cs: n_out,
+        };
+        let b = View {
+            ptr: a_in,
+            rs: k_in,
+            cs: 1,
+        };
+        let c = ViewMut {
+            ptr: dw,
+            rs: k_in,
+            cs: 1,
+        };
+        gemm(nj, k_in, rows, a, b, c, Init::Accumulate, s);
+    } else {
+        // M = in features, N = out features (dWᵀ).
+        let a = View {
+            ptr: a_in,
+            rs: 1,
+            cs: k_in,
+        };
+        let b = View {
+            ptr: dz,
+            rs: n_out,
+            cs: 1,
+        };
+        let c = ViewMut {
+            ptr: dw,
+            rs: 1,
+            cs: k_in,
+        };
+        gemm(k_in, nj, rows, a, b, c, Init::Accumulate, s);
+    }
+}
+
 impl LayerChunk {
     /// Phase B: `dW += dZᵀ·A` into `dw` (`[n_out × k_in]`), `db += colsum(dZ)` into `db`,
     /// over this thread's output features.
@@ -463,55 +520,16 @@ impl LayerChunk {
         };
         if j1 > j0 {
             let nj = j1 - j0;
-            if outputs_as_rows {
-                // M = out features, N = in features.
-                gemm(
-                    nj,
-                    k_in,
-                    rows,
-                    View {
-                        ptr: dz.add(j0),
-                        rs: 1,
-                        cs: n_out,
-                    },
-                    View {
-                        ptr: a_in,
-                        rs: k_in,
-                        cs: 1,
-                    },
-                    ViewMut {
-                        ptr: dw.add(j0 * k_in),
-                        rs: k_in,
-                        cs: 1,
-                    },
-                    Init::Accumulate,
-                    s,
-                );
-            } else {
-                // M = in features, N = out features (dWᵀ).
-                gemm(
-                    k_in,
-                    nj,
-                    rows,
-                    View {
-                        ptr: a_in,
-                        rs: 1,
-                        cs: k_in,
-                    },
-                    View {
-                        ptr: dz.add(j0),
-                        rs: n_out,
-                        cs: 1,
-                    },
-                    ViewMut {
-                        ptr: dw.add(j0 * k_in),
-                        rs: 1,
-                        cs: k_in,
-                    },
-                    Init::Accumulate,
-                    s,
-                );
-            }
+            weight_grad_product(
+                nj,
+                n_out,
+                k_in,
+                rows,
+                dz.add(j0),
+                a_in,
+                dw.add(j0 * k_in),
+                s,
+            );
             kernels::colsum_acc(
                 rows,
                 nj,
