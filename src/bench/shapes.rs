@@ -174,6 +174,7 @@ fn weight_grad(
             dz.as_ptr(),
             a_in.as_ptr(),
             dw.as_mut_ptr(),
+            Init::Accumulate,
             s,
         )
     }

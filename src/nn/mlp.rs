@@ -317,6 +317,10 @@ impl Mlp {
         let batch = ws.batch;
         let threads = governor::effective(threads.max(1));
         ws.prepare_backward(self, threads);
+        if threads > 1 && batch >= threads * KC {
+            self.backward_by_blocks(ws, dout, grads, dinput, threads);
+            return;
+        }
         let want_dx = dinput.is_some();
         let dx = Ptr(dinput.map_or(std::ptr::null_mut(), |d| d.as_mut_ptr()));
         let acts: Vec<Ptr> = ws.acts.iter_mut().map(|a| Ptr(a.as_mut_ptr())).collect();
@@ -373,6 +377,128 @@ impl Mlp {
                     bar.wait();
                 }
                 c0 += rows;
+            }
+        });
+    }
+
+    /// [`Mlp::backward`] on `threads` > 1 threads for a batch of at least `threads` blocks of
+    /// [`KC`] rows: the threads take the blocks in turn (block `b` to thread `b % threads`),
+    /// each running every layer's backward step on its block alone, its weight and bias
+    /// gradients stored into a partial of its own. After each round of `threads` blocks, the
+    /// round's partials are added to `grads` in block order, each thread over a slice of the
+    /// parameters. That is the operation sequence of the one-thread pass (`c = c + chain`
+    /// per block in order, the chain starting from +0.0, so `0.0 + chain` stored in a partial
+    /// is the chain itself), so the bytes are those of any other team size.
+    ///
+    /// Against splitting every product between the threads, no thread waits between layers
+    /// and none packs the other's activations: one barrier per round instead of one per layer
+    /// and chunk. Partials alternate between two sets, so a round's sums and the next round's
+    /// products need no second barrier.
+    fn backward_by_blocks(
+        &self,
+        ws: &mut Workspace,
+        dout: &[f32],
+        grads: &mut [f32],
+        dinput: Option<&mut [f32]>,
+        threads: usize,
+    ) {
+        let batch = ws.batch;
+        let p_len = self.num_params();
+        ws.prepare_partials(threads, p_len);
+        let want_dx = dinput.is_some();
+        let dx = Ptr(dinput.map_or(std::ptr::null_mut(), |d| d.as_mut_ptr()));
+        let acts: Vec<Ptr> = ws.acts.iter_mut().map(|a| Ptr(a.as_mut_ptr())).collect();
+        let parts: Vec<Ptr> = ws
+            .partials
+            .iter_mut()
+            .map(|p| Ptr(p.as_mut_ptr()))
+            .collect();
+        let gb = [Ptr(ws.gbuf[0].as_mut_ptr()), Ptr(ws.gbuf[1].as_mut_ptr())];
+        let gp = Ptr(grads.as_mut_ptr());
+        let dp = Ptr(dout.as_ptr() as *mut f32);
+        let scratch = &ws.scratch;
+        let sizes = &self.sizes;
+        let l_count = self.num_layers();
+        let hidden = self.max_hidden();
+        let wp = Ptr(self.params.as_ptr() as *mut f32);
+        let blocks = batch.div_ceil(KC);
+        team(threads, |tid, bar| {
+            let mut s = scratch[tid].lock().unwrap();
+            s.forget_packed();
+            // This thread's rows of the dZ buffers: its own, whatever layer the others are at.
+            let own = tid * KC * hidden;
+            let (e0, e1) = split(p_len, threads, tid, 16);
+            for round in 0..blocks.div_ceil(threads) {
+                let set = round % 2;
+                let b = round * threads + tid;
+                if b < blocks {
+                    let (r0, rows) = (b * KC, KC.min(batch - b * KC));
+                    let part = parts[2 * tid + set].get();
+                    for l in (0..l_count).rev() {
+                        let (k_in, n_out) = (sizes[l], sizes[l + 1]);
+                        let (wo, bo) = self.layer_offsets(l);
+                        let dz = if l + 1 == l_count {
+                            dp.get().wrapping_add(r0 * n_out)
+                        } else {
+                            gb[l % 2].get().wrapping_add(own)
+                        };
+                        let layer = LayerChunk {
+                            rows,
+                            k_in,
+                            n_out,
+                            dz,
+                            a_in: acts[l].get().wrapping_add(r0 * k_in),
+                            threads: 1,
+                            tid: 0,
+                        };
+                        // SAFETY: the partial, the dZ rows and the dinput rows written here are
+                        // this thread's alone; the partial set is not read by the others until
+                        // the barrier below, nor written again before they have summed it.
+                        unsafe {
+                            let (dw, db) = (part.add(wo), part.add(bo));
+                            std::ptr::write_bytes(db, 0, n_out);
+                            weight_grad_product(
+                                n_out,
+                                n_out,
+                                k_in,
+                                rows,
+                                dz,
+                                layer.a_in,
+                                dw,
+                                Init::Zero,
+                                &mut s,
+                            );
+                            let dzv = View {
+                                ptr: dz,
+                                rs: n_out,
+                                cs: 1,
+                            };
+                            kernels::colsum_acc(rows, n_out, dzv, db);
+                            if l > 0 || want_dx {
+                                let dst = if l > 0 {
+                                    gb[(l - 1) % 2].get().add(own)
+                                } else {
+                                    dx.get().add(r0 * k_in)
+                                };
+                                layer.input_grad(wp.get().add(wo), dst, l > 0, &mut s);
+                            }
+                        }
+                    }
+                }
+                bar.wait();
+                // SAFETY: this thread alone writes `grads[e0..e1]`; the round's partials are
+                // complete (barrier) and not rewritten until every thread has passed the next
+                // barrier, which follows this sum.
+                unsafe {
+                    let g = std::slice::from_raw_parts_mut(gp.get().add(e0), e1 - e0);
+                    for t in 0..threads.min(blocks - round * threads) {
+                        let p =
+                            std::slice::from_raw_parts(parts[2 * t + set].get().add(e0), e1 - e0);
+                        for (g, &p) in g.iter_mut().zip(p) {
+                            *g += p;
+                        }
+                    }
+                }
             }
         });
     }
@@ -441,7 +567,8 @@ pub(crate) fn weight_grad_outputs_as_rows(n_out: usize, k_in: usize) -> bool {
 /// `dW[nj × k_in] += dZᵀ·A` for `nj` output features of a layer of `n_out` outputs over `rows`
 /// rows, in the orientation [`weight_grad_outputs_as_rows`] picks for the whole layer: `dz`
 /// points at the first feature's column of `dZ` (`rows × n_out` row-major), `a_in` at `A`
-/// (`rows × k_in`), `dw` at the first feature's row of `dW`.
+/// (`rows × k_in`), `dw` at the first feature's row of `dW`. `init`: [`Init::Accumulate`]
+/// (`dW +=`) or [`Init::Zero`] (`dW =`, a partial that is added to the gradient later).
 ///
 /// # Safety
 /// The pointers must cover those shapes; `dw` must alias neither input.
@@ -454,6 +581,7 @@ pub(crate) unsafe fn weight_grad_product(
     dz: *const f32,
     a_in: *const f32,
     dw: *mut f32,
+    init: Init,
     s: &mut Scratch,
 ) {
     if weight_grad_outputs_as_rows(n_out, k_in) {
@@ -473,7 +601,7 @@ pub(crate) unsafe fn weight_grad_product(
             rs: k_in,
             cs: 1,
         };
-        gemm(nj, k_in, rows, a, b, c, Init::Accumulate, s);
+        gemm(nj, k_in, rows, a, b, c, init, s);
     } else {
         // M = in features, N = out features (dWᵀ).
         let a = View {
@@ -491,7 +619,7 @@ pub(crate) unsafe fn weight_grad_product(
             rs: 1,
             cs: k_in,
         };
-        gemm(k_in, nj, rows, a, b, c, Init::Accumulate, s);
+        gemm(k_in, nj, rows, a, b, c, init, s);
     }
 }
 
@@ -528,6 +656,7 @@ impl LayerChunk {
                 dz.add(j0),
                 a_in,
                 dw.add(j0 * k_in),
+                Init::Accumulate,
                 s,
             );
             kernels::colsum_acc(
@@ -604,6 +733,8 @@ pub struct Workspace {
     has_forward: bool,
     acts: Vec<Vec<f32>>,
     gbuf: [Vec<f32>; 2],
+    /// Per-thread partial gradients of the block-split backward, two sets per thread.
+    partials: Vec<Vec<f32>>,
     scratch: Vec<Mutex<Scratch>>,
 }
 
@@ -636,6 +767,7 @@ impl Workspace {
             has_forward: false,
             acts: Vec::new(),
             gbuf: [Vec::new(), Vec::new()],
+            partials: Vec::new(),
             scratch: Vec::new(),
         }
     }
@@ -669,9 +801,17 @@ impl Workspace {
         self.has_forward = false;
     }
 
+    fn prepare_partials(&mut self, threads: usize, params: usize) {
+        self.partials.resize_with(2 * threads, Vec::new);
+        for p in &mut self.partials {
+            p.resize(params, 0.0);
+        }
+    }
+
     fn prepare_backward(&mut self, mlp: &Mlp, threads: usize) {
         self.ensure_threads(threads);
-        let need = self.chunk_rows.min(self.batch.max(1)) * mlp.max_hidden();
+        let rows = (threads * KC).max(self.chunk_rows.min(self.batch.max(1)));
+        let need = rows * mlp.max_hidden();
         for g in &mut self.gbuf {
             if g.len() < need {
                 g.resize(need, 0.0);

@@ -265,6 +265,9 @@ fn threads_and_chunks_give_identical_bytes() {
     }
 }
 
+/// `backward` adds to the gradient it is given; on two threads (batch 600: the batch's 256-row
+/// blocks split between the threads) it adds the same bytes to a nonzero gradient as one
+/// thread does.
 #[test]
 fn backward_accumulates() {
     let mlp = Mlp::new(&[6, 10, 2], &mut stream(9, Component::Test, 0, 0));
@@ -279,6 +282,19 @@ fn backward_accumulates() {
     for (a, b) in g1.iter().zip(&g2) {
         assert_eq!(*b, *a + *a);
     }
+
+    let batch = 600;
+    let x = rand_vec(&mut stream(9, Component::Test, 2, 0), 6 * batch, -1.0, 1.0);
+    let dy = rand_vec(&mut stream(9, Component::Test, 3, 0), 2 * batch, -1.0, 1.0);
+    let twice = |threads: usize| {
+        let mut ws = Workspace::new();
+        mlp.forward(&mut ws, &x, batch, threads);
+        let mut g = mlp.zero_grads();
+        mlp.backward(&mut ws, &dy, &mut g, None, threads);
+        mlp.backward(&mut ws, &dy, &mut g, None, threads);
+        bits(&g)
+    };
+    assert_eq!(twice(2), twice(1));
 }
 
 /// The pinned digest of one fixed training step of the paper's actor (forward at batch 700,

@@ -135,6 +135,89 @@ fn kept_packed_b_gives_the_same_bytes_and_is_forgotten() {
     assert_eq!(after, run(&mut fresh, &b, 260, 0));
 }
 
+/// A product stored per K block with `Init::Zero` and added to `c` block by block, in order,
+/// gives the bytes of one accumulating call, −0.0 in `c` included: a chain starts from +0.0,
+/// so it is never −0.0 and `0.0 + chain` is the chain itself. The threads' partial weight
+/// gradients rely on it; the same for the column sums.
+#[test]
+fn chain_blocks_added_in_order_equal_one_accumulating_call() {
+    for &(m, n, k) in &[(7, 19, 600), (12, 40, 256), (6, 16, 300), (3, 5, 1)] {
+        for lay in 0..4u32 {
+            let a = data(m * k, 40 + lay);
+            let b = data(k * n, 50 + lay);
+            let (ar, ac) = if lay & 1 == 0 { (k, 1) } else { (1, m) };
+            let (cr, cc) = if lay & 2 == 0 { (n, 1) } else { (1, m) };
+            let av = View {
+                ptr: a.as_ptr(),
+                rs: ar,
+                cs: ac,
+            };
+            let bv = View {
+                ptr: b.as_ptr(),
+                rs: n,
+                cs: 1,
+            };
+            // c0 holds −0.0 everywhere but its first entry; row 0 of A is −0.0, so its
+            // products are ±0.0.
+            let mut a0 = a.clone();
+            for kk in 0..k {
+                a0[kk * ac] = -0.0;
+            }
+            let av0 = View {
+                ptr: a0.as_ptr(),
+                ..av
+            };
+            let mut c0 = vec![-0.0f32; m * n];
+            c0[0] = 1.5;
+            let mut s = Scratch::default();
+            let mut whole = c0.clone();
+            let mut blocks = c0.clone();
+            let mut part = vec![0.0f32; m * n];
+            let mut colsum_whole = c0[..n].to_vec();
+            let mut colsum_blocks = c0[..n].to_vec();
+            let mut colsum_part = vec![0.0f32; n];
+            let bmat = View {
+                ptr: b.as_ptr(),
+                rs: n,
+                cs: 1,
+            };
+            // SAFETY: the views cover the buffers.
+            unsafe {
+                gemm(
+                    m,
+                    n,
+                    k,
+                    av0,
+                    bv,
+                    out(&mut whole, cr, cc),
+                    Init::Accumulate,
+                    &mut s,
+                );
+                colsum_acc(k, n, bmat, colsum_whole.as_mut_ptr());
+                let mut p = 0;
+                while p < k {
+                    let kc = KC.min(k - p);
+                    let ap = av0.at(0, p);
+                    let bp = bv.at(p, 0);
+                    gemm(m, n, kc, ap, bp, out(&mut part, cr, cc), Init::Zero, &mut s);
+                    for (c, x) in blocks.iter_mut().zip(&part) {
+                        *c += *x;
+                    }
+                    colsum_part.fill(0.0);
+                    colsum_acc(kc, n, bmat.at(p, 0), colsum_part.as_mut_ptr());
+                    for (c, x) in colsum_blocks.iter_mut().zip(&colsum_part) {
+                        *c += *x;
+                    }
+                    p += KC;
+                }
+            }
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<u32>>();
+            assert_eq!(bits(&blocks), bits(&whole), "m{m} n{n} k{k} layout {lay}");
+            assert_eq!(bits(&colsum_blocks), bits(&colsum_whole), "colsum k{k}");
+        }
+    }
+}
+
 fn out(c: &mut [f32], rs: usize, cs: usize) -> ViewMut {
     ViewMut {
         ptr: c.as_mut_ptr(),
