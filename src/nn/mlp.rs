@@ -9,6 +9,21 @@ use std::sync::Mutex;
 /// Default rows per cache chunk of [`Workspace`] (a multiple of [`KC`]).
 pub const DEFAULT_CHUNK_ROWS: usize = 512;
 
+/// [`Mlp::infer`]'s per-thread temporaries, kept between calls: two chunk-sized activation
+/// buffers and the packing buffers (allocating them per call cost page faults and zeroing in
+/// SAC, which infers several times per timestep). They hold no state across calls: every
+/// value read is written first in the same call, and packed weights are forgotten at the start
+/// of each pass.
+#[derive(Default)]
+struct InferBuffers {
+    tmp: [Vec<f32>; 2],
+    scratch: Scratch,
+}
+
+thread_local! {
+    static INFER_BUFFERS: std::cell::RefCell<InferBuffers> = std::cell::RefCell::default();
+}
+
 /// A fully connected network `sizes[0] → sizes[1] → … → sizes[L]` with ELU (α = 1) after
 /// every hidden layer and a linear output layer (the paper's 20 → 256 → 128 → out).
 ///
@@ -273,24 +288,30 @@ impl Mlp {
             if r0 == r1 {
                 return;
             }
-            let mut tmp = [vec![0.0f32; chunk * hidden], vec![0.0f32; chunk * hidden]];
-            let t = [Ptr(tmp[0].as_mut_ptr()), Ptr(tmp[1].as_mut_ptr())];
-            let mut s = Scratch::default();
-            let io = |l: usize, c0: usize| {
-                let src = if l == 0 {
-                    xp.get().wrapping_add(c0 * sizes[0])
-                } else {
-                    t[(l - 1) % 2].get()
+            INFER_BUFFERS.with_borrow_mut(|bufs| {
+                let InferBuffers { tmp, scratch: s } = bufs;
+                for t in tmp.iter_mut() {
+                    if t.len() < chunk * hidden {
+                        t.resize(chunk * hidden, 0.0);
+                    }
+                }
+                let t = [Ptr(tmp[0].as_mut_ptr()), Ptr(tmp[1].as_mut_ptr())];
+                let io = |l: usize, c0: usize| {
+                    let src = if l == 0 {
+                        xp.get().wrapping_add(c0 * sizes[0])
+                    } else {
+                        t[(l - 1) % 2].get()
+                    };
+                    let dst = if l + 1 == l_count {
+                        op.get().wrapping_add(c0 * sizes[l_count])
+                    } else {
+                        t[l % 2].get()
+                    };
+                    (src as *const f32, dst)
                 };
-                let dst = if l + 1 == l_count {
-                    op.get().wrapping_add(c0 * sizes[l_count])
-                } else {
-                    t[l % 2].get()
-                };
-                (src as *const f32, dst)
-            };
-            // SAFETY: each thread writes only its own rows of `out` and its own temporaries.
-            unsafe { self.forward_rows(r0, r1, chunk, &mut s, &io) };
+                // SAFETY: each thread writes only its own rows of `out` and its own temporaries.
+                unsafe { self.forward_rows(r0, r1, chunk, s, &io) };
+            });
         });
     }
 

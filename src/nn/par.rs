@@ -382,6 +382,36 @@ pub mod governor {
     }
 }
 
+/// Calls `f(row, values)` for every `row_len`-value row of `data` on a team of `threads`
+/// (rows split in contiguous pieces). For per-row work with no shared state (a row's own random
+/// stream), so the team size changes no value.
+///
+/// # Panics
+/// If `data.len()` is not a multiple of `row_len` (0 counts as 1).
+pub(crate) fn for_each_row<T, F>(threads: usize, data: &mut [T], row_len: usize, f: F)
+where
+    T: Send,
+    F: Fn(usize, &mut [T]) + Sync,
+{
+    let row_len = row_len.max(1);
+    assert!(data.len().is_multiple_of(row_len), "data is not whole rows");
+    let rows = data.len() / row_len;
+    struct Base<T>(*mut T);
+    // SAFETY: each thread forms slices of its own rows only.
+    unsafe impl<T: Send> Sync for Base<T> {}
+    let base = Base(data.as_mut_ptr());
+    let base = &base;
+    let t = governor::effective(threads.min(rows).max(1));
+    team(t, |tid, _| {
+        let (r0, r1) = split(rows, t, tid, 1);
+        for r in r0..r1 {
+            // SAFETY: row `r` is inside `data` and belongs to this thread alone.
+            let row = unsafe { std::slice::from_raw_parts_mut(base.0.add(r * row_len), row_len) };
+            f(r, row);
+        }
+    });
+}
+
 /// The `part`-th of `parts` contiguous pieces of `0..n`, piece boundaries at multiples of
 /// `align` (some pieces may be empty).
 pub(crate) fn split(n: usize, parts: usize, part: usize, align: usize) -> (usize, usize) {
@@ -395,6 +425,24 @@ pub(crate) fn split(n: usize, parts: usize, part: usize, align: usize) -> (usize
 mod tests {
     use super::*;
     use std::sync::atomic::AtomicU64;
+
+    /// `for_each_row` hands every row, with its index, to exactly one call, for teams larger
+    /// and smaller than the row count.
+    #[test]
+    fn for_each_row_visits_every_row_once() {
+        for threads in 1..=4 {
+            for rows in [0usize, 1, 3, 10] {
+                let mut data = vec![0u32; rows * 3];
+                for_each_row(threads, &mut data, 3, |r, row| {
+                    for (j, x) in row.iter_mut().enumerate() {
+                        *x += 1 + (r * 3 + j) as u32;
+                    }
+                });
+                let want: Vec<u32> = (1..=rows as u32 * 3).collect();
+                assert_eq!(data, want, "{threads} threads, {rows} rows");
+            }
+        }
+    }
 
     /// Every `tid` runs exactly once per team, back to back, after idle gaps (workers asleep),
     /// with the team size changing, and from two OS threads at once (one falls back to

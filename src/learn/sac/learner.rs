@@ -23,6 +23,7 @@ use crate::base::seed::{stream, Component};
 use crate::env::batch::VecEnv;
 use crate::env::Env;
 use crate::learn::policy::{clamp_log_std, log_prob, sample, MeanPolicy};
+use crate::nn::par::for_each_row;
 use crate::nn::{clip_grad_norm, polyak_update, Adam, Mlp, Workspace};
 
 /// Env slot of the gradient steps' reparameterisation noise streams.
@@ -304,21 +305,22 @@ impl SacLearner {
         let ad = self.act_dim();
         let n = obs.len() / self.obs_dim();
         let mut out = vec![0.0f32; n * ad];
+        // Each env's row from its own stream: the rows are drawn on the team.
         if t < self.cfg.random_timesteps {
-            for (e, row) in out.chunks_exact_mut(ad).enumerate() {
+            for_each_row(self.threads, &mut out, ad, |e, row| {
                 let mut s = stream(self.seed, Component::RandomAction, e as u32, t);
                 for x in row {
                     *x = s.range_f32(-1.0, 1.0);
                 }
-            }
+            });
             return out;
         }
         let mut mean = vec![0.0f32; n * ad];
         self.actor.infer(obs, n, &mut mean, self.threads);
         let mut eps = vec![0.0f32; n * ad];
-        for (e, row) in eps.chunks_exact_mut(ad).enumerate() {
+        for_each_row(self.threads, &mut eps, ad, |e, row| {
             stream(self.seed, Component::ActionSample, e as u32, t).fill_normal_f32(row);
-        }
+        });
         self.policy_sample(&mean, &eps).a
     }
 
