@@ -321,8 +321,10 @@ impl Mlp {
     /// with `∂L/∂input` (`[batch × in]`).
     ///
     /// The weight gradient reduces over the batch in fixed blocks of [`KC`] rows, added in
-    /// order; threads split output features, never the batch, so the bytes do not depend on
-    /// `threads` or the workspace's chunk size.
+    /// order. On one thread, or for a batch of fewer than `threads` blocks, threads split
+    /// output features; otherwise they take whole blocks in turn and their block sums are added
+    /// in block order (see `backward_by_blocks`). Either way every gradient element sees the
+    /// same operations, so the bytes do not depend on `threads` or the workspace's chunk size.
     ///
     /// # Panics
     /// If `ws` holds no forward pass of this network's shape, or slice lengths are wrong.

@@ -2,8 +2,9 @@
 //! spinning barrier, and the [`governor`] that shrinks teams to one thread while they lose
 //! time on a busy machine.
 //!
-//! Threads only ever split *independent* outputs (rows of a product, or output features of a
-//! weight gradient), so the team size never changes a number.
+//! Threads only ever split *independent* outputs (rows of a product, output features of a
+//! weight gradient), or whole fixed blocks of a reduction whose block sums are then added in
+//! block order, so the team size never changes a number.
 
 use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};

@@ -17,7 +17,8 @@
 //! between SSE-only and AVX-512 CPUs, and gemm 0.19's also follow the detected cache sizes, so
 //! golden CSVs made on one machine would not match on another. Ours (`nn::kernels`) computes every
 //! output as one FMA chain per fixed block of 256 products, blocks added in order, threads
-//! splitting output rows or features (never K), lanes holding different outputs. Register tiles are
+//! splitting output rows or features, or whole K blocks whose sums are added in block order
+//! (`Mlp::backward`), lanes holding different outputs. Register tiles are
 //! 6 × 16 (AVX2) or 12 × 32 (AVX-512) written with intrinsics; operands already laid out for the
 //! tile are read in place; bias and ELU are applied in registers as a tile is stored (the vector
 //! ELU repeats the scalar one's operations, bit-identical, tested). The bytes do not depend on the
