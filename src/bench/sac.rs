@@ -140,6 +140,12 @@ pub struct TimestepCase {
     pub floor_ms: f64,
     /// `ms / floor_ms` (the target at 2 threads is ≤ 1.5).
     pub over_floor: f64,
+    /// Of the median trial's timestep: acting (observation copy, inference, noise), ms.
+    pub acting_ms: f64,
+    /// ... the env step, the replay write and the episode bookkeeping, ms ...
+    pub env_ms: f64,
+    /// ... and the gradient steps, ms (the three add up to `ms` but for the loop itself).
+    pub learning_ms: f64,
 }
 
 /// Times whole timesteps of the SAC spec `spec` (`trials` of `steps` timesteps per thread
@@ -183,33 +189,50 @@ pub fn measure_timesteps(spec: &Path, quick: bool) -> Result<Vec<TimestepCase>> 
         })
         .into_iter()
         .collect();
+    // Per trial: ms per timestep, then its acting, env and learning parts.
     let mut times = vec![Vec::new(); runs.len()];
     for _ in 0..trials {
         for (i, (_, l, v, replay)) in runs.iter_mut().enumerate() {
+            let mut parts = [0.0f64; 3];
             let t0 = Instant::now();
             for _ in 0..steps {
                 l.timestep(v, replay);
+                let s = l.last_timestep_seconds();
+                for (p, x) in parts.iter_mut().zip([s.acting, s.env, s.learning]) {
+                    *p += x;
+                }
             }
-            times[i].push(t0.elapsed().as_secs_f64() * 1e3 / steps as f64);
+            let per_step = |x: f64| x * 1e3 / steps as f64;
+            let total = per_step(t0.elapsed().as_secs_f64());
+            times[i].push([
+                total,
+                per_step(parts[0]),
+                per_step(parts[1]),
+                per_step(parts[2]),
+            ]);
         }
     }
     Ok(runs
         .iter()
         .zip(times)
         .map(|((threads, ..), mut t)| {
-            t.sort_by(f64::total_cmp);
+            t.sort_by(|a, b| a[0].total_cmp(&b[0]));
             let peak = super::nn::measure_peak_threads(true, *threads);
             let floor_ms = flops / (peak * 1e9) * 1e3;
-            let ms = t[t.len() / 2];
+            let median = t[t.len() / 2];
+            let ms = median[0];
             TimestepCase {
                 threads: *threads,
                 envs: n,
                 batch: cfg.batch_size as usize,
                 ms,
-                best_ms: t[0],
+                best_ms: t[0][0],
                 peak_gflops: peak,
                 floor_ms,
                 over_floor: ms / floor_ms,
+                acting_ms: median[1],
+                env_ms: median[2],
+                learning_ms: median[3],
             }
         })
         .collect())
@@ -258,17 +281,35 @@ pub fn run_bench(spec: &Path, json: bool, quick: bool) -> Result<()> {
         SKRL_DEFAULT_SAMPLING_GRAD_STEPS_PER_S[0].1, SKRL_DEFAULT_SAMPLING_GRAD_STEPS_PER_S[1].1
     );
     println!(
-        "SAC timesteps of {} (acting + env + replay + gradient step; median of the trials)",
+        "SAC timesteps of {} (acting + env + replay + gradient step; median of the trials, and its parts in ms)",
         spec.display()
     );
     println!(
-        "{:>7} {:>6} {:>6} {:>9} {:>9} {:>10} {:>9}",
-        "threads", "envs", "batch", "ms", "best ms", "floor ms", "x floor"
+        "{:>7} {:>6} {:>6} {:>9} {:>9} {:>10} {:>9} {:>9} {:>9} {:>9}",
+        "threads",
+        "envs",
+        "batch",
+        "ms",
+        "best ms",
+        "floor ms",
+        "x floor",
+        "acting",
+        "env",
+        "learning"
     );
     for c in &report.timesteps {
         println!(
-            "{:>7} {:>6} {:>6} {:>9.2} {:>9.2} {:>10.2} {:>9.2}",
-            c.threads, c.envs, c.batch, c.ms, c.best_ms, c.floor_ms, c.over_floor
+            "{:>7} {:>6} {:>6} {:>9.2} {:>9.2} {:>10.2} {:>9.2} {:>9.2} {:>9.2} {:>9.2}",
+            c.threads,
+            c.envs,
+            c.batch,
+            c.ms,
+            c.best_ms,
+            c.floor_ms,
+            c.over_floor,
+            c.acting_ms,
+            c.env_ms,
+            c.learning_ms
         );
     }
     println!(

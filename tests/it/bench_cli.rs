@@ -147,6 +147,15 @@ fn bench_ppo_and_sac_json_report_the_machine_peaks_and_floors() {
                 assert_eq!(c["envs"], 4096);
                 assert!(g("best_ms") <= g("ms"));
                 assert!(close(g(cols), g("ms") / g("floor_ms")));
+                // The parts are timed inside the timestep, the whole around the loop.
+                let parts = g("acting_ms") + g("env_ms") + g("learning_ms");
+                assert!(
+                    ["acting_ms", "env_ms", "learning_ms"]
+                        .iter()
+                        .all(|k| g(k) > 0.0),
+                    "{c}"
+                );
+                assert!(parts <= g("ms") && parts >= 0.9 * g("ms"), "{c}");
             } else {
                 assert!(close(
                     g(cols),

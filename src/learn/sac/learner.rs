@@ -25,6 +25,7 @@ use crate::env::Env;
 use crate::learn::policy::{clamp_log_std, log_prob, sample, MeanPolicy};
 use crate::nn::par::for_each_row;
 use crate::nn::{clip_grad_norm, polyak_update, Adam, Mlp, Workspace};
+use std::time::Instant;
 
 /// Env slot of the gradient steps' reparameterisation noise streams.
 pub const GRAD_NOISE_SLOT: u32 = 65535;
@@ -74,6 +75,18 @@ pub struct TimestepStats {
     pub return_sum: f64,
     /// The gradient steps' statistics (empty before `learning_starts`).
     pub grads: Vec<GradStats>,
+}
+
+/// Wall-clock seconds of the parts of the last [`SacLearner::timestep`] (speed reporting only:
+/// no number of a run depends on them).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct TimestepSeconds {
+    /// Copying the observations and choosing the actions (the policy's inference, the noise).
+    pub acting: f64,
+    /// The env step, the replay write and the episode bookkeeping.
+    pub env: f64,
+    /// The gradient steps.
+    pub learning: f64,
 }
 
 /// Steps `venv` with `actions` (`[N × A]`) from observations `obs` (its current ones) and
@@ -151,6 +164,7 @@ pub struct SacLearner {
     /// Running undiscounted return of each env's current episode.
     pub ep_returns: Vec<f64>,
     threads: usize,
+    last_seconds: TimestepSeconds,
     ws_a: Workspace,
     ws_q1: Workspace,
     ws_q2: Workspace,
@@ -227,6 +241,7 @@ impl SacLearner {
             ws_a: Workspace::new(),
             ws_q1: Workspace::new(),
             ws_q2: Workspace::new(),
+            last_seconds: TimestepSeconds::default(),
         }
     }
 
@@ -332,8 +347,10 @@ impl SacLearner {
         replay: &mut ReplayBuffer,
     ) -> TimestepStats {
         let t = self.timesteps;
+        let t0 = Instant::now();
         let obs = venv.obs().to_vec();
         let actions = self.explore_actions(&obs, t);
+        let t1 = Instant::now();
         step_into_replay(venv, t, &obs, &actions, replay);
         let mut stats = TimestepStats::default();
         for (e, st) in venv.steps().iter().enumerate() {
@@ -345,12 +362,23 @@ impl SacLearner {
             }
         }
         self.timesteps += 1;
+        let t2 = Instant::now();
         if t >= self.cfg.learning_starts {
             for _ in 0..self.cfg.gradient_steps {
                 stats.grads.push(self.gradient_step(replay));
             }
         }
+        self.last_seconds = TimestepSeconds {
+            acting: (t1 - t0).as_secs_f64(),
+            env: (t2 - t1).as_secs_f64(),
+            learning: t2.elapsed().as_secs_f64(),
+        };
         stats
+    }
+
+    /// How long the parts of the last [`SacLearner::timestep`] took.
+    pub fn last_timestep_seconds(&self) -> TimestepSeconds {
+        self.last_seconds
     }
 
     /// The draws of the next gradient step (G-1, see the module docs): `batch_size` replay

@@ -23,7 +23,7 @@ pub mod learner;
 pub mod replay;
 pub mod train;
 
-pub use learner::{Draws, GradStats, SacLearner, TimestepStats};
+pub use learner::{Draws, GradStats, SacLearner, TimestepSeconds, TimestepStats};
 pub use replay::{Batch, ReplayBuffer};
 
 use crate::base::validate::Section;
