@@ -143,10 +143,15 @@ fn kept_packed_b_gives_the_same_bytes_and_is_forgotten() {
 fn chain_blocks_added_in_order_equal_one_accumulating_call() {
     for &(m, n, k) in &[(7, 19, 600), (12, 40, 256), (6, 16, 300), (3, 5, 1)] {
         for lay in 0..4u32 {
-            let a = data(m * k, 40 + lay);
-            let b = data(k * n, 50 + lay);
             let (ar, ac) = if lay & 1 == 0 { (k, 1) } else { (1, m) };
             let (cr, cc) = if lay & 2 == 0 { (n, 1) } else { (1, m) };
+            // c0 holds −0.0 everywhere but its first entry; row 0 of A is −0.0, so its
+            // products are ±0.0.
+            let mut a = data(m * k, 40 + lay);
+            for kk in 0..k {
+                a[kk * ac] = -0.0;
+            }
+            let b = data(k * n, 50 + lay);
             let av = View {
                 ptr: a.as_ptr(),
                 rs: ar,
@@ -176,35 +181,30 @@ fn chain_blocks_added_in_order_equal_one_accumulating_call() {
             let mut colsum_whole = c0[..n].to_vec();
             let mut colsum_blocks = c0[..n].to_vec();
             let mut colsum_part = vec![0.0f32; n];
-            let bmat = View {
-                ptr: b.as_ptr(),
-                rs: n,
-                cs: 1,
-            };
             // SAFETY: the views cover the buffers.
             unsafe {
                 gemm(
                     m,
                     n,
                     k,
-                    av0,
+                    av,
                     bv,
                     out(&mut whole, cr, cc),
                     Init::Accumulate,
                     &mut s,
                 );
-                colsum_acc(k, n, bmat, colsum_whole.as_mut_ptr());
+                colsum_acc(k, n, bv, colsum_whole.as_mut_ptr());
                 let mut p = 0;
                 while p < k {
                     let kc = KC.min(k - p);
-                    let ap = av0.at(0, p);
+                    let ap = av.at(0, p);
                     let bp = bv.at(p, 0);
                     gemm(m, n, kc, ap, bp, out(&mut part, cr, cc), Init::Zero, &mut s);
                     for (c, x) in blocks.iter_mut().zip(&part) {
                         *c += *x;
                     }
                     colsum_part.fill(0.0);
-                    colsum_acc(kc, n, bmat.at(p, 0), colsum_part.as_mut_ptr());
+                    colsum_acc(kc, n, bv.at(p, 0), colsum_part.as_mut_ptr());
                     for (c, x) in colsum_blocks.iter_mut().zip(&colsum_part) {
                         *c += *x;
                     }
