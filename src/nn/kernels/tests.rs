@@ -162,16 +162,6 @@ fn chain_blocks_added_in_order_equal_one_accumulating_call() {
                 rs: n,
                 cs: 1,
             };
-            // c0 holds −0.0 everywhere but its first entry; row 0 of A is −0.0, so its
-            // products are ±0.0.
-            let mut a0 = a.clone();
-            for kk in 0..k {
-                a0[kk * ac] = -0.0;
-            }
-            let av0 = View {
-                ptr: a0.as_ptr(),
-                ..av
-            };
             let mut c0 = vec![-0.0f32; m * n];
             c0[0] = 1.5;
             let mut s = Scratch::default();
