@@ -511,18 +511,41 @@ unsafe fn pack_a<T: Tile>(mc: usize, kc: usize, a: View, dst: &mut [f32]) {
 unsafe fn pack_b<T: Tile>(kc: usize, nc: usize, b: View, dst: &mut [f32]) {
     let nr_t = T::NR;
     let panels = nc.div_ceil(nr_t);
+    assert!(dst.len() >= panels * nr_t * kc);
+    if b.cs == 1 {
+        // Row by row over the full panels: the source is read in address order (a row-major
+        // block is one contiguous run when it spans whole rows), which the hardware prefetcher
+        // follows; panel by panel it was read at a stride of one row, one cache line a row,
+        // mostly from DRAM (activations of a large batch).
+        let full = nc / nr_t;
+        for k in 0..kc {
+            let src = b.ptr.add(k * b.rs);
+            for q in 0..full {
+                let out = dst.as_mut_ptr().add(q * nr_t * kc + k * nr_t);
+                std::ptr::copy_nonoverlapping(src.add(q * nr_t), out, nr_t);
+            }
+        }
+        if full < panels {
+            let out = &mut dst[full * nr_t * kc..panels * nr_t * kc];
+            let cols = nc - full * nr_t;
+            let bp = b.at(0, full * nr_t);
+            for k in 0..kc {
+                for j in 0..nr_t {
+                    out[k * nr_t + j] = if j < cols {
+                        *bp.ptr.add(k * bp.rs + j)
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        }
+        return;
+    }
     for q in 0..panels {
         let out = &mut dst[q * nr_t * kc..(q + 1) * nr_t * kc];
         let cols = (nc - q * nr_t).min(nr_t);
         let bp = b.at(0, q * nr_t);
-        if cols == nr_t && bp.cs == 1 {
-            for k in 0..kc {
-                let src = bp.ptr.add(k * bp.rs);
-                for j in 0..nr_t {
-                    *out.get_unchecked_mut(k * nr_t + j) = *src.add(j);
-                }
-            }
-        } else if cols == nr_t {
+        if cols == nr_t {
             for j in 0..nr_t {
                 let src = bp.ptr.add(j * bp.cs);
                 for k in 0..kc {
