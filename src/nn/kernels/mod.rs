@@ -474,18 +474,22 @@ impl Scratch {
 unsafe fn pack_a<T: Tile>(mc: usize, kc: usize, a: View, dst: &mut [f32]) {
     let mr_t = T::MR;
     let panels = mc.div_ceil(mr_t);
-    for p in 0..panels {
+    assert!(dst.len() >= panels * mr_t * kc);
+    // Column-major A: the full panels column by column, each column read in address order
+    // (see `pack_b`).
+    let full = if a.rs == 1 { mc / mr_t } else { 0 };
+    for k in 0..kc {
+        let src = a.ptr.add(k * a.cs);
+        for p in 0..full {
+            let out = dst.as_mut_ptr().add(p * mr_t * kc + k * mr_t);
+            std::ptr::copy_nonoverlapping(src.add(p * mr_t), out, mr_t);
+        }
+    }
+    for p in full..panels {
         let out = &mut dst[p * mr_t * kc..(p + 1) * mr_t * kc];
         let rows = (mc - p * mr_t).min(mr_t);
         let ap = a.at(p * mr_t, 0);
-        if rows == mr_t && ap.rs == 1 {
-            for k in 0..kc {
-                let src = ap.ptr.add(k * ap.cs);
-                for i in 0..mr_t {
-                    *out.get_unchecked_mut(k * mr_t + i) = *src.add(i);
-                }
-            }
-        } else if rows == mr_t {
+        if rows == mr_t {
             for i in 0..mr_t {
                 let src = ap.ptr.add(i * ap.rs);
                 for k in 0..kc {
