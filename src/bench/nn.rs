@@ -47,9 +47,11 @@ pub struct Report {
     /// The machine's single-thread FMA peak with its widest vectors, GFLOP/s
     /// ([`measure_machine_peak`]; ≈208 with AVX-512 on this project's machine).
     pub peak_gflops: f64,
-    /// The single-thread FMA peak at the kernels' width, GFLOP/s ([`measure_peak`]).
+    /// The single-thread FMA peak at the kernels' width, GFLOP/s ([`measure_peak`]; the
+    /// higher of a measurement before the cases and one after).
     pub build_peak_gflops: f64,
-    /// The two-thread FMA peak at the kernels' width, GFLOP/s ([`measure_peak_threads`]).
+    /// The two-thread FMA peak at the kernels' width, GFLOP/s ([`measure_peak_threads`]; the
+    /// higher of one before the cases and one after).
     pub build_peak2_gflops: f64,
     /// Lanes of the kernels' vectors in this build (8 = AVX2, 16 = AVX-512).
     pub peak_lanes: usize,
@@ -424,6 +426,18 @@ pub fn measure(quick: bool) -> Report {
                 });
             }
         }
+    }
+    // The peaks again after the cases: a neighbour that took a core during one measurement
+    // lowers that one, so the higher of the two is the machine's.
+    let build_peak = build_peak.max(measure_peak(quick));
+    let build_peak2 = build_peak2.max(measure_peak_threads(quick, 2));
+    for c in &mut cases {
+        c.fraction_of_peak = c.gflops
+            / if c.threads == 1 {
+                build_peak
+            } else {
+                build_peak2
+            };
     }
     Report {
         machine: super::machine::this(),

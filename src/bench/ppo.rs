@@ -54,9 +54,11 @@ pub struct PpoReport {
     pub threads: usize,
     /// Network work of one update ([`ppo_update_flops`]), GFLOP.
     pub gflop_per_update: f64,
-    /// FMA peak at the kernels' width, one thread, GFLOP/s (same run).
+    /// FMA peak at the kernels' width, one thread, GFLOP/s (same run: the higher of a
+    /// measurement before the updates and one after).
     pub peak1_gflops: f64,
-    /// FMA peak at the kernels' width, `threads` threads at once, GFLOP/s (same run).
+    /// FMA peak at the kernels' width, `threads` threads at once, GFLOP/s (same run, the
+    /// higher of one before and one after).
     pub peak_gflops: f64,
     /// The update's floor at the one-thread peak, s.
     pub floor1_s: f64,
@@ -115,6 +117,10 @@ pub fn measure(
             gflops: flops / t / 1e9,
         });
     }
+    // The peaks again after the updates: a neighbour that took a core during one measurement
+    // lowers that one, so the higher of the two is the machine's (a floor that is not too low).
+    let peak1 = peak1.max(super::nn::measure_peak(true));
+    let peak = peak.max(super::nn::measure_peak_threads(true, threads));
     let best = timed
         .iter()
         .map(|u| u.total_s)

@@ -134,7 +134,8 @@ pub struct TimestepCase {
     pub ms: f64,
     /// Best trial, ms per timestep.
     pub best_ms: f64,
-    /// FMA peak at the kernels' width for this thread count (same run), GFLOP/s.
+    /// FMA peak at the kernels' width for this thread count (same run: the higher of a
+    /// measurement before the timesteps and one after), GFLOP/s.
     pub peak_gflops: f64,
     /// The timestep's floor at that peak ([`timestep_flops`]), ms.
     pub floor_ms: f64,
@@ -176,6 +177,7 @@ pub fn measure_timesteps(spec: &Path, quick: bool) -> Result<Vec<TimestepCase>> 
         cfg.gradient_steps as usize,
     );
     let (warmup, trials, steps) = if quick { (4, 3, 5) } else { (30, 5, 20) };
+    let peaks_before = [1, 2].map(|t| super::nn::measure_peak_threads(true, t));
     let mut runs: Vec<(usize, SacLearner, VecEnv<'_, DuctFlight>, ReplayBuffer)> = [1, 2]
         .map(|threads| {
             let mut l = SacLearner::new(&cfg, od, ad, 1);
@@ -215,9 +217,13 @@ pub fn measure_timesteps(spec: &Path, quick: bool) -> Result<Vec<TimestepCase>> 
     Ok(runs
         .iter()
         .zip(times)
-        .map(|((threads, ..), mut t)| {
+        .enumerate()
+        .map(|(i, ((threads, ..), mut t))| {
             t.sort_by(|a, b| a[0].total_cmp(&b[0]));
-            let peak = super::nn::measure_peak_threads(true, *threads);
+            // The higher of a measurement before the timesteps and one after (a neighbour that
+            // took a core during one lowers that one).
+            let before = peaks_before[i];
+            let peak = before.max(super::nn::measure_peak_threads(true, *threads));
             let floor_ms = flops / (peak * 1e9) * 1e3;
             let median = t[t.len() / 2];
             let ms = median[0];
