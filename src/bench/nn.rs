@@ -409,11 +409,6 @@ pub fn measure(quick: bool) -> Report {
                     products.push(time_it(reps.div_ceil(3), || fc.run(batch, threads, false)));
                 }
                 let (gflops, reference) = (flops / min(ours) / 1e9, flops / min(theirs) / 1e9);
-                let peak_t = if threads == 1 {
-                    build_peak
-                } else {
-                    build_peak2
-                };
                 cases.push(Case {
                     net: name.to_string(),
                     batch,
@@ -422,7 +417,7 @@ pub fn measure(quick: bool) -> Report {
                     reference_gflops: reference,
                     reference_products_gflops: flops / min(products) / 1e9,
                     ratio_to_reference: gflops / reference,
-                    fraction_of_peak: gflops / peak_t,
+                    fraction_of_peak: 0.0, // below, once both peak measurements are in
                 });
             }
         }

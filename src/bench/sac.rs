@@ -177,8 +177,9 @@ pub fn measure_timesteps(spec: &Path, quick: bool) -> Result<Vec<TimestepCase>> 
         cfg.gradient_steps as usize,
     );
     let (warmup, trials, steps) = if quick { (4, 3, 5) } else { (30, 5, 20) };
-    let peaks_before = [1, 2].map(|t| super::nn::measure_peak_threads(true, t));
-    let mut runs: Vec<(usize, SacLearner, VecEnv<'_, DuctFlight>, ReplayBuffer)> = [1, 2]
+    let thread_counts = [1, 2];
+    let peaks_before = thread_counts.map(|t| super::nn::measure_peak_threads(true, t));
+    let mut runs: Vec<(usize, SacLearner, VecEnv<'_, DuctFlight>, ReplayBuffer)> = thread_counts
         .map(|threads| {
             let mut l = SacLearner::new(&cfg, od, ad, 1);
             l.set_threads(threads);

@@ -469,97 +469,57 @@ impl Scratch {
     }
 }
 
-/// Packs `A[0..mc, 0..kc]` into panels of `mr_t` rows: panel `p`, then `k`, then row in panel.
+/// Packs `A[0..mc, 0..kc]` into panels of `mr_t` rows: panel `p`, then `k`, then row in panel
+/// (the B packing of Aᵀ).
 #[inline(never)]
 unsafe fn pack_a<T: Tile>(mc: usize, kc: usize, a: View, dst: &mut [f32]) {
-    let mr_t = T::MR;
-    let panels = mc.div_ceil(mr_t);
-    assert!(dst.len() >= panels * mr_t * kc);
-    // Column-major A: the full panels column by column, each column read in address order
-    // (see `pack_b`).
-    let full = if a.rs == 1 { mc / mr_t } else { 0 };
-    for k in 0..kc {
-        let src = a.ptr.add(k * a.cs);
-        for p in 0..full {
-            let out = dst.as_mut_ptr().add(p * mr_t * kc + k * mr_t);
-            std::ptr::copy_nonoverlapping(src.add(p * mr_t), out, mr_t);
-        }
-    }
-    for p in full..panels {
-        let out = &mut dst[p * mr_t * kc..(p + 1) * mr_t * kc];
-        let rows = (mc - p * mr_t).min(mr_t);
-        let ap = a.at(p * mr_t, 0);
-        if rows == mr_t {
-            for i in 0..mr_t {
-                let src = ap.ptr.add(i * ap.rs);
-                for k in 0..kc {
-                    *out.get_unchecked_mut(k * mr_t + i) = *src.add(k * ap.cs);
-                }
-            }
-        } else {
-            for k in 0..kc {
-                for i in 0..mr_t {
-                    out[k * mr_t + i] = if i < rows {
-                        *ap.ptr.add(i * ap.rs + k * ap.cs)
-                    } else {
-                        0.0
-                    };
-                }
-            }
-        }
-    }
+    let at = View {
+        ptr: a.ptr,
+        rs: a.cs,
+        cs: a.rs,
+    };
+    pack_panels(T::MR, kc, mc, at, dst);
 }
 
 /// Packs `B[0..kc, 0..nc]` into panels of `nr_t` columns: panel `q`, then `k`, then column.
 #[inline(never)]
 unsafe fn pack_b<T: Tile>(kc: usize, nc: usize, b: View, dst: &mut [f32]) {
-    let nr_t = T::NR;
-    let panels = nc.div_ceil(nr_t);
-    assert!(dst.len() >= panels * nr_t * kc);
-    if b.cs == 1 {
-        // Row by row over the full panels: the source is read in address order (a row-major
-        // block is one contiguous run when it spans whole rows), which the hardware prefetcher
-        // follows; panel by panel it was read at a stride of one row, one cache line a row,
-        // mostly from DRAM (activations of a large batch).
-        let full = nc / nr_t;
-        for k in 0..kc {
-            let src = b.ptr.add(k * b.rs);
-            for q in 0..full {
-                let out = dst.as_mut_ptr().add(q * nr_t * kc + k * nr_t);
-                std::ptr::copy_nonoverlapping(src.add(q * nr_t), out, nr_t);
-            }
+    pack_panels(T::NR, kc, nc, b, dst);
+}
+
+/// Packs `B[0..kc, 0..nc]` into panels of `w` columns (`dst[q·w·kc + k·w + j] = B[k][q·w + j]`),
+/// zero-padding the last panel.
+#[inline(always)]
+unsafe fn pack_panels(w: usize, kc: usize, nc: usize, b: View, dst: &mut [f32]) {
+    let panels = nc.div_ceil(w);
+    assert!(dst.len() >= panels * w * kc);
+    // Row-major B: the full panels row by row, so the source is read in address order (a
+    // block spanning whole rows is one contiguous run), which the hardware prefetcher follows;
+    // panel by panel it was read at a stride of one row, one cache line a row, mostly from DRAM
+    // (activations of a large batch).
+    let full = if b.cs == 1 { nc / w } else { 0 };
+    for k in 0..kc {
+        let src = b.ptr.add(k * b.rs);
+        for q in 0..full {
+            let out = dst.as_mut_ptr().add(q * w * kc + k * w);
+            std::ptr::copy_nonoverlapping(src.add(q * w), out, w);
         }
-        if full < panels {
-            let out = &mut dst[full * nr_t * kc..panels * nr_t * kc];
-            let cols = nc - full * nr_t;
-            let bp = b.at(0, full * nr_t);
-            for k in 0..kc {
-                for j in 0..nr_t {
-                    out[k * nr_t + j] = if j < cols {
-                        *bp.ptr.add(k * bp.rs + j)
-                    } else {
-                        0.0
-                    };
-                }
-            }
-        }
-        return;
     }
-    for q in 0..panels {
-        let out = &mut dst[q * nr_t * kc..(q + 1) * nr_t * kc];
-        let cols = (nc - q * nr_t).min(nr_t);
-        let bp = b.at(0, q * nr_t);
-        if cols == nr_t {
-            for j in 0..nr_t {
+    for q in full..panels {
+        let out = &mut dst[q * w * kc..(q + 1) * w * kc];
+        let cols = (nc - q * w).min(w);
+        let bp = b.at(0, q * w);
+        if cols == w {
+            for j in 0..w {
                 let src = bp.ptr.add(j * bp.cs);
                 for k in 0..kc {
-                    *out.get_unchecked_mut(k * nr_t + j) = *src.add(k * bp.rs);
+                    *out.get_unchecked_mut(k * w + j) = *src.add(k * bp.rs);
                 }
             }
         } else {
             for k in 0..kc {
-                for j in 0..nr_t {
-                    out[k * nr_t + j] = if j < cols {
+                for j in 0..w {
+                    out[k * w + j] = if j < cols {
                         *bp.ptr.add(k * bp.rs + j * bp.cs)
                     } else {
                         0.0
