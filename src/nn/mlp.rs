@@ -607,42 +607,27 @@ pub(crate) unsafe fn weight_grad_product(
     init: Init,
     s: &mut Scratch,
 ) {
+    let dz = View {
+        ptr: dz,
+        rs: n_out,
+        cs: 1,
+    };
+    let a = View {
+        ptr: a_in,
+        rs: k_in,
+        cs: 1,
+    };
+    let dw = ViewMut {
+        ptr: dw,
+        rs: k_in,
+        cs: 1,
+    };
     if weight_grad_outputs_as_rows(n_out, k_in) {
         // M = out features, N = in features.
-        let a = View {
-            ptr: dz,
-            rs: 1,
-            cs: n_out,
-        };
-        let b = View {
-            ptr: a_in,
-            rs: k_in,
-            cs: 1,
-        };
-        let c = ViewMut {
-            ptr: dw,
-            rs: k_in,
-            cs: 1,
-        };
-        gemm(nj, k_in, rows, a, b, c, init, s);
+        gemm(nj, k_in, rows, dz.t(), a, dw, init, s);
     } else {
-        // M = in features, N = out features (dWᵀ).
-        let a = View {
-            ptr: a_in,
-            rs: 1,
-            cs: k_in,
-        };
-        let b = View {
-            ptr: dz,
-            rs: n_out,
-            cs: 1,
-        };
-        let c = ViewMut {
-            ptr: dw,
-            rs: 1,
-            cs: k_in,
-        };
-        gemm(k_in, nj, rows, a, b, c, init, s);
+        // M = in features, N = out features (dWᵀ = Aᵀ·dZ).
+        gemm(k_in, nj, rows, a.t(), dz, dw.t(), init, s);
     }
 }
 

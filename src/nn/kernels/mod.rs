@@ -410,6 +410,15 @@ impl View {
             ..self
         }
     }
+    /// The transposed matrix (the same memory).
+    #[inline]
+    pub(crate) fn t(self) -> View {
+        View {
+            ptr: self.ptr,
+            rs: self.cs,
+            cs: self.rs,
+        }
+    }
 }
 impl ViewMut {
     #[inline]
@@ -417,6 +426,15 @@ impl ViewMut {
         ViewMut {
             ptr: self.ptr.add(i * self.rs + j * self.cs),
             ..self
+        }
+    }
+    /// The transposed matrix (the same memory).
+    #[inline]
+    pub(crate) fn t(self) -> ViewMut {
+        ViewMut {
+            ptr: self.ptr,
+            rs: self.cs,
+            cs: self.rs,
         }
     }
 }
@@ -473,12 +491,7 @@ impl Scratch {
 /// (the B packing of Aᵀ).
 #[inline(never)]
 unsafe fn pack_a<T: Tile>(mc: usize, kc: usize, a: View, dst: &mut [f32]) {
-    let at = View {
-        ptr: a.ptr,
-        rs: a.cs,
-        cs: a.rs,
-    };
-    pack_panels(T::MR, kc, mc, at, dst);
+    pack_panels(T::MR, kc, mc, a.t(), dst);
 }
 
 /// Packs `B[0..kc, 0..nc]` into panels of `nr_t` columns: panel `q`, then `k`, then column.
