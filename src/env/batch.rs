@@ -68,17 +68,10 @@ const CHUNK_MIN_ENVS: usize = 32;
 /// if less, so a small batch still splits) and [`CHUNK_MAX_ENVS`], and a multiple of
 /// [`BLOCK`] but the last; they sum to `n`.
 fn chunk_sizes(n: usize, threads: usize) -> Vec<usize> {
-    let t = threads.max(1);
-    let least = CHUNK_MIN_ENVS.min(n.div_ceil(t)).max(1);
-    let mut sizes = Vec::new();
-    let mut left = n;
-    while left > 0 {
-        let c = (left / (2 * t)).clamp(least, CHUNK_MAX_ENVS);
-        let c = (c.div_ceil(BLOCK) * BLOCK).min(left);
-        sizes.push(c);
-        left -= c;
-    }
-    sizes
+    crate::nn::par::guided_pieces(n, threads, CHUNK_MIN_ENVS, CHUNK_MAX_ENVS, BLOCK)
+        .into_iter()
+        .map(|(_, c)| c)
+        .collect()
 }
 
 /// Batches of at least this many envs ask for huge pages ([`crate::base::hugepages`]); smaller

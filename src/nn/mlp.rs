@@ -20,6 +20,46 @@ struct InferBuffers {
     scratch: Scratch,
 }
 
+/// The smallest piece of rows a thread of a team takes in a forward pass (a multiple of every
+/// tile's MR): smaller pieces cost more in per-call overhead than they gain in balance.
+const PIECE_MIN_ROWS: usize = 48;
+
+/// Partial-gradient slots per team thread in the block-split backward: how far a thread may
+/// run ahead of a slower one's block (each slot holds one copy of the parameters).
+const PARTIAL_SLOTS_PER_THREAD: usize = 4;
+
+/// The pieces of rows of one forward pass, handed out in order to whichever thread asks
+/// next: on one thread pieces of the chunk size; on a team guided pieces
+/// ([`super::par::guided_pieces`]), so a thread that a busy machine slows takes fewer. Rows are
+/// independent in a forward pass, so who computes a piece changes no bit.
+struct RowPieces {
+    pieces: Vec<(usize, usize)>,
+    next: std::sync::atomic::AtomicUsize,
+}
+
+impl RowPieces {
+    fn new(batch: usize, threads: usize, chunk: usize) -> Self {
+        let pieces = if threads <= 1 {
+            (0..batch)
+                .step_by(chunk.max(1))
+                .map(|c0| (c0, chunk.min(batch - c0)))
+                .collect()
+        } else {
+            super::par::guided_pieces(batch, threads, PIECE_MIN_ROWS, chunk, MR)
+        };
+        RowPieces {
+            pieces,
+            next: std::sync::atomic::AtomicUsize::new(0),
+        }
+    }
+
+    /// The next unclaimed piece `(first row, rows)`, if any.
+    fn next(&self) -> Option<(usize, usize)> {
+        let i = self.next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        self.pieces.get(i).copied()
+    }
+}
+
 thread_local! {
     static INFER_BUFFERS: std::cell::RefCell<InferBuffers> = std::cell::RefCell::default();
 }
@@ -164,24 +204,21 @@ impl Mlp {
             .unwrap_or(0)
     }
 
-    /// Runs layers over rows `[r0, r1)` in chunks. `src(l, c0)` / `dst(l, c0)`: pointers to
-    /// the input / output of layer `l` for the chunk starting at row `c0`.
+    /// Runs every layer over each piece of rows `(c0, rows)` that `next()` hands out, until it
+    /// answers `None`. `io(l, c0)`: pointers to the input / output of layer `l` for the piece
+    /// starting at row `c0`.
     unsafe fn forward_rows(
         &self,
-        r0: usize,
-        r1: usize,
-        chunk: usize,
+        next: &dyn Fn() -> Option<(usize, usize)>,
         s: &mut Scratch,
         io: &dyn Fn(usize, usize) -> (*const f32, *mut f32),
     ) {
         let l_count = self.num_layers();
         // The weights are constant during the pass: each layer's packed B is reused by every
-        // chunk (and forgotten first: the weights may have changed since the last pass).
+        // piece (and forgotten first: the weights may have changed since the last pass).
         s.forget_packed();
         s.b_is_constant = true;
-        let mut c0 = r0;
-        while c0 < r1 {
-            let rows = chunk.min(r1 - c0);
+        while let Some((c0, rows)) = next() {
             for l in 0..l_count {
                 let (k, n) = (self.sizes[l], self.sizes[l + 1]);
                 let (wo, bo) = self.layer_offsets(l);
@@ -213,7 +250,6 @@ impl Mlp {
                     s,
                 );
             }
-            c0 += rows;
         }
         s.b_is_constant = false;
     }
@@ -241,11 +277,10 @@ impl Mlp {
         ws.prepare(self, batch, threads);
         ws.acts[0].copy_from_slice(x);
         let ptrs: Vec<Ptr> = ws.acts.iter_mut().map(|a| Ptr(a.as_mut_ptr())).collect();
-        let chunk = ws.chunk_rows;
+        let pieces = RowPieces::new(batch, threads, ws.chunk_rows);
         let scratch = &ws.scratch;
         let sizes = &self.sizes;
         team(threads, |tid, _| {
-            let (r0, r1) = split(batch, threads, tid, MR);
             let mut s = scratch[tid].lock().unwrap();
             let io = |l: usize, c0: usize| {
                 (
@@ -253,8 +288,9 @@ impl Mlp {
                     ptrs[l + 1].get().wrapping_add(c0 * sizes[l + 1]),
                 )
             };
-            // SAFETY: each thread writes only its own rows of the activation buffers.
-            unsafe { self.forward_rows(r0, r1, chunk, &mut s, &io) };
+            // SAFETY: each piece of rows goes to one thread, which alone writes its rows of
+            // the activation buffers.
+            unsafe { self.forward_rows(&|| pieces.next(), &mut s, &io) };
         });
         ws.has_forward = true;
         &ws.acts[self.num_layers()]
@@ -278,16 +314,13 @@ impl Mlp {
         );
         let threads = governor::effective(threads.max(1));
         let chunk = DEFAULT_CHUNK_ROWS.min(batch.max(1));
+        let pieces = RowPieces::new(batch, threads, chunk);
         let hidden = self.max_hidden();
         let xp = Ptr(x.as_ptr() as *mut f32);
         let op = Ptr(out.as_mut_ptr());
         let l_count = self.num_layers();
         let sizes = &self.sizes;
-        team(threads, |tid, _| {
-            let (r0, r1) = split(batch, threads, tid, MR);
-            if r0 == r1 {
-                return;
-            }
+        team(threads, |_, _| {
             INFER_BUFFERS.with_borrow_mut(|bufs| {
                 let InferBuffers { tmp, scratch: s } = bufs;
                 for t in tmp.iter_mut() {
@@ -309,8 +342,9 @@ impl Mlp {
                     };
                     (src as *const f32, dst)
                 };
-                // SAFETY: each thread writes only its own rows of `out` and its own temporaries.
-                unsafe { self.forward_rows(r0, r1, chunk, s, &io) };
+                // SAFETY: each piece of rows goes to one thread, which alone writes its rows of
+                // `out`; the temporaries are the thread's own.
+                unsafe { self.forward_rows(&|| pieces.next(), s, &io) };
             });
         });
     }
@@ -322,8 +356,8 @@ impl Mlp {
     ///
     /// The weight gradient reduces over the batch in fixed blocks of [`KC`] rows, added in
     /// order. On one thread, or for a batch of fewer than `threads` blocks, threads split
-    /// output features; otherwise they take whole blocks in turn and their block sums are added
-    /// in block order (see `backward_by_blocks`). Either way every gradient element sees the
+    /// output features; otherwise each claims whole blocks as it becomes free and the block
+    /// sums are added in block order (see `backward_by_blocks`). Either way every gradient element sees the
     /// same operations, so the bytes do not depend on `threads` or the workspace's chunk size.
     ///
     /// # Panics
@@ -405,18 +439,19 @@ impl Mlp {
     }
 
     /// [`Mlp::backward`] on `threads` > 1 threads for a batch of at least `threads` blocks of
-    /// [`KC`] rows: the threads take the blocks in turn (block `b` to thread `b % threads`),
-    /// each running every layer's backward step on its block alone, its weight and bias
-    /// gradients stored into a partial of its own. After each round of `threads` blocks, the
-    /// round's partials are added to `grads` in block order, each thread over a slice of the
-    /// parameters. That is the operation sequence of the one-thread pass (`c = c + chain`
-    /// per block in order, the chain starting from +0.0, so `0.0 + chain` stored in a partial
-    /// is the chain itself), so the bytes are those of any other team size.
+    /// [`KC`] rows: each thread takes the next unclaimed block from a shared counter, runs
+    /// every layer's backward step on that block alone, its weight and bias gradients stored
+    /// into a partial (one of [`PARTIAL_SLOTS_PER_THREAD`]` · threads` slots, block `b` in slot
+    /// `b mod slots`). The partials are added to `grads` in block order, by whichever thread
+    /// finds the next one finished (never waiting for it). That is the
+    /// operation sequence of the one-thread pass (`c = c + chain` per block in order, the chain
+    /// starting from +0.0, so `0.0 + chain` stored in a partial is the chain itself), so the
+    /// bytes are those of any other team size or order of claims.
     ///
     /// Against splitting every product between the threads, no thread waits between layers
-    /// and none packs the other's activations: one barrier per round instead of one per layer
-    /// and chunk. Partials alternate between two sets, so a round's sums and the next round's
-    /// products need no second barrier.
+    /// and none packs the other's activations. Against handing the blocks out in turn, a
+    /// thread that a busy machine slows takes fewer blocks instead of holding the other at a
+    /// barrier. A thread waits only for its slot to be free (the block `slots` earlier added).
     fn backward_by_blocks(
         &self,
         ws: &mut Workspace,
@@ -425,6 +460,7 @@ impl Mlp {
         dinput: Option<&mut [f32]>,
         threads: usize,
     ) {
+        use std::sync::atomic::{AtomicUsize, Ordering};
         let batch = ws.batch;
         let p_len = self.num_params();
         ws.prepare_partials(threads, p_len);
@@ -436,6 +472,7 @@ impl Mlp {
             .iter_mut()
             .map(|p| Ptr(p.as_mut_ptr()))
             .collect();
+        let slots = parts.len();
         let gb = [Ptr(ws.gbuf[0].as_mut_ptr()), Ptr(ws.gbuf[1].as_mut_ptr())];
         let gp = Ptr(grads.as_mut_ptr());
         let dp = Ptr(dout.as_ptr() as *mut f32);
@@ -445,85 +482,110 @@ impl Mlp {
         let hidden = self.max_hidden();
         let wp = Ptr(self.params.as_ptr() as *mut f32);
         let blocks = batch.div_ceil(KC);
+        // The next unclaimed block; the blocks added to `grads` so far (in order); per slot,
+        // 1 + the block whose partial it holds complete; who adds.
+        let (next, added) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let done: Vec<AtomicUsize> = (0..slots).map(|_| AtomicUsize::new(0)).collect();
+        let adder = Mutex::new(());
         team(threads, |tid, bar| {
             let mut s = scratch[tid].lock().unwrap();
             s.forget_packed();
             // This thread's rows of the dZ buffers: its own, whatever layer the others are at.
             let own = tid * KC * hidden;
-            let (e0, e1) = split(p_len, threads, tid, 16);
-            for round in 0..blocks.div_ceil(threads) {
-                let set = round % 2;
-                let b = round * threads + tid;
-                if b < blocks {
-                    let (r0, rows) = (b * KC, KC.min(batch - b * KC));
-                    let part = parts[2 * tid + set].get();
-                    for l in (0..l_count).rev() {
-                        let (k_in, n_out) = (sizes[l], sizes[l + 1]);
-                        let (wo, bo) = self.layer_offsets(l);
-                        let dz = if l + 1 == l_count {
-                            dp.get().wrapping_add(r0 * n_out)
-                        } else {
-                            gb[l % 2].get().wrapping_add(own)
-                        };
-                        let layer = LayerChunk {
-                            rows,
-                            k_in,
+            loop {
+                let b = next.fetch_add(1, Ordering::Relaxed);
+                if b >= blocks {
+                    break;
+                }
+                let (r0, rows) = (b * KC, KC.min(batch - b * KC));
+                let part = parts[b % slots].get();
+                // The slot's previous block must have been added.
+                bar.wait_until(|| added.load(Ordering::Acquire) + slots > b);
+                for l in (0..l_count).rev() {
+                    let (k_in, n_out) = (sizes[l], sizes[l + 1]);
+                    let (wo, bo) = self.layer_offsets(l);
+                    let dz = if l + 1 == l_count {
+                        dp.get().wrapping_add(r0 * n_out)
+                    } else {
+                        gb[l % 2].get().wrapping_add(own)
+                    };
+                    let layer = LayerChunk {
+                        rows,
+                        k_in,
+                        n_out,
+                        dz,
+                        a_in: acts[l].get().wrapping_add(r0 * k_in),
+                        threads: 1,
+                        tid: 0,
+                    };
+                    // SAFETY: the partial slot (free: its last block was added, Acquire above),
+                    // the dZ rows and the dinput rows written here are this thread's alone.
+                    unsafe {
+                        let (dw, db) = (part.add(wo), part.add(bo));
+                        std::ptr::write_bytes(db, 0, n_out);
+                        weight_grad_product(
                             n_out,
+                            n_out,
+                            k_in,
+                            rows,
                             dz,
-                            a_in: acts[l].get().wrapping_add(r0 * k_in),
-                            threads: 1,
-                            tid: 0,
+                            layer.a_in,
+                            dw,
+                            Init::Zero,
+                            &mut s,
+                        );
+                        let dzv = View {
+                            ptr: dz,
+                            rs: n_out,
+                            cs: 1,
                         };
-                        // SAFETY: the partial, the dZ rows and the dinput rows written here are
-                        // this thread's alone; the partial set is not read by the others until
-                        // the barrier below, nor written again before they have summed it.
-                        unsafe {
-                            let (dw, db) = (part.add(wo), part.add(bo));
-                            std::ptr::write_bytes(db, 0, n_out);
-                            weight_grad_product(
-                                n_out,
-                                n_out,
-                                k_in,
-                                rows,
-                                dz,
-                                layer.a_in,
-                                dw,
-                                Init::Zero,
-                                &mut s,
-                            );
-                            let dzv = View {
-                                ptr: dz,
-                                rs: n_out,
-                                cs: 1,
+                        kernels::colsum_acc(rows, n_out, dzv, db);
+                        if l > 0 || want_dx {
+                            let dst = if l > 0 {
+                                gb[(l - 1) % 2].get().add(own)
+                            } else {
+                                dx.get().add(r0 * k_in)
                             };
-                            kernels::colsum_acc(rows, n_out, dzv, db);
-                            if l > 0 || want_dx {
-                                let dst = if l > 0 {
-                                    gb[(l - 1) % 2].get().add(own)
-                                } else {
-                                    dx.get().add(r0 * k_in)
-                                };
-                                layer.input_grad(wp.get().add(wo), dst, l > 0, &mut s);
-                            }
+                            layer.input_grad(wp.get().add(wo), dst, l > 0, &mut s);
                         }
                     }
                 }
-                bar.wait();
-                // SAFETY: this thread alone writes `grads[e0..e1]`; the round's partials are
-                // complete (barrier) and not rewritten until every thread has passed the next
-                // barrier, which follows this sum.
-                unsafe {
-                    let g = std::slice::from_raw_parts_mut(gp.get().add(e0), e1 - e0);
-                    for t in 0..threads.min(blocks - round * threads) {
-                        let p =
-                            std::slice::from_raw_parts(parts[2 * t + set].get().add(e0), e1 - e0);
-                        for (g, &p) in g.iter_mut().zip(p) {
-                            *g += p;
+                done[b % slots].store(b + 1, Ordering::SeqCst);
+                // Whoever holds the adder adds every finished block in order. One that finds it
+                // held leaves the work to the holder, which looks again after letting go (so a
+                // block finished meanwhile is not left behind).
+                loop {
+                    let Ok(_adding) = adder.try_lock() else { break };
+                    loop {
+                        let a = added.load(Ordering::SeqCst);
+                        if a == blocks || done[a % slots].load(Ordering::SeqCst) != a + 1 {
+                            break;
                         }
+                        // SAFETY: the adder alone writes `grads`; block `a`'s partial is
+                        // complete (its `done` mark) and its slot is not reused before
+                        // `added` passes `a`.
+                        unsafe {
+                            let g = std::slice::from_raw_parts_mut(gp.get(), p_len);
+                            let p = std::slice::from_raw_parts(parts[a % slots].get(), p_len);
+                            for (g, &p) in g.iter_mut().zip(p) {
+                                *g += p;
+                            }
+                        }
+                        added.store(a + 1, Ordering::SeqCst);
+                    }
+                    drop(_adding);
+                    let a = added.load(Ordering::SeqCst);
+                    if a == blocks || done[a % slots].load(Ordering::SeqCst) != a + 1 {
+                        break;
                     }
                 }
             }
         });
+        assert_eq!(
+            added.load(Ordering::SeqCst),
+            blocks,
+            "every block's gradient is added"
+        );
     }
 
     /// The checks of [`Mlp::backward`]'s arguments (see its panics).
@@ -741,7 +803,7 @@ pub struct Workspace {
     has_forward: bool,
     acts: Vec<Vec<f32>>,
     gbuf: [Vec<f32>; 2],
-    /// Per-thread partial gradients of the block-split backward, two sets per thread.
+    /// Partial gradients of the block-split backward, [`PARTIAL_SLOTS_PER_THREAD`] per thread.
     partials: Vec<Vec<f32>>,
     scratch: Vec<Mutex<Scratch>>,
 }
@@ -810,7 +872,8 @@ impl Workspace {
     }
 
     fn prepare_partials(&mut self, threads: usize, params: usize) {
-        self.partials.resize_with(2 * threads, Vec::new);
+        self.partials
+            .resize_with(PARTIAL_SLOTS_PER_THREAD * threads, Vec::new);
         for p in &mut self.partials {
             p.resize(params, 0.0);
         }

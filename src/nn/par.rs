@@ -64,6 +64,32 @@ impl SpinBarrier {
             BARRIER_WAIT_NS.with(|w| w.set(w.get().wrapping_add(waited)));
         }
     }
+
+    /// Blocks until `ready()` holds (another thread of the team makes it so): spins briefly,
+    /// then yields; the time counts as barrier wait.
+    ///
+    /// # Panics
+    /// If another thread of the team panicked (it may never make `ready` hold).
+    pub(crate) fn wait_until(&self, ready: impl Fn() -> bool) {
+        if ready() {
+            return;
+        }
+        let t0 = Instant::now();
+        let mut spins = 0u32;
+        while !ready() {
+            if self.poisoned.load(Ordering::Acquire) {
+                panic!("another thread of this NN team panicked");
+            }
+            if spins < 2000 {
+                std::hint::spin_loop();
+                spins += 1;
+            } else {
+                std::thread::yield_now();
+            }
+        }
+        let waited = t0.elapsed().as_nanos() as u64;
+        BARRIER_WAIT_NS.with(|w| w.set(w.get().wrapping_add(waited)));
+    }
 }
 
 /// Runs `f(tid, barrier)` on `threads` threads (the caller is thread 0) and waits for all.
@@ -281,7 +307,9 @@ mod pool {
 ///
 /// After every pooled pass [`team`] reports the pass's wall-clock time and the time its caller
 /// (thread 0) spent computing, barrier waits excluded. With `t` threads sharing the work
-/// evenly, one thread alone would take up to `t` times the caller's share, less where the
+/// (evenly, or in pieces taken by whichever thread is free, where the caller's share only
+/// grows when another thread is slow), one thread alone would take up to `t` times the
+/// caller's share, less where the
 /// threads slow each other (shared caches and memory: on this project's 2-core machine two
 /// threads run a PPO update 1.46× as fast as one, not 2×); the team is judged against
 /// `(t + 1) / 2` times that share (1.5× for two threads) plus [`SLACK_NS`] per pass, so the
@@ -413,6 +441,36 @@ where
     });
 }
 
+/// Pieces of `0..n` for `threads` threads that take them in turn from a shared counter
+/// ("guided" scheduling), as `(start, len)` in order: each `remaining / 2·threads`, clamped to
+/// `[least, most]` (`least` lowered to `n / threads` for a small `n`, so it still splits) and
+/// rounded up to a multiple of `align` unless that passes `most` (the last piece takes what is
+/// left). A thread that a busy machine slows takes fewer pieces; the pieces shrink towards the
+/// end, so the threads finish close together.
+pub(crate) fn guided_pieces(
+    n: usize,
+    threads: usize,
+    least: usize,
+    most: usize,
+    align: usize,
+) -> Vec<(usize, usize)> {
+    let t = threads.max(1);
+    let align = align.max(1);
+    let most = most.max(1);
+    let least = least.min(n.div_ceil(t)).clamp(1, most);
+    let mut pieces = Vec::new();
+    let mut start = 0;
+    while start < n {
+        let left = n - start;
+        let c = ((left / (2 * t)).clamp(least, most).div_ceil(align) * align)
+            .min(most)
+            .min(left);
+        pieces.push((start, c));
+        start += c;
+    }
+    pieces
+}
+
 /// The `part`-th of `parts` contiguous pieces of `0..n`, piece boundaries at multiples of
 /// `align` (some pieces may be empty).
 pub(crate) fn split(n: usize, parts: usize, part: usize, align: usize) -> (usize, usize) {
@@ -429,6 +487,38 @@ mod tests {
 
     /// `for_each_row` hands every row, with its index, to exactly one call, for teams larger
     /// and smaller than the row count.
+    /// Guided pieces tile `0..n` in order, never pass `most`, shrink, and keep the alignment
+    /// except where `most` or the end cuts a piece.
+    #[test]
+    fn guided_pieces_tile_the_range_within_their_bounds() {
+        for (n, t, least, most, align) in [
+            (4096, 2, 48, 512, 6),
+            (512, 2, 48, 512, 6),
+            (8192, 3, 48, 512, 12),
+            (5, 2, 48, 512, 6),
+            (3, 2, 48, 3, 6),
+            (4096, 2, 32, 512, 4),
+            (1, 4, 32, 512, 4),
+        ] {
+            let p = guided_pieces(n, t, least, most, align);
+            let mut at = 0;
+            for &(start, len) in &p {
+                assert_eq!(start, at, "{n} {t}: {p:?}");
+                assert!(len > 0 && len <= most, "{n} {t}: {p:?}");
+                at += len;
+            }
+            assert_eq!(at, n, "{n} {t}: {p:?}");
+            assert!(p.windows(2).all(|w| w[1].1 <= w[0].1), "{n} {t}: {p:?}");
+            for &(_, len) in &p[..p.len() - 1] {
+                assert!(len % align == 0 || len == most, "{n} {t}: {p:?}");
+            }
+            if n >= 2 * align.max(least) {
+                assert!(p.len() >= t, "{n} {t}: {p:?}");
+            }
+        }
+        assert_eq!(guided_pieces(4096, 2, 48, 512, 6)[0], (0, 512));
+    }
+
     #[test]
     fn for_each_row_visits_every_row_once() {
         for threads in 1..=4 {
