@@ -8,7 +8,8 @@
 //! paper's run after its first 1e6 transitions); each timed step is
 //! [`SacLearner::gradient_step`]. The timesteps run a SAC spec (`--spec`, default
 //! `bench-spec/paper-sac.toml`) with learning
-//! from the first timestep (no random phase) after a warm-up.
+//! from the first timestep (no random phase) after a warm-up, with the replay full (the state
+//! of all but the first 244 of the paper run's 650k timesteps).
 
 use crate::base::error::Result;
 use crate::base::seed::{stream, Component};
@@ -149,8 +150,22 @@ pub struct TimestepCase {
     pub learning_ms: f64,
 }
 
+/// Fills the rest of `replay` with copies of one transition (observations `obs` to
+/// themselves, zero actions and rewards, no ending), so that it has wrapped: a paper-size run
+/// spends all but its first `buffer_size / num_envs` timesteps (244 of 650k) with a full
+/// buffer, where a write overwrites memory already mapped; while it fills, each write
+/// also maps new memory (page faults), which a timestep of the run almost never pays.
+fn fill_replay(replay: &mut ReplayBuffer, obs: &[f32], act_dim: usize) {
+    let n = obs.len() / crate::flight::OBS_DIM;
+    let (a, r, f) = (vec![0.0f32; n * act_dim], vec![0.0f32; n], vec![false; n]);
+    while replay.len() < replay.capacity() {
+        replay.add_row(obs, &a, &r, obs, &f, &f);
+    }
+}
+
 /// Times whole timesteps of the SAC spec `spec` (`trials` of `steps` timesteps per thread
-/// count, in turns) after `warmup` timesteps that fill the replay.
+/// count, in turns) after `warmup` timesteps, the replay then filled to capacity (see
+/// `fill_replay`): the steady state of a run.
 pub fn measure_timesteps(spec: &Path, quick: bool) -> Result<Vec<TimestepCase>> {
     let path = spec;
     let mut spec = Spec::load(path)?;
@@ -188,6 +203,7 @@ pub fn measure_timesteps(spec: &Path, quick: bool) -> Result<Vec<TimestepCase>> 
             for _ in 0..warmup {
                 l.timestep(&mut v, &mut replay);
             }
+            fill_replay(&mut replay, v.obs(), ad);
             (threads, l, v, replay)
         })
         .into_iter()
