@@ -367,12 +367,19 @@ impl<'a, E: Env> VecEnv<'a, E> {
         }
         let next = std::sync::atomic::AtomicUsize::new(0);
         let threads = crate::nn::par::governor::effective(self.threads.min(chunks.len()));
-        crate::nn::par::team(threads, |_, _| loop {
-            let c = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-            let Some(m) = chunks.get(c) else { break };
-            let mut guard = m.lock().expect("a chunk is taken by one thread only");
-            let (base, s, e, o, f, st, x) = &mut *guard;
-            work(*base, s, e, o, f, st, x);
+        crate::nn::par::team(threads, |tid, _| {
+            let mut mine = 0;
+            loop {
+                let c = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                let Some(m) = chunks.get(c) else { break };
+                let mut guard = m.lock().expect("a chunk is taken by one thread only");
+                let (base, s, e, o, f, st, x) = &mut *guard;
+                mine += s.len();
+                work(*base, s, e, o, f, st, x);
+            }
+            if tid == 0 {
+                crate::nn::par::note_caller_share(mine, n);
+            }
         });
     }
 }

@@ -2,7 +2,7 @@
 //! flat vector.
 
 use super::kernels::{self, gemm, gemm_elu, Init, Scratch, View, ViewMut, KC, MR, NR};
-use super::par::{governor, split, team};
+use super::par::{governor, note_caller_share, split, team};
 use crate::base::seed::Stream;
 use std::sync::Mutex;
 
@@ -57,6 +57,21 @@ impl RowPieces {
     fn next(&self) -> Option<(usize, usize)> {
         let i = self.next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         self.pieces.get(i).copied()
+    }
+
+    /// Runs `f(next)` on team thread `tid`, `next` handing out pieces; thread 0 then tells
+    /// the governor its share of the rows.
+    fn take(&self, tid: usize, f: impl FnOnce(&dyn Fn() -> Option<(usize, usize)>)) {
+        let mine = std::cell::Cell::new(0);
+        f(&|| {
+            let p = self.next();
+            mine.set(mine.get() + p.map_or(0, |(_, rows)| rows));
+            p
+        });
+        if tid == 0 {
+            let total = self.pieces.last().map_or(0, |&(c0, rows)| c0 + rows);
+            note_caller_share(mine.get(), total);
+        }
     }
 }
 
@@ -290,7 +305,7 @@ impl Mlp {
             };
             // SAFETY: each piece of rows goes to one thread, which alone writes its rows of
             // the activation buffers.
-            unsafe { self.forward_rows(&|| pieces.next(), &mut s, &io) };
+            pieces.take(tid, |next| unsafe { self.forward_rows(next, &mut s, &io) });
         });
         ws.has_forward = true;
         &ws.acts[self.num_layers()]
@@ -320,7 +335,7 @@ impl Mlp {
         let op = Ptr(out.as_mut_ptr());
         let l_count = self.num_layers();
         let sizes = &self.sizes;
-        team(threads, |_, _| {
+        team(threads, |tid, _| {
             INFER_BUFFERS.with_borrow_mut(|bufs| {
                 let InferBuffers { tmp, scratch: s } = bufs;
                 for t in tmp.iter_mut() {
@@ -344,7 +359,7 @@ impl Mlp {
                 };
                 // SAFETY: each piece of rows goes to one thread, which alone writes its rows of
                 // `out`; the temporaries are the thread's own.
-                unsafe { self.forward_rows(&|| pieces.next(), s, &io) };
+                pieces.take(tid, |next| unsafe { self.forward_rows(next, s, &io) });
             });
         });
     }
@@ -492,11 +507,16 @@ impl Mlp {
             s.forget_packed();
             // This thread's rows of the dZ buffers: its own, whatever layer the others are at.
             let own = tid * KC * hidden;
+            let mut mine = 0;
             loop {
                 let b = next.fetch_add(1, Ordering::Relaxed);
                 if b >= blocks {
+                    if tid == 0 {
+                        note_caller_share(mine, blocks);
+                    }
                     break;
                 }
+                mine += 1;
                 let (r0, rows) = (b * KC, KC.min(batch - b * KC));
                 let part = parts[b % slots].get();
                 // The slot's previous block must have been added.

@@ -4,7 +4,10 @@
 //!
 //! Threads only ever split *independent* outputs (rows of a product, output features of a
 //! weight gradient), or whole fixed blocks of a reduction whose block sums are then added in
-//! block order, so the team size never changes a number.
+//! block order, so the team size never changes a number. Where the pieces are many (a forward
+//! pass's rows, the backward's blocks, the env's chunks) each thread takes the next one as it
+//! becomes free ([`guided_pieces`]), so a thread that another process slows holds the others
+//! up only for the piece it is on, not for a fixed share of the pass.
 
 use std::cell::Cell;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -13,6 +16,18 @@ use std::time::Instant;
 thread_local! {
     /// Nanoseconds this thread has waited at team barriers (read by [`team`] for its caller).
     static BARRIER_WAIT_NS: Cell<u64> = const { Cell::new(0) };
+    /// The caller's share of the current pass's work, where the pass hands out pieces
+    /// ([`note_caller_share`]); `None`: an even split.
+    static CALLER_SHARE: Cell<Option<f64>> = const { Cell::new(None) };
+}
+
+/// Called by thread 0 of a team, inside the pass, when the threads took pieces as they became
+/// free: it did `done` of the pass's `total` units of work. The [`governor`] then judges the
+/// team by that share instead of an even split.
+pub(crate) fn note_caller_share(done: usize, total: usize) {
+    if total > 0 {
+        CALLER_SHARE.with(|s| s.set(Some(done as f64 / total as f64)));
+    }
 }
 
 /// A reusable barrier for a fixed number of threads: spins briefly, then yields. Poisoned when
@@ -122,11 +137,15 @@ where
     };
     let start = Instant::now();
     let waited0 = BARRIER_WAIT_NS.with(Cell::get);
+    CALLER_SHARE.with(|s| s.set(None));
     let mut own_ns = 0u64;
     if pool::run(threads, &job, &mut own_ns) {
         let pass_ns = start.elapsed().as_nanos() as u64;
         let waited = BARRIER_WAIT_NS.with(Cell::get).wrapping_sub(waited0);
-        governor::record(threads, pass_ns, own_ns.saturating_sub(waited));
+        let share = CALLER_SHARE
+            .with(Cell::take)
+            .unwrap_or(1.0 / threads as f64);
+        governor::record(threads, pass_ns, own_ns.saturating_sub(waited), share);
         return;
     }
     // Every thread is joined here, so the first panic's own payload (not scope's generic one)
@@ -305,18 +324,17 @@ mod pool {
 
 /// Shrinks teams to one thread while they lose time, and tries them again later.
 ///
-/// After every pooled pass [`team`] reports the pass's wall-clock time and the time its caller
-/// (thread 0) spent computing, barrier waits excluded. With `t` threads sharing the work
-/// (evenly, or in pieces taken by whichever thread is free, where the caller's share only
-/// grows when another thread is slow), one thread alone would take up to `t` times the
-/// caller's share, less where the
-/// threads slow each other (shared caches and memory: on this project's 2-core machine two
-/// threads run a PPO update 1.46× as fast as one, not 2×); the team is judged against
-/// `(t + 1) / 2` times that share (1.5× for two threads) plus [`SLACK_NS`] per pass, so the
-/// fixed costs of SAC's many small passes never count as a lost core (without the slack,
-/// SAC's 2-thread gradient steps ran at the 1-thread rate). When, over a window of passes, the
-/// team took longer, a thread of it has been kept off its core (another process took it) and
-/// every barrier waits for that thread. Then
+/// After every pooled pass [`team`] reports the pass's wall-clock time, the time its caller
+/// (thread 0) spent computing, barrier waits excluded, and the caller's share of the work:
+/// `1 / t` for an even split of `t` threads, or what it took where the threads take pieces as
+/// they become free ([`note_caller_share`]). One thread alone would take the caller's time over
+/// its share, less where the threads slow each other (shared caches and memory: on this
+/// project's 2-core machine two threads run a PPO update 1.46× as fast as one, not 2×); the
+/// team is judged against `(t + 1) / 2t` of that (for an even split of two threads, 1.5× the
+/// caller's time) plus [`SLACK_NS`] per pass, so the fixed costs of SAC's many small passes
+/// never count as a lost core (without the slack, SAC's 2-thread gradient steps ran at the
+/// 1-thread rate). When, over a window of passes, the team took longer, a thread of it has
+/// been kept off its core (another process took it) and the others wait for its piece. Then
 /// [`effective`] answers 1 for a while, so passes run on the caller alone, at the speed of one
 /// core; the next window probes the team again. Each failed probe doubles the solo period
 /// (from [`SOLO_MIN_MS`] to [`SOLO_MAX_MS`]), so probing costs a few percent at most; one
@@ -383,12 +401,18 @@ pub mod governor {
         SOLO_PERIODS.load(Ordering::Relaxed)
     }
 
-    /// One pooled pass of `threads` threads took `pass_ns`, its caller computed `busy_ns`.
-    pub(crate) fn record(threads: usize, pass_ns: u64, busy_ns: u64) {
+    /// One pooled pass of `threads` threads took `pass_ns`; its caller computed `busy_ns`,
+    /// `share` of the pass's work (`1 / threads` for an even split).
+    pub(crate) fn record(threads: usize, pass_ns: u64, busy_ns: u64, share: f64) {
         if off() {
             return;
         }
-        let est = busy_ns.saturating_mul(threads as u64 + 1) / 2 + SLACK_NS;
+        // One thread alone: `busy / share`, times (t + 1) / 2t for the threads slowing each
+        // other (so an even split is judged against (t + 1) / 2 times the caller's share). A
+        // caller that did almost nothing was itself kept off its core: the team helped.
+        let t = threads as f64;
+        let share = share.max(0.5 / t);
+        let est = (busy_ns as f64 / share * (t + 1.0) / (2.0 * t)) as u64 + SLACK_NS;
         let n = PASSES.fetch_add(1, Ordering::Relaxed) + 1;
         let t = PASS_NS.fetch_add(pass_ns, Ordering::Relaxed) + pass_ns;
         let e = SOLO_EST_NS.fetch_add(est, Ordering::Relaxed) + est;
@@ -610,11 +634,28 @@ mod tests {
         let before = governor::solo_periods();
         for _ in 0..16 {
             // 10 ms passes whose caller computed 1 ms: one thread alone would take 2 ms at most.
-            governor::record(2, 10_000_000, 1_000_000);
+            governor::record(2, 10_000_000, 1_000_000, 0.5);
         }
         assert!(governor::solo_periods() > before);
         assert_eq!(governor::effective(2), 1);
         assert_eq!(governor::effective(1), 1);
+    }
+
+    /// Where the caller did most of a pass's pieces, its time over its share estimates one
+    /// thread alone: a pass not faster than that goes solo, though an even split's rule
+    /// (1.5× the caller's time) would have kept the team.
+    #[test]
+    fn a_team_whose_caller_did_most_pieces_goes_solo() {
+        if std::env::var("DUCTBENCH_TEAM_GOVERNOR").is_ok_and(|v| v == "off") {
+            return;
+        }
+        let before = governor::solo_periods();
+        for _ in 0..64 {
+            // 10 ms passes whose caller computed 9 ms, 90 % of the work: one thread alone
+            // would take 10 ms, two that slow each other 7.5 ms.
+            governor::record(2, 10_000_000, 9_000_000, 0.9);
+        }
+        assert!(governor::solo_periods() > before);
     }
 
     /// A thread that panics before a barrier the others wait at fails the team (the caller
