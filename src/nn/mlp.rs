@@ -2,7 +2,7 @@
 //! flat vector.
 
 use super::kernels::{self, gemm, gemm_elu, Init, Scratch, View, ViewMut, KC, MR, NR};
-use super::par::{governor, note_caller_share, split, team};
+use super::par::{governor, note_caller_share, split, team, Pieces};
 use crate::base::seed::Stream;
 use std::sync::Mutex;
 
@@ -28,51 +28,18 @@ const PIECE_MIN_ROWS: usize = 48;
 /// run ahead of a slower one's block (each slot holds one copy of the parameters).
 const PARTIAL_SLOTS_PER_THREAD: usize = 4;
 
-/// The pieces of rows of one forward pass, handed out in order to whichever thread asks
-/// next: on one thread pieces of the chunk size; on a team guided pieces
-/// ([`super::par::guided_pieces`]), so a thread that a busy machine slows takes fewer. Rows are
-/// independent in a forward pass, so who computes a piece changes no bit.
-struct RowPieces {
-    pieces: Vec<(usize, usize)>,
-    next: std::sync::atomic::AtomicUsize,
-}
-
-impl RowPieces {
-    fn new(batch: usize, threads: usize, chunk: usize) -> Self {
-        let pieces = if threads <= 1 {
-            (0..batch)
-                .step_by(chunk.max(1))
-                .map(|c0| (c0, chunk.min(batch - c0)))
-                .collect()
-        } else {
-            super::par::guided_pieces(batch, threads, PIECE_MIN_ROWS, chunk, MR)
-        };
-        RowPieces {
-            pieces,
-            next: std::sync::atomic::AtomicUsize::new(0),
-        }
-    }
-
-    /// The next unclaimed piece `(first row, rows)`, if any.
-    fn next(&self) -> Option<(usize, usize)> {
-        let i = self.next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-        self.pieces.get(i).copied()
-    }
-
-    /// Runs `f(next)` on team thread `tid`, `next` handing out pieces; thread 0 then tells
-    /// the governor its share of the rows.
-    fn take(&self, tid: usize, f: impl FnOnce(&dyn Fn() -> Option<(usize, usize)>)) {
-        let mine = std::cell::Cell::new(0);
-        f(&|| {
-            let p = self.next();
-            mine.set(mine.get() + p.map_or(0, |(_, rows)| rows));
-            p
-        });
-        if tid == 0 {
-            let total = self.pieces.last().map_or(0, |&(c0, rows)| c0 + rows);
-            note_caller_share(mine.get(), total);
-        }
-    }
+/// The pieces of rows of one forward pass of `batch` rows: on one thread pieces of `chunk`; on
+/// a team guided pieces ([`super::par::guided_pieces`]), so a thread that a busy machine slows
+/// takes fewer. Rows are independent in a forward pass, so who computes a piece changes no bit.
+fn row_pieces(batch: usize, threads: usize, chunk: usize) -> Pieces {
+    Pieces::new(if threads <= 1 {
+        (0..batch)
+            .step_by(chunk.max(1))
+            .map(|c0| (c0, chunk.min(batch - c0)))
+            .collect()
+    } else {
+        super::par::guided_pieces(batch, threads, PIECE_MIN_ROWS, chunk, MR)
+    })
 }
 
 thread_local! {
@@ -292,7 +259,7 @@ impl Mlp {
         ws.prepare(self, batch, threads);
         ws.acts[0].copy_from_slice(x);
         let ptrs: Vec<Ptr> = ws.acts.iter_mut().map(|a| Ptr(a.as_mut_ptr())).collect();
-        let pieces = RowPieces::new(batch, threads, ws.chunk_rows);
+        let pieces = row_pieces(batch, threads, ws.chunk_rows);
         let scratch = &ws.scratch;
         let sizes = &self.sizes;
         team(threads, |tid, _| {
@@ -329,7 +296,7 @@ impl Mlp {
         );
         let threads = governor::effective(threads.max(1));
         let chunk = DEFAULT_CHUNK_ROWS.min(batch.max(1));
-        let pieces = RowPieces::new(batch, threads, chunk);
+        let pieces = row_pieces(batch, threads, chunk);
         let hidden = self.max_hidden();
         let xp = Ptr(x.as_ptr() as *mut f32);
         let op = Ptr(out.as_mut_ptr());

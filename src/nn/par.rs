@@ -495,6 +495,44 @@ pub(crate) fn guided_pieces(
     pieces
 }
 
+/// Pieces of work `(start, len)` handed out in order to whichever thread of a team asks next.
+pub(crate) struct Pieces {
+    pieces: Vec<(usize, usize)>,
+    next: AtomicUsize,
+}
+
+impl Pieces {
+    /// Hands out `pieces` in this order.
+    pub(crate) fn new(pieces: Vec<(usize, usize)>) -> Self {
+        Pieces {
+            pieces,
+            next: AtomicUsize::new(0),
+        }
+    }
+
+    /// The next unclaimed piece, if any.
+    pub(crate) fn next(&self) -> Option<(usize, usize)> {
+        self.pieces
+            .get(self.next.fetch_add(1, Ordering::Relaxed))
+            .copied()
+    }
+
+    /// Runs `f(next)` on team thread `tid`, `next` handing out pieces; thread 0 then tells
+    /// the governor its share of the work ([`note_caller_share`]).
+    pub(crate) fn take(&self, tid: usize, f: impl FnOnce(&dyn Fn() -> Option<(usize, usize)>)) {
+        let mine = Cell::new(0);
+        f(&|| {
+            let p = self.next();
+            mine.set(mine.get() + p.map_or(0, |(_, len)| len));
+            p
+        });
+        if tid == 0 {
+            let total = self.pieces.iter().map(|&(_, len)| len).sum();
+            note_caller_share(mine.get(), total);
+        }
+    }
+}
+
 /// The `part`-th of `parts` contiguous pieces of `0..n`, piece boundaries at multiples of
 /// `align` (some pieces may be empty).
 pub(crate) fn split(n: usize, parts: usize, part: usize, align: usize) -> (usize, usize) {
