@@ -339,8 +339,9 @@ impl Mlp {
     /// The weight gradient reduces over the batch in fixed blocks of [`KC`] rows, added in
     /// order. On one thread, or for a batch of fewer than `threads` blocks, threads split
     /// output features; otherwise each claims whole blocks as it becomes free and the block
-    /// sums are added in block order (see `backward_by_blocks`). Either way every gradient element sees the
-    /// same operations, so the bytes do not depend on `threads` or the workspace's chunk size.
+    /// sums are added in block order (see `backward_by_blocks`). Either way every gradient
+    /// element sees the same operations, so the bytes do not depend on `threads` or the
+    /// workspace's chunk size.
     ///
     /// # Panics
     /// If `ws` holds no forward pass of this network's shape, or slice lengths are wrong.
