@@ -62,21 +62,7 @@ impl SpinBarrier {
             self.count.store(0, Ordering::Relaxed);
             self.generation.fetch_add(1, Ordering::Release);
         } else {
-            let t0 = Instant::now();
-            let mut spins = 0u32;
-            while self.generation.load(Ordering::Acquire) == gen {
-                if self.poisoned.load(Ordering::Acquire) {
-                    panic!("another thread of this NN team panicked");
-                }
-                if spins < 2000 {
-                    std::hint::spin_loop();
-                    spins += 1;
-                } else {
-                    std::thread::yield_now();
-                }
-            }
-            let waited = t0.elapsed().as_nanos() as u64;
-            BARRIER_WAIT_NS.with(|w| w.set(w.get().wrapping_add(waited)));
+            self.wait_until(|| self.generation.load(Ordering::Acquire) != gen);
         }
     }
 
