@@ -353,7 +353,7 @@ impl<'a, E: Env> VecEnv<'a, E> {
             &mut self.steps[..],
             extra,
         );
-        let mut base = 0;
+        let (mut base, mut spans) = (0, Vec::new());
         for c in chunk_sizes(n, self.threads) {
             let (s0, s1) = s.split_at_mut(c);
             let (e0, e1) = e.split_at_mut(c);
@@ -363,23 +363,21 @@ impl<'a, E: Env> VecEnv<'a, E> {
             let (x0, x1) = x.split_at_mut(c);
             chunks.push(std::sync::Mutex::new((base, s0, e0, o0, f0, t0, x0)));
             (s, e, o, f, st, x) = (s1, e1, o1, f1, t1, x1);
+            spans.push((base, c));
             base += c;
         }
-        let next = std::sync::atomic::AtomicUsize::new(0);
+        let pieces = crate::nn::par::Pieces::new(spans);
         let threads = crate::nn::par::governor::effective(self.threads.min(chunks.len()));
         crate::nn::par::team(threads, |tid, _| {
-            let mut mine = 0;
-            loop {
-                let c = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                let Some(m) = chunks.get(c) else { break };
-                let mut guard = m.lock().expect("a chunk is taken by one thread only");
-                let (base, s, e, o, f, st, x) = &mut *guard;
-                mine += s.len();
-                work(*base, s, e, o, f, st, x);
-            }
-            if tid == 0 {
-                crate::nn::par::note_caller_share(mine, n);
-            }
+            pieces.take_indexed(tid, |next| {
+                while let Some(c) = next() {
+                    let mut guard = chunks[c]
+                        .lock()
+                        .expect("a chunk is taken by one thread only");
+                    let (base, s, e, o, f, st, x) = &mut *guard;
+                    work(*base, s, e, o, f, st, x);
+                }
+            });
         });
     }
 }

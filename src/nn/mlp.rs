@@ -2,7 +2,7 @@
 //! flat vector.
 
 use super::kernels::{self, gemm, gemm_elu, Init, Scratch, View, ViewMut, KC, MR, NR};
-use super::par::{governor, note_caller_share, split, team, Pieces};
+use super::par::{governor, split, team, Pieces};
 use crate::base::seed::Stream;
 use std::sync::Mutex;
 
@@ -465,9 +465,14 @@ impl Mlp {
         let hidden = self.max_hidden();
         let wp = Ptr(self.params.as_ptr() as *mut f32);
         let blocks = batch.div_ceil(KC);
-        // The next unclaimed block; the blocks added to `grads` so far (in order); per slot,
-        // 1 + the block whose partial it holds complete; who adds.
-        let (next, added) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        let pieces = Pieces::new(
+            (0..blocks)
+                .map(|b| (b * KC, KC.min(batch - b * KC)))
+                .collect(),
+        );
+        // The blocks added to `grads` so far (in order); per slot, 1 + the block whose partial
+        // it holds complete; who adds.
+        let added = AtomicUsize::new(0);
         let done: Vec<AtomicUsize> = (0..slots).map(|_| AtomicUsize::new(0)).collect();
         let adder = Mutex::new(());
         team(threads, |tid, bar| {
@@ -475,99 +480,93 @@ impl Mlp {
             s.forget_packed();
             // This thread's rows of the dZ buffers: its own, whatever layer the others are at.
             let own = tid * KC * hidden;
-            let mut mine = 0;
-            loop {
-                let b = next.fetch_add(1, Ordering::Relaxed);
-                if b >= blocks {
-                    if tid == 0 {
-                        note_caller_share(mine, blocks);
-                    }
-                    break;
-                }
-                mine += 1;
-                let (r0, rows) = (b * KC, KC.min(batch - b * KC));
-                let part = parts[b % slots].get();
-                // The slot's previous block must have been added.
-                bar.wait_until(|| added.load(Ordering::Acquire) + slots > b);
-                for l in (0..l_count).rev() {
-                    let (k_in, n_out) = (sizes[l], sizes[l + 1]);
-                    let (wo, bo) = self.layer_offsets(l);
-                    let dz = if l + 1 == l_count {
-                        dp.get().wrapping_add(r0 * n_out)
-                    } else {
-                        gb[l % 2].get().wrapping_add(own)
-                    };
-                    let layer = LayerChunk {
-                        rows,
-                        k_in,
-                        n_out,
-                        dz,
-                        a_in: acts[l].get().wrapping_add(r0 * k_in),
-                        threads: 1,
-                        tid: 0,
-                    };
-                    // SAFETY: the partial slot (free: its last block was added, Acquire above),
-                    // the dZ rows and the dinput rows written here are this thread's alone.
-                    unsafe {
-                        let (dw, db) = (part.add(wo), part.add(bo));
-                        std::ptr::write_bytes(db, 0, n_out);
-                        weight_grad_product(
-                            n_out,
-                            n_out,
-                            k_in,
-                            rows,
-                            dz,
-                            layer.a_in,
-                            dw,
-                            Init::Zero,
-                            &mut s,
-                        );
-                        let dzv = View {
-                            ptr: dz,
-                            rs: n_out,
-                            cs: 1,
+            // Whether the next block in order is finished and not yet added.
+            let next_ready = || {
+                let a = added.load(Ordering::SeqCst);
+                a < blocks && done[a % slots].load(Ordering::SeqCst) == a + 1
+            };
+            pieces.take_indexed(tid, |next| {
+                while let Some(b) = next() {
+                    let (r0, rows) = (b * KC, KC.min(batch - b * KC));
+                    let part = parts[b % slots].get();
+                    // The slot's previous block must have been added.
+                    bar.wait_until(|| added.load(Ordering::Acquire) + slots > b);
+                    for l in (0..l_count).rev() {
+                        let (k_in, n_out) = (sizes[l], sizes[l + 1]);
+                        let (wo, bo) = self.layer_offsets(l);
+                        let dz = if l + 1 == l_count {
+                            dp.get().wrapping_add(r0 * n_out)
+                        } else {
+                            gb[l % 2].get().wrapping_add(own)
                         };
-                        kernels::colsum_acc(rows, n_out, dzv, db);
-                        if l > 0 || want_dx {
-                            let dst = if l > 0 {
-                                gb[(l - 1) % 2].get().add(own)
-                            } else {
-                                dx.get().add(r0 * k_in)
-                            };
-                            layer.input_grad(wp.get().add(wo), dst, l > 0, &mut s);
-                        }
-                    }
-                }
-                done[b % slots].store(b + 1, Ordering::SeqCst);
-                // Whoever holds the adder adds every finished block in order. One that finds it
-                // held leaves the work to the holder, which looks again after letting go (so a
-                // block finished meanwhile is not left behind).
-                loop {
-                    let Ok(_adding) = adder.try_lock() else { break };
-                    loop {
-                        let a = added.load(Ordering::SeqCst);
-                        if a == blocks || done[a % slots].load(Ordering::SeqCst) != a + 1 {
-                            break;
-                        }
-                        // SAFETY: the adder alone writes `grads`; block `a`'s partial is
-                        // complete (its `done` mark) and its slot is not reused before
-                        // `added` passes `a`.
+                        let layer = LayerChunk {
+                            rows,
+                            k_in,
+                            n_out,
+                            dz,
+                            a_in: acts[l].get().wrapping_add(r0 * k_in),
+                            threads: 1,
+                            tid: 0,
+                        };
+                        // SAFETY: the partial slot (free: its last block was added, Acquire above),
+                        // the dZ rows and the dinput rows written here are this thread's alone.
                         unsafe {
-                            let g = std::slice::from_raw_parts_mut(gp.get(), p_len);
-                            let p = std::slice::from_raw_parts(parts[a % slots].get(), p_len);
-                            for (g, &p) in g.iter_mut().zip(p) {
-                                *g += p;
+                            let (dw, db) = (part.add(wo), part.add(bo));
+                            std::ptr::write_bytes(db, 0, n_out);
+                            weight_grad_product(
+                                n_out,
+                                n_out,
+                                k_in,
+                                rows,
+                                dz,
+                                layer.a_in,
+                                dw,
+                                Init::Zero,
+                                &mut s,
+                            );
+                            let dzv = View {
+                                ptr: dz,
+                                rs: n_out,
+                                cs: 1,
+                            };
+                            kernels::colsum_acc(rows, n_out, dzv, db);
+                            if l > 0 || want_dx {
+                                let dst = if l > 0 {
+                                    gb[(l - 1) % 2].get().add(own)
+                                } else {
+                                    dx.get().add(r0 * k_in)
+                                };
+                                layer.input_grad(wp.get().add(wo), dst, l > 0, &mut s);
                             }
                         }
-                        added.store(a + 1, Ordering::SeqCst);
                     }
-                    drop(_adding);
-                    let a = added.load(Ordering::SeqCst);
-                    if a == blocks || done[a % slots].load(Ordering::SeqCst) != a + 1 {
-                        break;
+                    done[b % slots].store(b + 1, Ordering::SeqCst);
+                    // Whoever holds the adder adds every finished block in order. One that finds it
+                    // held leaves the work to the holder, which looks again after letting go (so a
+                    // block finished meanwhile is not left behind).
+                    loop {
+                        let Ok(_adding) = adder.try_lock() else { break };
+                        while next_ready() {
+                            let a = added.load(Ordering::SeqCst);
+                            // SAFETY: the adder alone writes `grads`; block `a`'s partial is
+                            // complete (its `done` mark) and its slot is not reused before
+                            // `added` passes `a`.
+                            unsafe {
+                                let g = std::slice::from_raw_parts_mut(gp.get(), p_len);
+                                let p = std::slice::from_raw_parts(parts[a % slots].get(), p_len);
+                                for (g, &p) in g.iter_mut().zip(p) {
+                                    *g += p;
+                                }
+                            }
+                            added.store(a + 1, Ordering::SeqCst);
+                        }
+                        drop(_adding);
+                        if !next_ready() {
+                            break;
+                        }
                     }
                 }
-            }
+            });
         });
         assert_eq!(
             added.load(Ordering::SeqCst),

@@ -496,26 +496,26 @@ impl Pieces {
         }
     }
 
-    /// The next unclaimed piece, if any.
-    pub(crate) fn next(&self) -> Option<(usize, usize)> {
-        self.pieces
-            .get(self.next.fetch_add(1, Ordering::Relaxed))
-            .copied()
-    }
-
-    /// Runs `f(next)` on team thread `tid`, `next` handing out pieces; thread 0 then tells
-    /// the governor its share of the work ([`note_caller_share`]).
-    pub(crate) fn take(&self, tid: usize, f: impl FnOnce(&dyn Fn() -> Option<(usize, usize)>)) {
+    /// Runs `f(next)` on team thread `tid`, `next` answering the index of the next unclaimed
+    /// piece (`None` when all are taken); thread 0 then tells the governor its share of the
+    /// work ([`note_caller_share`]).
+    pub(crate) fn take_indexed(&self, tid: usize, f: impl FnOnce(&dyn Fn() -> Option<usize>)) {
         let mine = Cell::new(0);
         f(&|| {
-            let p = self.next();
-            mine.set(mine.get() + p.map_or(0, |(_, len)| len));
-            p
+            let i = self.next.fetch_add(1, Ordering::Relaxed);
+            let &(_, len) = self.pieces.get(i)?;
+            mine.set(mine.get() + len);
+            Some(i)
         });
         if tid == 0 {
             let total = self.pieces.iter().map(|&(_, len)| len).sum();
             note_caller_share(mine.get(), total);
         }
+    }
+
+    /// [`Pieces::take_indexed`] handing out the pieces `(start, len)` themselves.
+    pub(crate) fn take(&self, tid: usize, f: impl FnOnce(&dyn Fn() -> Option<(usize, usize)>)) {
+        self.take_indexed(tid, |next| f(&|| next().map(|i| self.pieces[i])));
     }
 }
 
@@ -533,8 +533,6 @@ mod tests {
     use super::*;
     use std::sync::atomic::AtomicU64;
 
-    /// `for_each_row` hands every row, with its index, to exactly one call, for teams larger
-    /// and smaller than the row count.
     /// Guided pieces tile `0..n` in order, never pass `most`, shrink, and keep the alignment
     /// except where `most` or the end cuts a piece.
     #[test]
@@ -567,6 +565,8 @@ mod tests {
         assert_eq!(guided_pieces(4096, 2, 48, 512, 6)[0], (0, 512));
     }
 
+    /// `for_each_row` hands every row, with its index, to exactly one call, for teams larger
+    /// and smaller than the row count.
     #[test]
     fn for_each_row_visits_every_row_once() {
         for threads in 1..=4 {
