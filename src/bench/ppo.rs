@@ -68,6 +68,10 @@ pub struct PpoReport {
     pub updates: Vec<Update>,
     /// The best update, s.
     pub best_s: f64,
+    /// The median update (the upper middle one of an even count), s.
+    pub median_s: f64,
+    /// `median_s / floor_s`.
+    pub median_over_floor: f64,
     /// `best_s / floor_s` (the target is ≤ 1.25).
     pub best_over_floor: f64,
     /// The best update's GFLOP/s as a fraction of `peak_gflops`.
@@ -125,6 +129,9 @@ pub fn measure(
         .iter()
         .map(|u| u.total_s)
         .fold(f64::INFINITY, f64::min);
+    let mut sorted: Vec<f64> = timed.iter().map(|u| u.total_s).collect();
+    sorted.sort_by(f64::total_cmp);
+    let median = sorted[sorted.len() / 2];
     let floor = flops / (peak * 1e9);
     Ok(PpoReport {
         machine: super::machine::this(),
@@ -144,6 +151,8 @@ pub fn measure(
         updates: timed,
         best_s: best,
         best_over_floor: best / floor,
+        median_s: median,
+        median_over_floor: median / floor,
         fraction_of_peak: floor / best,
         governor_solo_periods: crate::nn::par::governor::solo_periods(),
     })
@@ -195,6 +204,12 @@ pub fn run_bench(
         100.0 * r.fraction_of_peak,
         r.best_s / r.floor1_s,
         r.governor_solo_periods
+    );
+    println!(
+        "median update of {}: {:.2} s = {:.2}× the floor at the {t}-thread peak",
+        r.updates.len(),
+        r.median_s,
+        r.median_over_floor
     );
     println!("machine: {} ({})", r.machine.cpu_model, r.machine.isa_path);
     Ok(())

@@ -131,6 +131,15 @@ fn bench_ppo_and_sac_json_report_the_machine_peaks_and_floors() {
         .map(|u| u["total_s"].as_f64().unwrap())
         .fold(f64::INFINITY, f64::min);
     assert!(close(best, f("best_s")));
+    // Of two updates the median is the upper (slower) one.
+    let worst = v["updates"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|u| u["total_s"].as_f64().unwrap())
+        .fold(0.0, f64::max);
+    assert!(close(worst, f("median_s")));
+    assert!(close(f("median_over_floor"), f("median_s") / f("floor_s")));
 
     let v = json(&["bench", "sac", "--quick", "--format", "json"]);
     machine(&v);

@@ -187,12 +187,17 @@ impl LossParts {
 }
 
 /// Rows per forward/backward pass inside [`loss_and_grad`]: the activations of one chunk
-/// (≈ 13 MB per network) are kept instead of a whole minibatch's (≈ 0.9 GB at the paper's
-/// 524,288 rows), which also saves the page faults of touching that memory. A multiple
+/// (≈ 3.2 MB per network) are kept instead of a whole minibatch's (≈ 0.9 GB at the paper's
+/// 524,288 rows), which also saves the page faults of touching that memory. 2048 rows keep
+/// both networks' chunk in the L3 beside the packed weights; 8192 rows (≈ 13 MB each) fill
+/// most of a 32 MiB L3 that other tenants share. Update wall time at 8192 rows over 2048
+/// (medians of 5): 1.07× on 1 thread and 1.01× on 2 at the paper's size on a 2-vCPU AVX-512
+/// EPYC (2 MiB L2 per core); on a 2-vCPU AVX2 EPYC (1 MiB L2 per core), 1 thread, 512 envs,
+/// 1.23× over 1024 rows, which timed as 2048 did. A multiple
 /// of [`crate::nn::kernels::KC`], so the weight-gradient reduction blocks fall where one
 /// whole-batch pass puts them, and every running sum is carried across chunks in row order:
 /// the bytes are those of one pass over the minibatch.
-pub const LOSS_CHUNK_ROWS: usize = 8192;
+pub const LOSS_CHUNK_ROWS: usize = 2048;
 
 /// Scratch buffers of [`loss_and_grad`].
 #[derive(Default)]
