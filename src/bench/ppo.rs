@@ -125,13 +125,9 @@ pub fn measure(
     // lowers that one, so the higher of the two is the machine's (a floor that is not too low).
     let peak1 = peak1.max(super::nn::measure_peak(true));
     let peak = peak.max(super::nn::measure_peak_threads(true, threads));
-    let best = timed
-        .iter()
-        .map(|u| u.total_s)
-        .fold(f64::INFINITY, f64::min);
     let mut sorted: Vec<f64> = timed.iter().map(|u| u.total_s).collect();
     sorted.sort_by(f64::total_cmp);
-    let median = sorted[sorted.len() / 2];
+    let (best, median) = (sorted[0], sorted[sorted.len() / 2]);
     let floor = flops / (peak * 1e9);
     Ok(PpoReport {
         machine: super::machine::this(),

@@ -485,9 +485,9 @@ impl Mlp {
                 let a = added.load(Ordering::SeqCst);
                 a < blocks && done[a % slots].load(Ordering::SeqCst) == a + 1
             };
-            pieces.take_indexed(tid, |next| {
-                while let Some(b) = next() {
-                    let (r0, rows) = (b * KC, KC.min(batch - b * KC));
+            pieces.take(tid, |next| {
+                while let Some((r0, rows)) = next() {
+                    let b = r0 / KC;
                     let part = parts[b % slots].get();
                     // The slot's previous block must have been added.
                     bar.wait_until(|| added.load(Ordering::Acquire) + slots > b);
