@@ -487,13 +487,13 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
     );
     println!("\nthe products one by one, batch 4096, 1 thread (shares: of all the products below)");
     println!(
-        "{:<7} {:>5} {:<11} {:>18} {:>9} {:>6} {:>7} {:>7}",
-        "net", "layer", "phase", "M x N x K", "GFLOP/s", "%peak", "%flops", "%time"
+        "{:<7} {:>5} {:<11} {:>18} {:>9} {:>6} {:>7} {:>7} {:>6}",
+        "net", "layer", "phase", "M x N x K", "GFLOP/s", "%peak", "%flops", "%time", "ELU"
     );
     for c in &r.shapes {
         let [m, n, k] = c.mnk;
         println!(
-            "{:<7} {:>5} {:<11} {:>18} {:>9.1} {:>5.0}% {:>6.1}% {:>6.1}%",
+            "{:<7} {:>5} {:<11} {:>18} {:>9.1} {:>5.0}% {:>6.1}% {:>6.1}% {:>6}",
             c.net,
             c.layer,
             c.phase,
@@ -501,8 +501,11 @@ pub fn run_bench(json: bool, quick: bool) -> Result<()> {
             c.gflops,
             100.0 * c.fraction_of_peak,
             100.0 * c.share_of_flops,
-            100.0 * c.share_of_time
+            100.0 * c.share_of_time,
+            c.elu_share
+                .map_or("-".to_string(), |e| format!("{:.0}%", 100.0 * e))
         );
     }
+    println!("ELU: the fused ELU's share of a hidden layer's forward (timed again without it)");
     Ok(())
 }

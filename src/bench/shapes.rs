@@ -3,6 +3,8 @@
 //! on one thread, its fraction of the FMA peak and its share of the step's FLOPs: where the
 //! network's time goes, by layer shape (a profile, not a figure of the network itself: the
 //! network interleaves its layers by row chunks and runs bias, ELU and packing around them).
+//! A hidden layer's forward is also timed without its fused ELU, so the ELU's part of it shows:
+//! at K = 20 (the input layer) the ELU of the 256 outputs costs about as much as their products.
 
 use crate::nn::kernels::{gemm, gemm_elu, Init, Scratch, View, ViewMut};
 use serde::Serialize;
@@ -28,6 +30,10 @@ pub struct ShapeCase {
     pub share_of_flops: f64,
     /// Its share of their summed time.
     pub share_of_time: f64,
+    /// For a hidden layer's forward: the fused ELU's share of its time, `1 − t(product
+    /// alone) / t(product + ELU)`, both best of the same repetitions; `None` for the other
+    /// products (no ELU).
+    pub elu_share: Option<f64>,
 }
 
 /// Times every product of a forward+backward of each `(name, layer widths)` of `nets` at
@@ -60,7 +66,7 @@ pub fn measure(
             phases.push(("weight_grad", [n_out, k_in, batch]));
             for (phase, mnk) in phases {
                 let [m, n, k] = mnk;
-                let run = |sc: &mut Scratch, out: &mut [f32], dw: &mut [f32]| unsafe {
+                let run = |sc: &mut Scratch, out: &mut [f32], dw: &mut [f32], elu: bool| unsafe {
                     // SAFETY: every view covers its buffer's shape; outputs alias no input.
                     match phase {
                         "forward" => {
@@ -121,14 +127,20 @@ pub fn measure(
                         _ => weight_grad(n_out, k_in, batch, &dz, &a_in, dw, sc),
                     }
                 };
-                run(&mut scratch, &mut out, &mut dw);
-                let best = (0..reps)
-                    .map(|_| {
+                let fused = elu && phase == "forward";
+                run(&mut scratch, &mut out, &mut dw, fused);
+                // Best of the repetitions, with the ELU and (hidden forward only) without, in turns.
+                let (mut best, mut bare) = (f64::INFINITY, f64::INFINITY);
+                for _ in 0..reps {
+                    let t = Instant::now();
+                    run(&mut scratch, &mut out, &mut dw, fused);
+                    best = best.min(t.elapsed().as_secs_f64());
+                    if fused {
                         let t = Instant::now();
-                        run(&mut scratch, &mut out, &mut dw);
-                        t.elapsed().as_secs_f64()
-                    })
-                    .fold(f64::INFINITY, f64::min);
+                        run(&mut scratch, &mut out, &mut dw, false);
+                        bare = bare.min(t.elapsed().as_secs_f64());
+                    }
+                }
                 let flops = 2.0 * (m * n * k) as f64;
                 cases.push(ShapeCase {
                     net: name.into(),
@@ -139,6 +151,7 @@ pub fn measure(
                     fraction_of_peak: flops / best / 1e9 / peak,
                     share_of_flops: flops,
                     share_of_time: best,
+                    elu_share: fused.then(|| 1.0 - bare / best),
                 });
             }
         }

@@ -219,5 +219,11 @@ fn bench_nn_json_reports_fractions_and_the_products_one_by_one() {
             c["fraction_of_peak"].as_f64().unwrap(),
             c["gflops"].as_f64().unwrap() / peak(1)
         ));
+        // The ELU's share: exactly the hidden layers' forwards, a fraction of their time.
+        let hidden_forward = c["phase"] == "forward" && c["layer"].as_u64().unwrap() < 2;
+        match c["elu_share"].as_f64() {
+            Some(e) => assert!(hidden_forward && e < 1.0, "{c}"),
+            None => assert!(!hidden_forward && c["elu_share"].is_null(), "{c}"),
+        }
     }
 }
