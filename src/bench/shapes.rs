@@ -31,8 +31,8 @@ pub struct ShapeCase {
     /// Its share of their summed time.
     pub share_of_time: f64,
     /// For a hidden layer's forward: the fused ELU's share of its time, `1 − t(product
-    /// alone) / t(product + ELU)`, both best of the same repetitions; `None` for the other
-    /// products (no ELU).
+    /// alone) / t(product + ELU)`, both best of the same repetitions (so timing noise can
+    /// make a share near 0 slightly negative); `None` for the other products (no ELU).
     pub elu_share: Option<f64>,
 }
 
@@ -58,7 +58,7 @@ pub fn measure(
             let dz = fill(batch * n_out);
             let mut out = vec![0.0f32; batch * n_out.max(k_in)];
             let mut dw = vec![0.0f32; n_out * k_in];
-            let elu = layer + 2 < sizes.len();
+            let hidden = layer + 2 < sizes.len();
             let mut phases: Vec<(&str, [usize; 3])> = vec![("forward", [batch, n_out, k_in])];
             if layer > 0 {
                 phases.push(("input_grad", [batch, k_in, n_out]));
@@ -127,7 +127,7 @@ pub fn measure(
                         _ => weight_grad(n_out, k_in, batch, &dz, &a_in, dw, sc),
                     }
                 };
-                let fused = elu && phase == "forward";
+                let fused = hidden && phase == "forward";
                 run(&mut scratch, &mut out, &mut dw, fused);
                 // Best of the repetitions, with the ELU and (hidden forward only) without, in turns.
                 let (mut best, mut bare) = (f64::INFINITY, f64::INFINITY);
